@@ -1,0 +1,474 @@
+//! Launch files: parsing, `--set` overrides and validation before anything starts.
+//!
+//! ```toml
+//! [run]
+//! mode = "lockstep"      # or "realtime"
+//! rate_hz = 30.0         # realtime frame rate
+//! seed = 1
+//! trials = 1500
+//! stop_timeout_ms = 2000 # SIGTERM -> SIGKILL grace per process
+//!
+//! [[process]]
+//! name = "sim"
+//! exe = "rivals-sim"     # bare name: next to `rivals`, then $PATH; with '/': relative to this file
+//! args = []
+//! env = { }
+//! restart = "never"      # or "on-failure"
+//! max_restarts = 0
+//! backoff_ms = 200       # doubled after every restart
+//! ends_run = true        # its clean exit ends the run
+//! # publishes / subscribes: optional; by default the launcher asks `exe args --ports`
+//! ```
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde::{Deserialize, Serialize};
+use toml::Spanned;
+
+/// An error in a launch file (or its overrides), located by file, line and column.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LaunchError {
+    /// The launch file.
+    pub file: PathBuf,
+    /// 1-based line and column, if the error has a location in the file.
+    pub location: Option<(usize, usize)>,
+    /// What is wrong, naming the key.
+    pub message: String,
+}
+
+impl fmt::Display for LaunchError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.location {
+            Some((line, col)) => write!(f, "{}:{line}:{col}: {}", self.file.display(), self.message),
+            None => write!(f, "{}: {}", self.file.display(), self.message),
+        }
+    }
+}
+
+impl std::error::Error for LaunchError {}
+
+/// Restart policy of a process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    /// A failure ends the run.
+    #[default]
+    Never,
+    /// Restart after a non-zero exit, up to `max_restarts` times.
+    OnFailure,
+}
+
+/// The `[run]` table.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSettings {
+    /// `lockstep` or `realtime`.
+    #[serde(default = "default_mode")]
+    pub mode: String,
+    /// Realtime frame rate.
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+    /// Seed of every random choice of the run.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Trials the simulator runs.
+    #[serde(default = "default_trials")]
+    pub trials: u32,
+    /// Grace between SIGTERM and SIGKILL, per process.
+    #[serde(default = "default_stop_timeout")]
+    pub stop_timeout_ms: u64,
+    /// Free-form settings passed to every process as `RIVALS_SETTING_<KEY>` (upper-cased).
+    #[serde(default)]
+    pub settings: BTreeMap<String, toml::Value>,
+}
+
+fn default_mode() -> String {
+    "lockstep".into()
+}
+fn default_rate() -> f64 {
+    rivals_bus::DEFAULT_RATE_HZ
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_trials() -> u32 {
+    10
+}
+fn default_stop_timeout() -> u64 {
+    2000
+}
+fn default_backoff() -> u64 {
+    200
+}
+
+impl Default for RunSettings {
+    fn default() -> Self {
+        RunSettings {
+            mode: default_mode(),
+            rate_hz: default_rate(),
+            seed: default_seed(),
+            trials: default_trials(),
+            stop_timeout_ms: default_stop_timeout(),
+            settings: BTreeMap::new(),
+        }
+    }
+}
+
+/// One `[[process]]` entry.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessSpec {
+    /// Unique name (log file, output prefix, node name).
+    pub name: Spanned<String>,
+    /// Executable.
+    pub exe: Spanned<String>,
+    /// Arguments.
+    #[serde(default)]
+    pub args: Vec<String>,
+    /// Extra environment.
+    #[serde(default)]
+    pub env: BTreeMap<String, String>,
+    /// Restart policy.
+    #[serde(default)]
+    pub restart: Restart,
+    /// Restarts allowed with `on-failure`.
+    #[serde(default)]
+    pub max_restarts: u32,
+    /// Delay before the first restart; doubled after each.
+    #[serde(default = "default_backoff")]
+    pub backoff_ms: u64,
+    /// A clean exit of this process ends the run (the others are then stopped).
+    #[serde(default)]
+    pub ends_run: bool,
+    /// Topics published (default: asked from `exe --ports`).
+    pub publishes: Option<Vec<Spanned<String>>>,
+    /// Topics subscribed (default: asked from `exe --ports`).
+    pub subscribes: Option<Vec<Spanned<String>>>,
+}
+
+/// A parsed launch file.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchFile {
+    /// Run settings.
+    #[serde(default)]
+    pub run: RunSettings,
+    /// Processes, in start order.
+    #[serde(default)]
+    pub process: Vec<ProcessSpec>,
+}
+
+/// A validated process, ready to start.
+#[derive(Debug, Clone)]
+pub struct ResolvedProcess {
+    /// The entry as written (after overrides).
+    pub spec: ProcessSpec,
+    /// Absolute executable path.
+    pub exe: PathBuf,
+    /// Topics it publishes.
+    pub publishes: Vec<String>,
+    /// Topics it subscribes to.
+    pub subscribes: Vec<String>,
+}
+
+/// A launch file that passed every check.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// Settings after overrides.
+    pub run: RunSettings,
+    /// Processes in start order.
+    pub processes: Vec<ResolvedProcess>,
+    /// The launch file after overrides, as TOML (for the manifest).
+    pub resolved_toml: String,
+}
+
+impl Plan {
+    /// Subscriber count per topic in the graph (lockstep publishers wait for them).
+    pub fn expected_subscribers(&self) -> BTreeMap<String, usize> {
+        let mut counts = BTreeMap::new();
+        for p in &self.processes {
+            for t in &p.subscribes {
+                *counts.entry(t.clone()).or_insert(0) += 1;
+            }
+        }
+        counts
+    }
+}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.len() - before.rfind('\n').map(|i| i + 1).unwrap_or(0) + 1;
+    (line, col)
+}
+
+struct Source<'a> {
+    file: &'a Path,
+    text: &'a str,
+}
+
+impl Source<'_> {
+    fn error_at(&self, span: Option<std::ops::Range<usize>>, message: impl Into<String>) -> LaunchError {
+        LaunchError {
+            file: self.file.to_path_buf(),
+            location: span.map(|s| line_col(self.text, s.start)),
+            message: message.into(),
+        }
+    }
+}
+
+/// Reads, overrides and validates a launch file. Nothing is started.
+pub fn load(file: &Path, overrides: &[String]) -> Result<Plan, LaunchError> {
+    let text = std::fs::read_to_string(file).map_err(|e| LaunchError {
+        file: file.to_path_buf(),
+        location: None,
+        message: format!("cannot read launch file: {e}"),
+    })?;
+    let src = Source { file, text: &text };
+    let original: LaunchFile =
+        toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
+
+    let parsed = if overrides.is_empty() {
+        original.clone()
+    } else {
+        let mut table: toml::Table =
+            toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
+        for o in overrides {
+            apply_override(&mut table, o).map_err(|m| src.error_at(None, format!("--set {o}: {m}")))?;
+        }
+        let resolved = toml::to_string(&table).expect("a TOML table serialises");
+        toml::from_str::<LaunchFile>(&resolved)
+            .map_err(|e| src.error_at(None, format!("after --set overrides: {}", e.message())))?
+    };
+    validate(&src, &original, parsed, !overrides.is_empty())
+}
+
+/// Applies `key=value` to the document. Keys are dotted paths; `process.<name>.<key>` addresses
+/// the process entry with that name. The value is parsed as TOML, else taken as a string.
+pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), String> {
+    let (key, raw) = spec.split_once('=').ok_or("expected key=value")?;
+    let key = key.trim();
+    if key.is_empty() {
+        return Err("empty key".into());
+    }
+    let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+    let parts: Vec<&str> = key.split('.').collect();
+    let (target, rest): (&mut toml::Table, &[&str]) = if parts[0] == "process" {
+        let name = parts.get(1).ok_or("expected process.<name>.<key>")?;
+        if parts.len() < 3 {
+            return Err("expected process.<name>.<key>".into());
+        }
+        let procs = table
+            .get_mut("process")
+            .and_then(|v| v.as_array_mut())
+            .ok_or("the launch file has no [[process]] entries")?;
+        let entry = procs
+            .iter_mut()
+            .filter_map(|v| v.as_table_mut())
+            .find(|t| t.get("name").and_then(|n| n.as_str()) == Some(*name))
+            .ok_or_else(|| format!("no process named {name:?}"))?;
+        (entry, &parts[2..])
+    } else {
+        (table, &parts[..])
+    };
+    let mut cur = target;
+    for p in &rest[..rest.len() - 1] {
+        cur = cur
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| format!("{p} is not a table"))?;
+    }
+    cur.insert(rest[rest.len() - 1].to_string(), value);
+    Ok(())
+}
+
+fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden: bool) -> Result<Plan, LaunchError> {
+    let resolved_toml = toml::to_string(&parsed).expect("a launch file serialises");
+    if let Err(m) = rivals_bus::ClockMode::parse(&parsed.run.mode, parsed.run.rate_hz) {
+        let span = locate_key(src.text, "mode");
+        return Err(src.error_at(span, format!("run.mode / run.rate_hz: {m}")));
+    }
+    if parsed.process.is_empty() {
+        return Err(src.error_at(None, "no [[process]] entries: nothing to launch"));
+    }
+    // Spans come from the file as written; overrides keep the process list (they address
+    // processes by name), so index i of `original` is entry i of `parsed`.
+    let span_of = |i: usize, f: fn(&ProcessSpec) -> std::ops::Range<usize>| original.process.get(i).map(f);
+    let suffix = if overridden { " (after --set overrides)" } else { "" };
+
+    let mut seen: HashMap<&str, usize> = HashMap::new();
+    for (i, p) in parsed.process.iter().enumerate() {
+        let name = p.name.get_ref().as_str();
+        let valid = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !valid {
+            return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process.name {name:?}: use letters, digits, '-' and '_'")));
+        }
+        if let Some(first) = seen.insert(name, i) {
+            let first_line = span_of(first, |p| p.name.span()).map(|s| line_col(src.text, s.start).0).unwrap_or(0);
+            return Err(src.error_at(
+                span_of(i, |p| p.name.span()),
+                format!("process.name: duplicate process name {name:?} (first defined on line {first_line})"),
+            ));
+        }
+        if p.restart == Restart::Never && p.max_restarts > 0 {
+            return Err(src.error_at(
+                span_of(i, |p| p.name.span()),
+                format!("process {name:?}: max_restarts = {} needs restart = \"on-failure\"", p.max_restarts),
+            ));
+        }
+    }
+
+    let base = src.file.parent().unwrap_or(Path::new("."));
+    let mut processes = Vec::new();
+    for (i, p) in parsed.process.iter().enumerate() {
+        let exe = resolve_exe(base, p.exe.get_ref()).ok_or_else(|| {
+            src.error_at(
+                span_of(i, |p| p.exe.span()),
+                format!(
+                    "process {:?}: exe {:?} not found (looked next to the rivals binary and on $PATH; build it with `cargo build`){suffix}",
+                    p.name.get_ref(),
+                    p.exe.get_ref()
+                ),
+            )
+        })?;
+        let (publishes, subscribes) = match (&p.publishes, &p.subscribes) {
+            (None, None) => query_ports(&exe, &p.args).map_err(|m| {
+                src.error_at(
+                    span_of(i, |p| p.exe.span()),
+                    format!(
+                        "process {:?}: {m}; declare `publishes` and `subscribes` for executables that do not answer --ports",
+                        p.name.get_ref()
+                    ),
+                )
+            })?,
+            (pubs, subs) => (
+                pubs.iter().flatten().map(|s| s.get_ref().clone()).collect(),
+                subs.iter().flatten().map(|s| s.get_ref().clone()).collect(),
+            ),
+        };
+        processes.push(ResolvedProcess { spec: p.clone(), exe, publishes, subscribes });
+    }
+
+    for (i, p) in processes.iter().enumerate() {
+        for (j, topic) in p.subscribes.iter().enumerate() {
+            let published = processes.iter().any(|q| q.publishes.contains(topic));
+            if !published {
+                let span = original
+                    .process
+                    .get(i)
+                    .and_then(|o| o.subscribes.as_ref().and_then(|s| s.get(j)).map(|s| s.span()).or(Some(o.name.span())));
+                return Err(src.error_at(
+                    span,
+                    format!(
+                        "process {:?} subscribes to {topic:?}, but no process in this launch file publishes it",
+                        p.spec.name.get_ref()
+                    ),
+                ));
+            }
+        }
+    }
+
+    Ok(Plan { file: src.file.to_path_buf(), run: parsed.run, processes, resolved_toml })
+}
+
+fn locate_key(text: &str, key: &str) -> Option<std::ops::Range<usize>> {
+    let mut offset = 0;
+    for line in text.split_inclusive('\n') {
+        let t = line.trim_start();
+        if t.starts_with(key) && t[key.len()..].trim_start().starts_with('=') {
+            let start = offset + (line.len() - t.len());
+            return Some(start..start + key.len());
+        }
+        offset += line.len();
+    }
+    None
+}
+
+/// Finds an executable: a path with '/' is relative to the launch file; a bare name is looked up
+/// next to the running `rivals` binary, then on `$PATH`.
+pub fn resolve_exe(base: &Path, exe: &str) -> Option<PathBuf> {
+    let is_exec = |p: &Path| {
+        use std::os::unix::fs::PermissionsExt;
+        p.is_file() && p.metadata().map(|m| m.permissions().mode() & 0o111 != 0).unwrap_or(false)
+    };
+    if exe.contains('/') {
+        let p = base.join(exe);
+        return is_exec(&p).then(|| p.canonicalize().unwrap_or(p));
+    }
+    let mut dirs: Vec<PathBuf> = Vec::new();
+    if let Ok(me) = std::env::current_exe() {
+        if let Some(d) = me.parent() {
+            dirs.push(d.to_path_buf());
+            // `cargo test` binaries live in target/<profile>/deps: also look one level up.
+            if d.ends_with("deps") {
+                dirs.extend(d.parent().map(Path::to_path_buf));
+            }
+        }
+    }
+    if let Some(path) = std::env::var_os("PATH") {
+        dirs.extend(std::env::split_paths(&path));
+    }
+    dirs.into_iter().map(|d| d.join(exe)).find(|p| is_exec(p))
+}
+
+/// Asks a rivals process which topics it publishes and subscribes to, given its arguments:
+/// `exe args... --ports` prints lines `pub <topic>` / `sub <topic>`.
+pub fn query_ports(exe: &Path, args: &[String]) -> Result<(Vec<String>, Vec<String>), String> {
+    let out = Command::new(exe)
+        .args(args)
+        .arg("--ports")
+        .output()
+        .map_err(|e| format!("cannot run {} --ports: {e}", exe.display()))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        return Err(format!("`{} --ports` failed: {}", exe.display(), err.lines().last().unwrap_or("").trim()));
+    }
+    let mut pubs = Vec::new();
+    let mut subs = Vec::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        match line.split_once(' ') {
+            Some(("pub", t)) => pubs.push(t.trim().to_string()),
+            Some(("sub", t)) => subs.push(t.trim().to_string()),
+            _ => return Err(format!("`{} --ports` printed an unexpected line {line:?}", exe.display())),
+        }
+    }
+    Ok((pubs, subs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_and_column_are_one_based() {
+        let t = "a = 1\nbb = 2\n";
+        assert_eq!(line_col(t, 0), (1, 1));
+        assert_eq!(line_col(t, 6), (2, 1));
+        assert_eq!(line_col(t, 7), (2, 2));
+    }
+
+    #[test]
+    fn overrides_address_run_keys_and_processes_by_name() {
+        let mut t: toml::Table = toml::from_str(
+            "[run]\nseed = 1\n[[process]]\nname = \"a\"\nexe = \"x\"\n[[process]]\nname = \"b\"\nexe = \"y\"\n",
+        )
+        .unwrap();
+        apply_override(&mut t, "run.seed=7").unwrap();
+        apply_override(&mut t, "process.b.args=[\"--fast\"]").unwrap();
+        apply_override(&mut t, "run.mode=realtime").unwrap();
+        assert_eq!(t["run"]["seed"].as_integer(), Some(7));
+        assert_eq!(t["run"]["mode"].as_str(), Some("realtime"));
+        assert_eq!(t["process"][1]["args"][0].as_str(), Some("--fast"));
+        assert!(apply_override(&mut t, "process.zz.args=[]").unwrap_err().contains("no process named"));
+        assert!(apply_override(&mut t, "novalue").is_err());
+    }
+}

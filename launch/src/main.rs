@@ -1,0 +1,127 @@
+//! `rivals`: launch runs and work with them.
+
+mod launch_file;
+mod run_dir;
+mod supervisor;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Rivals: simultaneous multi-agent learning on a zero-copy shared-memory runtime.
+#[derive(Parser, Debug)]
+#[command(name = "rivals", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Validate a launch file, then start its processes and supervise the run.
+    Launch(LaunchArgs),
+    /// Validate a launch file and print the process graph; start nothing.
+    Check(LaunchArgs),
+    /// Remove shared memory and files left by runs whose launcher is gone.
+    Clean,
+}
+
+#[derive(clap::Args, Debug)]
+struct LaunchArgs {
+    /// The launch file (TOML).
+    file: PathBuf,
+    /// Override a setting: `run.seed=3`, `process.sim.args=["--x"]` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Directory that receives `<run-id>/` (manifest, logs, results).
+    #[arg(long, default_value = "runs")]
+    runs_dir: PathBuf,
+    /// Run id (default: UTC time + random suffix). `[a-z0-9-]{1,32}`.
+    #[arg(long)]
+    run_id: Option<String>,
+    /// Do not echo process output to the terminal (it is still in the run's logs).
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() -> ExitCode {
+    rivals_bus::init_logging();
+    let cli = Cli::parse();
+    match cli.command {
+        Cmd::Launch(args) => launch(args, true),
+        Cmd::Check(args) => launch(args, false),
+        Cmd::Clean => {
+            let cleaned = rivals_bus::clean_stale_runs();
+            println!("removed the resources of {} stale run(s){}", cleaned.len(), if cleaned.is_empty() { String::new() } else { format!(": {}", cleaned.join(", ")) });
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn launch(args: LaunchArgs, start: bool) -> ExitCode {
+    let plan = match launch_file::load(&args.file, &args.set) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if !start {
+        for p in &plan.processes {
+            println!("{} ({})", p.spec.name.get_ref(), p.exe.display());
+            for t in &p.publishes {
+                println!("  pub {t}");
+            }
+            for t in &p.subscribes {
+                println!("  sub {t}");
+            }
+        }
+        println!("{}: ok", args.file.display());
+        return ExitCode::SUCCESS;
+    }
+    let stale = rivals_bus::clean_stale_runs();
+    if !stale.is_empty() {
+        tracing::info!("removed leftovers of {} crashed run(s)", stale.len());
+    }
+    let run_id = args.run_id.unwrap_or_else(run_dir::new_run_id);
+    let ctx = match rivals_bus::RunContext::new(&run_id) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: --run-id: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let dir = match run_dir::RunDir::create(&args.runs_dir, &run_id) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("error: cannot create run directory in {}: {e}", args.runs_dir.display());
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = dir.write_manifest(&run_id, &plan, &args.set) {
+        eprintln!("error: cannot write the manifest: {e}");
+        return ExitCode::from(2);
+    }
+    if !args.quiet {
+        eprintln!("[rivals] run {run_id}: {} processes, {} mode, seed {} -> {}", plan.processes.len(), plan.run.mode, plan.run.seed, dir.path.display());
+    }
+    let result = supervisor::run(&plan, &ctx, &dir, args.quiet);
+    let removed = ctx.remove_resources();
+    tracing::debug!("removed {removed} shared-memory entries of run {run_id}");
+    match result {
+        Ok((outcome, summary)) => {
+            let _ = dir.write_summary(&summary);
+            match &outcome {
+                supervisor::RunOutcome::Succeeded => eprintln!("[rivals] run {run_id} succeeded"),
+                supervisor::RunOutcome::Failed(m) => eprintln!("[rivals] run {run_id} FAILED: {m} (logs: {})", dir.path.join("logs").display()),
+                supervisor::RunOutcome::Interrupted(s) => eprintln!("[rivals] run {run_id} interrupted by signal {s}"),
+            }
+            ExitCode::from(outcome.exit_code() as u8)
+        }
+        Err(e) => {
+            eprintln!("error: run {run_id}: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

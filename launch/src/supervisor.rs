@@ -1,0 +1,365 @@
+//! Starts the processes of a plan, supervises them (restart policy), and tears the run down in
+//! order on success, failure, Ctrl-C or SIGTERM. Children die with the launcher even when it is
+//! SIGKILLed (`PR_SET_PDEATHSIG`), and every run's shared memory is removed at the end.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{Receiver, RecvTimeoutError};
+use signal_hook::consts::{SIGCHLD, SIGINT, SIGTERM};
+use signal_hook::iterator::Signals;
+
+use crate::launch_file::{Plan, ResolvedProcess, Restart};
+use crate::run_dir::RunDir;
+use rivals_bus::RunContext;
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RunOutcome {
+    /// Every process finished cleanly.
+    Succeeded,
+    /// A process failed (after its restarts); the message says which and how.
+    Failed(String),
+    /// SIGINT / SIGTERM stopped the run.
+    Interrupted(i32),
+}
+
+impl RunOutcome {
+    /// The launcher's exit code.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            RunOutcome::Succeeded => 0,
+            RunOutcome::Failed(_) => 1,
+            RunOutcome::Interrupted(sig) => 128 + sig,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum State {
+    Running,
+    /// Waiting to be restarted at this instant.
+    Backoff(Instant),
+    /// Exited cleanly (or was stopped by the launcher).
+    Done(String),
+    /// Failed with no restarts left.
+    Failed(String),
+}
+
+struct Slot {
+    proc: ResolvedProcess,
+    child: Option<Child>,
+    restarts: u32,
+    state: State,
+    log: Arc<Mutex<File>>,
+    stopped_by_us: bool,
+}
+
+/// Writes prefixed lines to the terminal; one lock so lines never interleave.
+static STDOUT_LOCK: Mutex<()> = Mutex::new(());
+
+fn describe(status: ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exited with code {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "ended".into(),
+    }
+}
+
+/// Runs a validated plan to the end.
+pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool) -> std::io::Result<(RunOutcome, toml::Table)> {
+    // Register before the first spawn so no SIGCHLD is missed.
+    let mut signals = Signals::new([SIGINT, SIGTERM, SIGCHLD])?;
+    let handle = signals.handle();
+    let (tx, rx) = crossbeam_channel::unbounded::<i32>();
+    let signal_thread = std::thread::spawn(move || {
+        for s in signals.forever() {
+            if tx.send(s).is_err() {
+                break;
+            }
+        }
+    });
+
+    ctx.write_owner(std::process::id()).map_err(|e| std::io::Error::other(e.to_string()))?;
+    let expected = rivals_bus::format_expected(plan.expected_subscribers().iter().map(|(k, v)| (k.as_str(), *v)));
+
+    let mut slots = Vec::new();
+    for p in &plan.processes {
+        let log = OpenOptions::new().create(true).append(true).open(dir.log_path(p.spec.name.get_ref()))?;
+        slots.push(Slot {
+            proc: p.clone(),
+            child: None,
+            restarts: 0,
+            state: State::Running,
+            log: Arc::new(Mutex::new(log)),
+            stopped_by_us: false,
+        });
+    }
+    let env = ChildEnv { plan, ctx, dir, expected: &expected, quiet };
+    let mut outcome = None;
+    for slot in slots.iter_mut() {
+        if let Err(e) = spawn(slot, &env) {
+            outcome = Some(RunOutcome::Failed(format!("cannot start process {:?}: {e}", slot.proc.spec.name.get_ref())));
+            break;
+        }
+    }
+
+    let stop_timeout = Duration::from_millis(plan.run.stop_timeout_ms);
+    let mut finishing: Option<Instant> = None;
+    while outcome.is_none() {
+        // Reap whatever exited.
+        for slot in slots.iter_mut() {
+            reap(slot, &mut finishing, stop_timeout);
+        }
+        if let Some(f) = slots.iter().find_map(|s| match &s.state {
+            State::Failed(m) => Some(m.clone()),
+            _ => None,
+        }) {
+            outcome = Some(RunOutcome::Failed(f));
+            break;
+        }
+        if slots.iter().all(|s| matches!(s.state, State::Done(_))) {
+            outcome = Some(RunOutcome::Succeeded);
+            break;
+        }
+        let now = Instant::now();
+        if finishing.is_some_and(|f| now >= f) {
+            outcome = Some(RunOutcome::Succeeded);
+            break;
+        }
+        // Restarts that are due.
+        for slot in slots.iter_mut() {
+            if let State::Backoff(at) = slot.state {
+                if now >= at {
+                    if let Err(e) = spawn(slot, &env) {
+                        slot.state = State::Failed(format!("cannot restart process {:?}: {e}", slot.proc.spec.name.get_ref()));
+                    }
+                }
+            }
+        }
+        let next_timer = slots
+            .iter()
+            .filter_map(|s| match s.state {
+                State::Backoff(at) => Some(at),
+                _ => None,
+            })
+            .chain(finishing)
+            .min();
+        let signal = match next_timer {
+            Some(at) => match rx.recv_timeout(at.saturating_duration_since(Instant::now())) {
+                Ok(s) => Some(s),
+                Err(RecvTimeoutError::Timeout) => None,
+                Err(RecvTimeoutError::Disconnected) => None,
+            },
+            None => rx.recv().ok(),
+        };
+        if let Some(s @ (SIGINT | SIGTERM)) = signal {
+            outcome = Some(RunOutcome::Interrupted(s));
+        }
+    }
+    let outcome = outcome.expect("loop ends with an outcome");
+    if !quiet {
+        if let RunOutcome::Interrupted(_) = outcome {
+            eprintln!("[rivals] stop requested: tearing down");
+        }
+    }
+    teardown(&mut slots, &rx, stop_timeout);
+    handle.close();
+    let _ = signal_thread.join();
+
+    let mut summary = toml::Table::new();
+    summary.insert("run_id".into(), ctx.run_id().into());
+    summary.insert(
+        "outcome".into(),
+        match &outcome {
+            RunOutcome::Succeeded => "succeeded".to_string(),
+            RunOutcome::Failed(m) => format!("failed: {m}"),
+            RunOutcome::Interrupted(s) => format!("interrupted by signal {s}"),
+        }
+        .into(),
+    );
+    let mut procs = toml::Table::new();
+    for s in &slots {
+        let mut t = toml::Table::new();
+        t.insert("restarts".into(), (s.restarts as i64).into());
+        t.insert(
+            "status".into(),
+            match &s.state {
+                State::Done(m) | State::Failed(m) => m.clone(),
+                other => format!("{other:?}"),
+            }
+            .into(),
+        );
+        procs.insert(s.proc.spec.name.get_ref().clone(), toml::Value::Table(t));
+    }
+    summary.insert("processes".into(), toml::Value::Table(procs));
+    Ok((outcome, summary))
+}
+
+struct ChildEnv<'a> {
+    plan: &'a Plan,
+    ctx: &'a RunContext,
+    dir: &'a RunDir,
+    expected: &'a str,
+    quiet: bool,
+}
+
+fn spawn(slot: &mut Slot, env: &ChildEnv) -> std::io::Result<()> {
+    let spec = &slot.proc.spec;
+    let name = spec.name.get_ref().clone();
+    let mut cmd = Command::new(&slot.proc.exe);
+    cmd.args(&spec.args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .env(rivals_bus::ENV_RUN_ID, env.ctx.run_id())
+        .env("RIVALS_RUN_DIR", &env.dir.path)
+        .env("RIVALS_PROCESS_NAME", &name)
+        .env("RIVALS_RESTART_COUNT", slot.restarts.to_string())
+        .env(rivals_bus::ENV_MODE, &env.plan.run.mode)
+        .env(rivals_bus::ENV_RATE_HZ, env.plan.run.rate_hz.to_string())
+        .env("RIVALS_SEED", env.plan.run.seed.to_string())
+        .env("RIVALS_TRIALS", env.plan.run.trials.to_string())
+        .env(rivals_bus::ENV_SUBSCRIBERS, env.expected);
+    for (k, v) in &env.plan.run.settings {
+        let value = match v {
+            toml::Value::String(s) => s.clone(),
+            other => other.to_string(),
+        };
+        cmd.env(format!("RIVALS_SETTING_{}", k.to_ascii_uppercase()), value);
+    }
+    cmd.envs(&spec.env);
+    let launcher = std::process::id() as libc::pid_t;
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            // Own process group: a terminal Ctrl-C reaches only the launcher, which then tears
+            // down in order.
+            libc::setpgid(0, 0);
+            // Die with the launcher, even if it is SIGKILLed.
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            if libc::getppid() != launcher {
+                libc::_exit(1);
+            }
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn()?;
+    {
+        let mut log = slot.log.lock().expect("log lock");
+        let _ = writeln!(log, "--- [rivals] start {name} (pid {}, restart {})", child.id(), slot.restarts);
+    }
+    for stream in [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>)].into_iter().flatten() {
+        let log = Arc::clone(&slot.log);
+        let name = name.clone();
+        let quiet = env.quiet;
+        std::thread::spawn(move || forward_lines(stream, &name, &log, quiet));
+    }
+    slot.child = Some(child);
+    slot.state = State::Running;
+    slot.stopped_by_us = false;
+    Ok(())
+}
+
+fn forward_lines(stream: Box<dyn std::io::Read + Send>, name: &str, log: &Mutex<File>, quiet: bool) {
+    let reader = BufReader::new(stream);
+    for line in reader.split(b'\n') {
+        let Ok(line) = line else { break };
+        let text = String::from_utf8_lossy(&line);
+        if let Ok(mut f) = log.lock() {
+            let _ = writeln!(f, "{text}");
+        }
+        if !quiet {
+            let _guard = STDOUT_LOCK.lock();
+            println!("[{name}] {text}");
+        }
+    }
+}
+
+fn reap(slot: &mut Slot, finishing: &mut Option<Instant>, stop_timeout: Duration) {
+    let Some(child) = slot.child.as_mut() else { return };
+    let Ok(Some(status)) = child.try_wait() else { return };
+    slot.child = None;
+    let name = slot.proc.spec.name.get_ref().clone();
+    let how = describe(status);
+    {
+        let mut log = slot.log.lock().expect("log lock");
+        let _ = writeln!(log, "--- [rivals] {name} {how}");
+    }
+    if status.success() || slot.stopped_by_us {
+        slot.state = State::Done(how);
+        if slot.proc.spec.ends_run && finishing.is_none() {
+            *finishing = Some(Instant::now() + stop_timeout);
+        }
+        return;
+    }
+    let spec = &slot.proc.spec;
+    if spec.restart == Restart::OnFailure && slot.restarts < spec.max_restarts {
+        let backoff = Duration::from_millis(spec.backoff_ms.saturating_mul(1 << slot.restarts.min(16)));
+        slot.restarts += 1;
+        eprintln!(
+            "[rivals] process {name:?} {how}; restart {}/{} in {} ms",
+            slot.restarts,
+            spec.max_restarts,
+            backoff.as_millis()
+        );
+        slot.state = State::Backoff(Instant::now() + backoff);
+    } else {
+        let detail = if spec.restart == Restart::OnFailure {
+            format!("process {name:?} {how} after {} restarts (max_restarts = {})", slot.restarts, spec.max_restarts)
+        } else {
+            format!("process {name:?} {how} (restart = \"never\")")
+        };
+        slot.state = State::Failed(detail);
+    }
+}
+
+/// Stops every running child in reverse start order: SIGTERM, wait up to `timeout`, SIGKILL.
+fn teardown(slots: &mut [Slot], rx: &Receiver<i32>, timeout: Duration) {
+    for slot in slots.iter_mut().rev() {
+        let Some(child) = slot.child.as_mut() else { continue };
+        slot.stopped_by_us = true;
+        // SAFETY: plain kill(2) on our own child's pid.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+        let deadline = Instant::now() + timeout;
+        let mut status = None;
+        loop {
+            if let Ok(Some(s)) = child.try_wait() {
+                status = Some(s);
+                break;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            // Woken by SIGCHLD (or any signal), else by the deadline.
+            let _ = rx.recv_timeout(left);
+        }
+        let status = match status {
+            Some(s) => s,
+            None => {
+                let _ = child.kill();
+                match child.wait() {
+                    Ok(s) => s,
+                    Err(_) => continue,
+                }
+            }
+        };
+        let how = format!("{} (stopped by the launcher)", describe(status));
+        if let Ok(mut log) = slot.log.lock() {
+            let _ = writeln!(log, "--- [rivals] {} {how}", slot.proc.spec.name.get_ref());
+        }
+        slot.child = None;
+        slot.state = State::Done(how);
+    }
+    // Restarts still pending never happen.
+    for slot in slots.iter_mut() {
+        if let State::Backoff(_) = slot.state {
+            slot.state = State::Done("not restarted: run ended".into());
+        }
+    }
+}

@@ -1,0 +1,51 @@
+//! The Rivals bus: typed publish/subscribe over iceoryx2 shared memory.
+//!
+//! * [`RunContext`]: per-run isolation (unique iceoryx2 prefix and root path) and clean-up.
+//! * [`Bus`]: a process's node; opens every service through its [`rivals_contract::Topic`], so
+//!   all processes use identical QoS.
+//! * [`Publisher`] / [`Subscriber`]: stamp and check the [`rivals_contract::Header`]; the
+//!   publisher wakes subscribers through a paired event service.
+//! * [`Waiter`]: blocks on several subscribers (and an optional realtime interval) without
+//!   spinning; SIGINT / SIGTERM end every wait with [`Wake::Stop`].
+//! * [`ClockMode`]: lockstep or realtime.
+//!
+//! ```no_run
+//! use rivals_bus::{Bus, RunContext, Waiter, Wake, waitset};
+//! use rivals_contract::{topics, Tick};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let run = RunContext::from_env()?;
+//! let bus = Bus::join(&run, "listener")?;
+//! let ticks = bus.subscriber(&topics::TEST_TICK)?;
+//! let ws = waitset()?;
+//! let waiter = Waiter::new(&ws, &[&ticks])?;
+//! while waiter.wait(std::time::Duration::from_secs(1))? != Wake::Stop {
+//!     while let Some(tick) = ticks.try_recv()? {
+//!         println!("frame {} value {}", tick.user_header().frame, tick.payload().value);
+//!     }
+//! }
+//! # Ok(()) }
+//! ```
+
+mod clock;
+mod error;
+mod ports;
+mod run;
+mod wait;
+
+pub use clock::{ClockMode, DEFAULT_RATE_HZ, DeadlineStats, ENV_MODE, ENV_RATE_HZ};
+pub use error::BusError;
+pub use ports::{Bus, CONNECT_TIMEOUT, ENV_SUBSCRIBERS, Publisher, Received, Subscriber, Waitable, format_expected};
+pub use run::{
+    DEFAULT_IPC_BASE, ENV_IPC_BASE, ENV_RUN_ID, OWNER_FILE, RunContext, RunError, RunGuard, clean_stale_runs,
+    process_alive,
+};
+pub use wait::{DEFAULT_SPIN, Wake, Waiter, waitset};
+
+/// Routes all output (ours and iceoryx2's) into `tracing`, filtered by `RUST_LOG`
+/// (default `info`). iceoryx2's own messages are pre-filtered at Warn, so they stay quiet.
+pub fn init_logging() {
+    use tracing_subscriber::EnvFilter;
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+}

@@ -1,0 +1,345 @@
+//! The node of a process and its typed ports.
+
+use core::fmt::Debug;
+use core::mem::MaybeUninit;
+use std::cell::Cell;
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use rivals_contract::{Header, LAYOUT_VERSION, Topic, monotonic_ns};
+
+use crate::error::BusError;
+use crate::run::RunContext;
+
+/// Environment variable with the subscriber count the launcher expects per topic
+/// (`topic=count,topic=count`), used by lockstep publishers to wait until every consumer is
+/// connected before the first sample.
+pub const ENV_SUBSCRIBERS: &str = "RIVALS_SUBSCRIBERS";
+
+/// How long a lockstep publisher waits for its expected subscribers before giving up.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// A process's attachment to the bus of a run: one iceoryx2 node, isolated by the run's
+/// prefix and root path.
+pub struct Bus {
+    node: Node<ipc::Service>,
+    ctx: RunContext,
+    expected_subscribers: HashMap<String, usize>,
+}
+
+impl Bus {
+    /// Joins the run `ctx` as a node named `name`. SIGINT / SIGTERM are caught by iceoryx2 and
+    /// reported by every wait as [`crate::Wake::Stop`] / by [`Bus::stop_requested`].
+    pub fn join(ctx: &RunContext, name: &str) -> Result<Bus, BusError> {
+        let config = ctx.iceoryx_config();
+        let node_name = NodeName::new(name).map_err(|e| BusError::new(name, format!("invalid node name: {e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| BusError::new(name, format!("cannot create node: {e:?}")))?;
+        Ok(Bus { node, ctx: ctx.clone(), expected_subscribers: parse_expected(std::env::var(ENV_SUBSCRIBERS).ok().as_deref()) })
+    }
+
+    /// The run this bus belongs to.
+    pub fn run(&self) -> &RunContext {
+        &self.ctx
+    }
+
+    /// The underlying iceoryx2 node (for tools that need raw access).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    /// True once SIGINT or SIGTERM was received. Cheap; call it in every compute loop.
+    pub fn stop_requested(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+
+    /// Subscriber count the launcher expects on `topic` (0 when unknown).
+    pub fn expected_subscribers(&self, topic: &str) -> usize {
+        self.expected_subscribers.get(topic).copied().unwrap_or(0)
+    }
+
+    fn open_pubsub<T: Debug + ZeroCopySend>(&self, topic: &Topic<T>) -> Result<PubSubFactory<ipc::Service, T, Header>, BusError> {
+        let name = service_name(topic.name)?;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .user_header::<Header>()
+            .subscriber_max_buffer_size(topic.qos.subscriber_buffer)
+            .history_size(topic.qos.history)
+            .max_subscribers(topic.qos.max_subscribers)
+            .max_publishers(topic.qos.max_publishers)
+            .subscriber_max_borrowed_samples(topic.qos.max_borrowed)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| match e {
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError::IncompatibleTypes,
+                ) => BusError::new(
+                    topic.name,
+                    format!(
+                        "sample layout mismatch: this process was built with {} (layout v{LAYOUT_VERSION}, {} bytes) \
+                         but the running service uses another layout; rebuild all processes from the same source",
+                        // SAFETY: type_name only returns a static string.
+                        unsafe { <T as ZeroCopySend>::type_name() },
+                        core::mem::size_of::<T>()
+                    ),
+                ),
+                other => BusError::new(topic.name, format!("cannot open service: {other:?}")),
+            })
+    }
+
+    fn open_event(&self, topic: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, BusError> {
+        let name = service_name(topic)?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_listeners(16)
+            .max_notifiers(16)
+            .open_or_create()
+            .map_err(|e| BusError::new(topic, format!("cannot open event service: {e:?}")))
+    }
+
+    /// A publisher on `topic`.
+    pub fn publisher<T: Debug + ZeroCopySend + 'static>(&self, topic: &Topic<T>) -> Result<Publisher<T>, BusError> {
+        let service = self.open_pubsub(topic)?;
+        let publisher = service
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| BusError::new(topic.name, format!("cannot create publisher: {e:?}")))?;
+        let notifier = self
+            .open_event(topic.name)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| BusError::new(topic.name, format!("cannot create notifier: {e:?}")))?;
+        Ok(Publisher { topic: topic.name, service, publisher, notifier, seq: Cell::new(0) })
+    }
+
+    /// A subscriber on `topic` that can block until data arrives (see [`crate::Waiter`]).
+    pub fn subscriber<T: Debug + ZeroCopySend + 'static>(&self, topic: &Topic<T>) -> Result<Subscriber<T>, BusError> {
+        let service = self.open_pubsub(topic)?;
+        let subscriber = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| BusError::new(topic.name, format!("cannot create subscriber: {e:?}")))?;
+        let listener = self
+            .open_event(topic.name)?
+            .listener_builder()
+            .create()
+            .map_err(|e| BusError::new(topic.name, format!("cannot create listener: {e:?}")))?;
+        Ok(Subscriber { topic: topic.name, subscriber, listener, last_seq: Cell::new(None), gaps: Cell::new(0), received: Cell::new(0) })
+    }
+
+    /// Blocks (sleeping, not spinning) until `publisher` has at least the subscriber count the
+    /// launcher expects for its topic. Lockstep publishers call this before their first sample, so
+    /// no consumer misses frame 0.
+    pub fn wait_for_subscribers<T: Debug + ZeroCopySend>(&self, publisher: &Publisher<T>) -> Result<(), BusError> {
+        let want = self.expected_subscribers(publisher.topic);
+        let start = Instant::now();
+        while publisher.subscriber_count() < want {
+            if self.node.wait(Duration::from_millis(1)).is_err() {
+                return Err(BusError::stopped(publisher.topic));
+            }
+            if start.elapsed() > CONNECT_TIMEOUT {
+                return Err(BusError::new(
+                    publisher.topic,
+                    format!(
+                        "only {} of {want} expected subscribers connected after {:?}",
+                        publisher.subscriber_count(),
+                        CONNECT_TIMEOUT
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn service_name(topic: &str) -> Result<ServiceName, BusError> {
+    ServiceName::new(&format!("rivals/{topic}")).map_err(|e| BusError::new(topic, format!("invalid service name: {e:?}")))
+}
+
+fn parse_expected(spec: Option<&str>) -> HashMap<String, usize> {
+    spec.unwrap_or("")
+        .split(',')
+        .filter_map(|kv| {
+            let (k, v) = kv.split_once('=')?;
+            Some((k.trim().to_string(), v.trim().parse().ok()?))
+        })
+        .collect()
+}
+
+/// Formats an expected-subscriber map for [`ENV_SUBSCRIBERS`].
+pub fn format_expected<'a>(counts: impl IntoIterator<Item = (&'a str, usize)>) -> String {
+    counts.into_iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(",")
+}
+
+/// A typed publisher: stamps the [`Header`] (sequence number, timestamps, layout version) and
+/// wakes the subscribers after every send.
+pub struct Publisher<T: Debug + ZeroCopySend + 'static> {
+    topic: &'static str,
+    service: PubSubFactory<ipc::Service, T, Header>,
+    publisher: IoxPublisher<ipc::Service, T, Header>,
+    notifier: Notifier<ipc::Service>,
+    seq: Cell<u64>,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> Publisher<T> {
+    /// The topic name.
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    /// Subscribers currently connected to the service.
+    pub fn subscriber_count(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Samples sent so far (the next sequence number).
+    pub fn sent(&self) -> u64 {
+        self.seq.get()
+    }
+
+    /// Sends a small sample by value. `origin_ns` is the publish time of the camera frame this
+    /// sample derives from (`None` for a source: then it equals the publish time).
+    pub fn send(&self, frame: u64, origin_ns: Option<u64>, value: T) -> Result<(), BusError> {
+        self.send_in_place(frame, origin_ns, |slot| {
+            slot.write(value);
+        })
+    }
+
+    /// Loans a slot in shared memory and lets `write` fill it in place: nothing is built on the
+    /// stack and copied. `write` must initialise the payload (every field).
+    pub fn send_in_place(&self, frame: u64, origin_ns: Option<u64>, write: impl FnOnce(&mut MaybeUninit<T>)) -> Result<(), BusError> {
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| BusError::new(self.topic, format!("cannot loan a sample: {e:?}")))?;
+        write(sample.payload_mut());
+        let seq = self.seq.get();
+        let now = monotonic_ns();
+        *sample.user_header_mut() = Header {
+            frame,
+            seq,
+            publish_ns: now,
+            origin_ns: origin_ns.unwrap_or(now),
+            layout_version: LAYOUT_VERSION,
+            reserved: 0,
+        };
+        // SAFETY: `write` initialised the payload, as its contract requires.
+        let sample = unsafe { sample.assume_init() };
+        sample.send().map_err(|e| BusError::new(self.topic, format!("cannot send: {e:?}")))?;
+        self.seq.set(seq + 1);
+        self.notifier.notify().map_err(|e| BusError::new(self.topic, format!("cannot notify: {e:?}")))?;
+        Ok(())
+    }
+}
+
+/// One received sample, borrowed from shared memory until dropped.
+pub type Received<T> = iceoryx2::sample::Sample<ipc::Service, T, Header>;
+
+/// A typed subscriber with a listener to block on, and sequence-gap accounting.
+pub struct Subscriber<T: Debug + ZeroCopySend + 'static> {
+    topic: &'static str,
+    subscriber: IoxSubscriber<ipc::Service, T, Header>,
+    listener: Listener<ipc::Service>,
+    last_seq: Cell<Option<u64>>,
+    gaps: Cell<u64>,
+    received: Cell<u64>,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> Subscriber<T> {
+    /// The topic name.
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    /// Takes the oldest queued sample, if any. Never blocks.
+    pub fn try_recv(&self) -> Result<Option<Received<T>>, BusError> {
+        let sample = self
+            .subscriber
+            .receive()
+            .map_err(|e| BusError::new(self.topic, format!("cannot receive: {e:?}")))?;
+        if let Some(s) = &sample {
+            let seq = s.user_header().seq;
+            if let Some(last) = self.last_seq.get() {
+                if seq > last + 1 {
+                    self.gaps.set(self.gaps.get() + (seq - last - 1));
+                }
+            }
+            self.last_seq.set(Some(seq));
+            self.received.set(self.received.get() + 1);
+        }
+        Ok(sample)
+    }
+
+    /// Takes every queued sample and returns the newest (realtime consumers want the latest).
+    pub fn latest(&self) -> Result<Option<Received<T>>, BusError> {
+        let mut newest = None;
+        while let Some(s) = self.try_recv()? {
+            newest = Some(s);
+        }
+        Ok(newest)
+    }
+
+    /// True if a sample is queued.
+    pub fn has_data(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
+    }
+
+    /// Samples lost between received ones (sequence-number gaps), so far.
+    pub fn gaps(&self) -> u64 {
+        self.gaps.get()
+    }
+
+    /// Samples received so far.
+    pub fn received(&self) -> u64 {
+        self.received.get()
+    }
+
+    /// The listener a [`crate::Waiter`] blocks on.
+    pub(crate) fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+}
+
+/// What a [`crate::Waiter`] needs of a subscriber, independent of its payload type.
+pub trait Waitable {
+    /// The listener woken by the publisher.
+    fn wait_listener(&self) -> &Listener<ipc::Service>;
+    /// True if data is queued.
+    fn ready(&self) -> bool;
+}
+
+impl<T: Debug + ZeroCopySend + 'static> Waitable for Subscriber<T> {
+    fn wait_listener(&self) -> &Listener<ipc::Service> {
+        self.listener()
+    }
+    fn ready(&self) -> bool {
+        self.has_data()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn expected_subscriber_spec_round_trips() {
+        let s = format_expected([("camera/passer/front", 2), ("command/passer", 1)]);
+        let m = parse_expected(Some(&s));
+        assert_eq!(m["camera/passer/front"], 2);
+        assert_eq!(m["command/passer"], 1);
+        assert!(parse_expected(Some("garbage,,x=y")).is_empty());
+    }
+}

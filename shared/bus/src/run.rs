@@ -1,0 +1,239 @@
+//! Per-run isolation: a run id gives a unique iceoryx2 prefix and root path, and the run's
+//! shared-memory segments and files can be removed at the end (or after a crash).
+
+use std::fs;
+use std::io;
+use std::path::{Path, PathBuf};
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::{FileName, SemanticString};
+
+/// Environment variable carrying the run id into every process of a run.
+pub const ENV_RUN_ID: &str = "RIVALS_RUN_ID";
+/// Environment variable overriding the base directory of the runs' iceoryx2 root paths.
+pub const ENV_IPC_BASE: &str = "RIVALS_IPC_BASE";
+/// Default base directory of the runs' iceoryx2 root paths.
+pub const DEFAULT_IPC_BASE: &str = "/tmp/rivals";
+/// Name of the file, in a run's root path, holding the pid of the process that owns the run.
+pub const OWNER_FILE: &str = "owner.pid";
+
+/// Errors about a run's identity.
+#[derive(Debug)]
+pub enum RunError {
+    /// The run id has characters other than `[a-z0-9-]` or is empty / longer than 32.
+    InvalidRunId(String),
+    /// `RIVALS_RUN_ID` is not set.
+    MissingRunId,
+    /// A file system operation failed.
+    Io(PathBuf, io::Error),
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::InvalidRunId(id) => write!(
+                f,
+                "invalid run id {id:?}: use 1 to 32 characters of a-z, 0-9 and '-'"
+            ),
+            RunError::MissingRunId => write!(
+                f,
+                "{ENV_RUN_ID} is not set: start this process through `rivals launch`, or pass --run-id"
+            ),
+            RunError::Io(p, e) => write!(f, "{}: {e}", p.display()),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+/// The identity of one run: everything that keeps it apart from every other run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunContext {
+    run_id: String,
+    ipc_base: PathBuf,
+}
+
+impl RunContext {
+    /// A run with an explicit id (`[a-z0-9-]{1,32}`).
+    pub fn new(run_id: &str) -> Result<Self, RunError> {
+        let valid = !run_id.is_empty()
+            && run_id.len() <= 32
+            && run_id.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
+        if !valid {
+            return Err(RunError::InvalidRunId(run_id.to_string()));
+        }
+        let ipc_base = std::env::var_os(ENV_IPC_BASE)
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from(DEFAULT_IPC_BASE));
+        Ok(RunContext { run_id: run_id.to_string(), ipc_base })
+    }
+
+    /// A fresh run with a unique id (time + pid + counter), for tests and tools.
+    pub fn unique(tag: &str) -> Self {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        static COUNTER: AtomicU32 = AtomicU32::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let nanos = rivals_contract::monotonic_ns();
+        let tag: String = tag
+            .chars()
+            .filter(|c| c.is_ascii_lowercase() || c.is_ascii_digit())
+            .take(8)
+            .collect();
+        let id = format!("{tag}-{:x}-{:x}{:02x}", std::process::id(), nanos & 0xffffff, n & 0xff);
+        RunContext::new(&id).expect("generated run ids are valid")
+    }
+
+    /// The run of this process, from `RIVALS_RUN_ID`.
+    pub fn from_env() -> Result<Self, RunError> {
+        match std::env::var(ENV_RUN_ID) {
+            Ok(id) => RunContext::new(&id),
+            Err(_) => Err(RunError::MissingRunId),
+        }
+    }
+
+    /// The run id.
+    pub fn run_id(&self) -> &str {
+        &self.run_id
+    }
+
+    /// The iceoryx2 prefix of every shared-memory segment of this run (`rv_<run-id>_`).
+    pub fn prefix(&self) -> String {
+        format!("rv_{}_", self.run_id)
+    }
+
+    /// The iceoryx2 root path of this run (`/tmp/rivals/<run-id>/`).
+    pub fn root_path(&self) -> PathBuf {
+        self.ipc_base.join(&self.run_id)
+    }
+
+    /// The iceoryx2 configuration that isolates this run.
+    pub fn iceoryx_config(&self) -> Config {
+        let mut config = Config::default();
+        config.global.prefix =
+            FileName::new(self.prefix().as_bytes()).expect("run ids only hold file-name characters");
+        let root = format!("{}/", self.root_path().display());
+        config.global.set_root_path(
+            &iceoryx2::prelude::Path::new(root.as_bytes()).expect("root path is a valid path"),
+        );
+        config
+    }
+
+    /// Records `pid` as the owner of this run, so a later [`clean_stale_runs`] can tell whether
+    /// the run is still alive.
+    pub fn write_owner(&self, pid: u32) -> Result<(), RunError> {
+        let root = self.root_path();
+        fs::create_dir_all(&root).map_err(|e| RunError::Io(root.clone(), e))?;
+        let file = root.join(OWNER_FILE);
+        fs::write(&file, pid.to_string()).map_err(|e| RunError::Io(file, e))
+    }
+
+    /// The `/dev/shm` entries of this run.
+    pub fn shm_entries(&self) -> Vec<PathBuf> {
+        shm_entries_with_prefix(&self.prefix())
+    }
+
+    /// Removes every shared-memory segment and file of this run. Returns how many entries were
+    /// removed. Safe to call when nothing is left.
+    pub fn remove_resources(&self) -> usize {
+        let mut removed = 0;
+        for entry in self.shm_entries() {
+            if fs::remove_file(&entry).is_ok() {
+                removed += 1;
+            }
+        }
+        let root = self.root_path();
+        if root.exists() && fs::remove_dir_all(&root).is_ok() {
+            removed += 1;
+        }
+        removed
+    }
+}
+
+fn shm_entries_with_prefix(prefix: &str) -> Vec<PathBuf> {
+    let Ok(dir) = fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    dir.filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .map(|e| e.path())
+        .collect()
+}
+
+/// Removes the resources of every run under the IPC base whose owner process is gone
+/// (a crashed or SIGKILLed launcher). Returns the ids of the runs cleaned.
+pub fn clean_stale_runs() -> Vec<String> {
+    let base = std::env::var_os(ENV_IPC_BASE)
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_IPC_BASE));
+    let Ok(dir) = fs::read_dir(&base) else {
+        return Vec::new();
+    };
+    let mut cleaned = Vec::new();
+    for entry in dir.filter_map(|e| e.ok()) {
+        let id = entry.file_name().to_string_lossy().to_string();
+        let Ok(ctx) = RunContext::new(&id) else { continue };
+        if let Some(pid) = read_owner(&entry.path()) {
+            if process_alive(pid) {
+                continue;
+            }
+        }
+        ctx.remove_resources();
+        cleaned.push(id);
+    }
+    cleaned
+}
+
+fn read_owner(root: &Path) -> Option<u32> {
+    fs::read_to_string(root.join(OWNER_FILE)).ok()?.trim().parse().ok()
+}
+
+/// True if a process with this pid exists (and is not a zombie).
+pub fn process_alive(pid: u32) -> bool {
+    match fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state is the field after the parenthesised command name.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .map(|(_, rest)| !rest.trim_start().starts_with('Z'))
+            .unwrap_or(false),
+        Err(_) => false,
+    }
+}
+
+/// Removes a run's resources when dropped: for tests and tools that create a run without the
+/// launcher.
+#[derive(Debug)]
+pub struct RunGuard(pub RunContext);
+
+impl Drop for RunGuard {
+    fn drop(&mut self) {
+        self.0.remove_resources();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_ids_are_validated() {
+        assert!(RunContext::new("abc-123").is_ok());
+        assert!(RunContext::new("").is_err());
+        assert!(RunContext::new("Upper").is_err());
+        assert!(RunContext::new("a/b").is_err());
+        assert!(RunContext::new(&"x".repeat(33)).is_err());
+    }
+
+    #[test]
+    fn unique_runs_differ_in_prefix_and_root() {
+        let a = RunContext::unique("t");
+        let b = RunContext::unique("t");
+        assert_ne!(a.prefix(), b.prefix());
+        assert_ne!(a.root_path(), b.root_path());
+    }
+
+    #[test]
+    fn own_pid_is_alive_and_a_free_pid_is_not() {
+        assert!(process_alive(std::process::id()));
+        assert!(!process_alive(u32::MAX - 1));
+    }
+}

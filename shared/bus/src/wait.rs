@@ -1,0 +1,145 @@
+//! Blocking on arrival: a WaitSet over the listeners of several subscribers, with an optional
+//! interval for realtime clocks. Idle processes sleep in the kernel (~0 CPU); a termination
+//! signal ends every wait.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+
+use crate::error::BusError;
+use crate::ports::Waitable;
+
+/// How long a waiter polls for data before it blocks in the kernel. A short bounded spin cuts the
+/// wake-up latency of back-to-back samples (see the bus benchmark) without burning a core.
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(20);
+
+/// Why a wait returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// At least one attached subscriber has data.
+    Data,
+    /// The interval elapsed (realtime clock tick).
+    Tick,
+    /// The timeout passed with no data.
+    Timeout,
+    /// SIGINT or SIGTERM arrived: shut down.
+    Stop,
+}
+
+/// Creates the WaitSet a [`Waiter`] borrows.
+pub fn waitset() -> Result<WaitSet<ipc::Service>, BusError> {
+    WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| BusError::new("waitset", format!("cannot create waitset: {e:?}")))
+}
+
+/// Blocks until one of its subscribers has data, its interval ticks, a timeout, or a stop signal.
+pub struct Waiter<'a> {
+    waitset: &'a WaitSet<ipc::Service>,
+    subscribers: Vec<&'a dyn Waitable>,
+    guards: Vec<WaitSetGuard<'a, 'a, ipc::Service>>,
+    interval: Option<WaitSetGuard<'a, 'static, ipc::Service>>,
+    spin: Duration,
+}
+
+impl<'a> Waiter<'a> {
+    /// Attaches `subscribers` to `waitset`.
+    pub fn new(waitset: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable]) -> Result<Self, BusError> {
+        let mut guards = Vec::with_capacity(subscribers.len());
+        for s in subscribers {
+            guards.push(
+                waitset
+                    .attach_notification(s.wait_listener())
+                    .map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?,
+            );
+        }
+        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, interval: None, spin: DEFAULT_SPIN })
+    }
+
+    /// Adds a periodic tick (realtime clock).
+    pub fn with_interval(mut self, period: Duration) -> Result<Self, BusError> {
+        let waitset: &'a WaitSet<ipc::Service> = self.waitset;
+        self.interval = Some(
+            waitset
+                .attach_interval(period)
+                .map_err(|e| BusError::new("waitset", format!("cannot attach interval: {e:?}")))?,
+        );
+        Ok(self)
+    }
+
+    /// Sets the bounded spin before blocking (zero: block at once).
+    pub fn with_spin(mut self, spin: Duration) -> Self {
+        self.spin = spin;
+        self
+    }
+
+    fn any_ready(&self) -> bool {
+        self.subscribers.iter().any(|s| s.ready())
+    }
+
+    fn drain_listeners(&self) {
+        for s in &self.subscribers {
+            // Draining is mandatory: an undrained listener keeps the WaitSet awake (100% CPU).
+            let _ = s.wait_listener().try_wait(|_| {});
+        }
+    }
+
+    /// Waits until data is queued on any attached subscriber, the interval ticks, `timeout`
+    /// passes, or a stop signal arrives. Data already queued returns at once.
+    pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
+        if self.interval.is_none() && self.any_ready() {
+            return Ok(Wake::Data);
+        }
+        if self.interval.is_none() && !self.spin.is_zero() {
+            let spin_end = Instant::now() + self.spin.min(timeout);
+            while Instant::now() < spin_end {
+                if self.any_ready() {
+                    return Ok(Wake::Data);
+                }
+                std::hint::spin_loop();
+            }
+        }
+        let deadline = Instant::now() + timeout;
+        loop {
+            let mut ticked = false;
+            let result = self.waitset.wait_and_process_once_with_timeout(
+                |id| {
+                    if let Some(interval) = &self.interval {
+                        if id.has_event_from(interval) {
+                            ticked = true;
+                        }
+                    }
+                    CallbackProgression::Continue
+                },
+                deadline.saturating_duration_since(Instant::now()),
+            );
+            self.drain_listeners();
+            match result {
+                Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => return Ok(Wake::Stop),
+                Ok(_) => {}
+                Err(e) => return Err(BusError::new("waitset", format!("wait failed: {e:?}"))),
+            }
+            if ticked {
+                return Ok(Wake::Tick);
+            }
+            if self.interval.is_none() && self.any_ready() {
+                return Ok(Wake::Data);
+            }
+            if Instant::now() >= deadline {
+                return Ok(Wake::Timeout);
+            }
+        }
+    }
+
+    /// Number of attached subscribers.
+    pub fn len(&self) -> usize {
+        self.guards.len()
+    }
+
+    /// True if no subscriber is attached.
+    pub fn is_empty(&self) -> bool {
+        self.guards.is_empty()
+    }
+}
+
+use iceoryx2::waitset::WaitSetRunResult;

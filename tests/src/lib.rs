@@ -1,0 +1,104 @@
+//! Helpers for the cross-process integration tests: locating the built binaries, isolated run
+//! directories, and checks that a run left nothing behind.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+/// The directory holding the workspace's built binaries (`target/<profile>`).
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("current exe");
+    let mut dir = exe.parent().expect("exe dir").to_path_buf();
+    if dir.ends_with("deps") {
+        dir.pop();
+    }
+    dir
+}
+
+/// Path of a workspace binary; panics with a hint if it was not built.
+pub fn bin(name: &str) -> PathBuf {
+    let p = bin_dir().join(name);
+    assert!(p.exists(), "{} not built: run the tests with `cargo test --workspace`", p.display());
+    p
+}
+
+/// A scratch directory for one test, removed on drop.
+pub struct Scratch {
+    /// The directory.
+    pub path: PathBuf,
+}
+
+impl Scratch {
+    /// Creates a fresh directory under the system temp dir.
+    pub fn new(tag: &str) -> Scratch {
+        let ctx = rivals_bus::RunContext::unique(tag);
+        let path = std::env::temp_dir().join(format!("rivals-test-{}", ctx.run_id()));
+        std::fs::create_dir_all(&path).expect("scratch dir");
+        Scratch { path }
+    }
+
+    /// Writes a file in the scratch dir and returns its path.
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.path.join(name);
+        std::fs::write(&p, text).expect("write scratch file");
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+/// A fresh, unique run id for one test.
+pub fn unique_run_id(tag: &str) -> String {
+    rivals_bus::RunContext::unique(tag).run_id().to_string()
+}
+
+/// `rivals <args>` with the scratch dir as working directory; waits for it.
+pub fn rivals(scratch: &Scratch, args: &[&str]) -> Output {
+    Command::new(bin("rivals")).args(args).current_dir(&scratch.path).output().expect("run rivals")
+}
+
+/// Waits until `cond` holds or `timeout` passes; returns whether it held. Polls a condition
+/// (a file's content, a pid's existence): it never stands in for synchronisation by itself.
+pub fn wait_until(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    let end = Instant::now() + timeout;
+    loop {
+        if cond() {
+            return true;
+        }
+        if Instant::now() >= end {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Child pids the launcher recorded in a run's process logs (`start <name> (pid N, ...)`).
+pub fn logged_pids(run_dir: &Path) -> Vec<u32> {
+    let mut pids = Vec::new();
+    let Ok(dir) = std::fs::read_dir(run_dir.join("logs")) else { return pids };
+    for e in dir.flatten() {
+        let text = std::fs::read_to_string(e.path()).unwrap_or_default();
+        for line in text.lines() {
+            if let Some(rest) = line.split("(pid ").nth(1) {
+                if let Some(pid) = rest.split(',').next().and_then(|p| p.trim().parse().ok()) {
+                    pids.push(pid);
+                }
+            }
+        }
+    }
+    pids
+}
+
+/// Asserts the run left no shared-memory segment, no root-path file and no live process.
+pub fn assert_nothing_left(run_id: &str, pids: &[u32]) {
+    let ctx = rivals_bus::RunContext::new(run_id).expect("run id");
+    let shm = ctx.shm_entries();
+    assert!(shm.is_empty(), "run {run_id} left shared memory: {shm:?}");
+    assert!(!ctx.root_path().exists(), "run {run_id} left its root path {}", ctx.root_path().display());
+    let alive: Vec<_> = pids.iter().filter(|p| rivals_bus::process_alive(**p)).collect();
+    assert!(alive.is_empty(), "run {run_id} left processes {alive:?}");
+}
