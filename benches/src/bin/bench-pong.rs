@@ -1,0 +1,104 @@
+//! Benchmark helper: the far end of a ping-pong. Modes: `bus` (our blocking transport),
+//! `raw` (plain iceoryx2 publish + notify, blocking listener), `idle` (a subscriber that only
+//! waits, to measure idle CPU).
+
+use std::time::Duration;
+
+use clap::Parser;
+use iceoryx2::prelude::*;
+use rivals_bus::{Bus, RunContext, Wake, Waiter, waitset};
+use rivals_contract::{Header, Tick, monotonic_ns, topics};
+
+#[derive(Parser)]
+struct Args {
+    /// bus | raw | idle
+    mode: String,
+    /// Run id to join.
+    run_id: String,
+    /// Spin before blocking, in microseconds (bus mode).
+    #[arg(long, default_value_t = 20)]
+    spin_us: u64,
+}
+
+fn main() {
+    iceoryx2::prelude::set_log_level(LogLevel::Warn);
+    let args = Args::parse();
+    let ctx = RunContext::new(&args.run_id).expect("run id");
+    match args.mode.as_str() {
+        "bus" => bus(&ctx, args.spin_us),
+        "raw" => raw(&ctx),
+        "idle" => idle(&ctx),
+        m => panic!("unknown mode {m}"),
+    }
+}
+
+fn bus(ctx: &RunContext, spin_us: u64) {
+    let bus = Bus::join(ctx, "pong").unwrap();
+    let ping = bus.subscriber(&topics::TEST_TICK).unwrap();
+    let pong = bus.publisher(&topics::TEST_ACK).unwrap();
+    let ws = waitset().unwrap();
+    let waiter = Waiter::new(&ws, &[&ping]).unwrap().with_spin(Duration::from_micros(spin_us));
+    loop {
+        if waiter.wait(Duration::from_secs(30)).unwrap() != Wake::Data {
+            return;
+        }
+        while let Some(s) = ping.try_recv().unwrap() {
+            let one_way = monotonic_ns() - s.user_header().publish_ns;
+            if s.payload().value == u64::MAX {
+                return;
+            }
+            pong.send(0, None, Tick { value: s.payload().value, pad: [one_way, 0, 0, 0, 0, 0, 0] }).unwrap();
+        }
+    }
+}
+
+/// The same exchange with plain iceoryx2 calls: what our wrapper is measured against.
+fn raw(ctx: &RunContext) {
+    let node = NodeBuilder::new().config(&ctx.iceoryx_config()).create::<ipc::Service>().unwrap();
+    let open = |name: &str| {
+        node.service_builder(&ServiceName::new(name).unwrap())
+            .publish_subscribe::<Tick>()
+            .user_header::<Header>()
+            .open_or_create()
+            .unwrap()
+    };
+    let event = |name: &str| node.service_builder(&ServiceName::new(name).unwrap()).event().open_or_create().unwrap();
+    let sub = open("raw/ping").subscriber_builder().create().unwrap();
+    let publ = open("raw/pong").publisher_builder().create().unwrap();
+    let listener = event("raw/ping").listener_builder().create().unwrap();
+    let notifier = event("raw/pong").notifier_builder().create().unwrap();
+    loop {
+        // Ok(0) is a timeout, Err an EINTR: neither ends the exchange; the end tick does.
+        let _ = listener.timed_wait(|_| {}, Duration::from_secs(1));
+        while let Some(s) = sub.receive().unwrap() {
+            let one_way = monotonic_ns() - s.user_header().publish_ns;
+            if s.payload().value == u64::MAX {
+                return;
+            }
+            let mut out = publ.loan_uninit().unwrap();
+            *out.user_header_mut() = Header { publish_ns: monotonic_ns(), ..Header::default() };
+            out.write_payload(Tick { value: s.payload().value, pad: [one_way, 0, 0, 0, 0, 0, 0] }).send().unwrap();
+            notifier.notify().unwrap();
+        }
+    }
+}
+
+fn idle(ctx: &RunContext) {
+    let bus = Bus::join(ctx, "idle").unwrap();
+    let ping = bus.subscriber(&topics::TEST_TICK).unwrap();
+    let ws = waitset().unwrap();
+    let waiter = Waiter::new(&ws, &[&ping]).unwrap();
+    println!("idle-ready");
+    loop {
+        match waiter.wait(Duration::from_secs(3600)).unwrap() {
+            Wake::Stop => return,
+            _ => {
+                if let Some(s) = ping.try_recv().unwrap() {
+                    if s.payload().value == u64::MAX {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+}

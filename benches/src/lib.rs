@@ -1,0 +1,53 @@
+//! Shared helpers of the benchmarks: percentiles, process CPU time, and the raw iceoryx2 ports
+//! the bus is compared against.
+
+use std::time::Duration;
+
+/// p50 / p99 / max of a set of durations in nanoseconds.
+#[derive(Debug, Clone, Copy)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// Computes the percentiles (sorts `samples`).
+    pub fn of(samples: &mut [u64]) -> Percentiles {
+        assert!(!samples.is_empty(), "no samples");
+        samples.sort_unstable();
+        let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize] as f64;
+        Percentiles { p50: at(0.5), p99: at(0.99), max: *samples.last().unwrap() as f64 }
+    }
+
+    /// `p50 / p99 / max` in microseconds.
+    pub fn us(&self) -> String {
+        format!("p50 {:8.1} us  p99 {:8.1} us  max {:8.1} us", self.p50 / 1e3, self.p99 / 1e3, self.max / 1e3)
+    }
+}
+
+/// User + system CPU time of a process, from `/proc/<pid>/stat`.
+pub fn cpu_time(pid: u32) -> Option<Duration> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // Fields after the command: state is index 0, utime 11, stime 12 (stat(5) fields 14 and 15).
+    let utime: u64 = fields.get(11)?.parse().ok()?;
+    let stime: u64 = fields.get(12)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as u64;
+    Some(Duration::from_nanos((utime + stime) * 1_000_000_000 / ticks.max(1)))
+}
+
+/// The path of a helper binary next to the benchmark's own executable.
+pub fn helper(name: &str) -> std::path::PathBuf {
+    let exe = std::env::current_exe().expect("current exe");
+    let mut dir = exe.parent().expect("dir").to_path_buf();
+    if dir.ends_with("deps") {
+        dir.pop();
+    }
+    dir.join(name)
+}

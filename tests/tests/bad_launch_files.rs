@@ -1,0 +1,95 @@
+//! Every bad launch file is rejected before anything starts, with file, line and key.
+
+use rivals_tests::{Scratch, rivals};
+
+fn check(text: &str, expected: &[&str]) {
+    let s = Scratch::new("bad");
+    let file = s.write("bad.toml", text);
+    let out = rivals(&s, &["launch", file.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    for e in expected {
+        assert!(stderr.contains(e), "expected {e:?} in: {stderr}");
+    }
+    assert!(!s.path.join("runs").exists(), "nothing starts for a bad file");
+}
+
+const OK_HEAD: &str = "[run]\nmode = \"lockstep\"\n\n[[process]]\nname = \"clock\"\nexe = \"fixture-clock\"\n";
+
+#[test]
+fn unknown_key() {
+    check(&format!("{OK_HEAD}colour = \"red\"\n"), &["bad.toml:7:1", "unknown field `colour`"]);
+}
+
+#[test]
+fn unknown_run_key() {
+    check("[run]\nmode = \"lockstep\"\nsped = 3\n", &["bad.toml:3:1", "unknown field `sped`"]);
+}
+
+#[test]
+fn missing_executable() {
+    check(
+        &format!("{OK_HEAD}\n[[process]]\nname = \"f\"\nexe = \"no-such-binary\"\n"),
+        &["bad.toml:10:7", "exe \"no-such-binary\" not found"],
+    );
+}
+
+#[test]
+fn duplicate_name() {
+    check(
+        &format!("{OK_HEAD}\n[[process]]\nname = \"clock\"\nexe = \"fixture-follower\"\n"),
+        &["bad.toml:9:8", "duplicate process name \"clock\" (first defined on line 5)"],
+    );
+}
+
+#[test]
+fn subscription_without_publisher() {
+    // The clock subscribes to test/ack, but no follower publishes it.
+    check(OK_HEAD, &["bad.toml:5:8", "process \"clock\" subscribes to \"test/ack\", but no process in this launch file publishes it"]);
+}
+
+#[test]
+fn declared_subscription_without_publisher() {
+    check(
+        "[[process]]\nname = \"x\"\nexe = \"/bin/true\"\npublishes = []\nsubscribes = [\"camera/passer/front\"]\n",
+        &["bad.toml:5:15", "subscribes to \"camera/passer/front\""],
+    );
+}
+
+#[test]
+fn bad_mode() {
+    check(&format!("{}\n[[process]]\nname = \"f\"\nexe = \"fixture-follower\"\n", OK_HEAD.replace("lockstep", "warp")), &["bad.toml:2:1", "unknown mode \"warp\""]);
+}
+
+#[test]
+fn wrong_value_type() {
+    check("[run]\nseed = \"seven\"\n", &["bad.toml:2:8", "invalid type"]);
+}
+
+#[test]
+fn malformed_toml() {
+    check("[run\nseed = 1\n", &["bad.toml:1:"]);
+}
+
+#[test]
+fn bad_override() {
+    let s = Scratch::new("badset");
+    let file = s.write("ok.toml", &format!("{OK_HEAD}\n[[process]]\nname = \"f\"\nexe = \"fixture-follower\"\n"));
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--set", "process.nobody.args=[]"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--set process.nobody.args=[]: no process named \"nobody\""));
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--set", "run.seed=abc"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("after --set overrides"), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn wrong_cli_arguments() {
+    let s = Scratch::new("cli");
+    let out = rivals(&s, &["launch"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("<FILE>"));
+    let out = rivals(&s, &["launch", "nope.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope.toml: cannot read launch file"));
+}

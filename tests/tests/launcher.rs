@@ -1,0 +1,187 @@
+//! The launcher, driven through `rivals launch` with real processes.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use rivals_tests::{Scratch, assert_nothing_left, bin, logged_pids, rivals, unique_run_id, wait_until};
+
+fn graph(clock_args: &str, follower_extra: &str) -> String {
+    format!(
+        r#"
+[run]
+mode = "lockstep"
+seed = 7
+
+[[process]]
+name = "clock"
+exe = "fixture-clock"
+args = [{clock_args}]
+ends_run = true
+
+[[process]]
+name = "f1"
+exe = "fixture-follower"
+{follower_extra}
+
+[[process]]
+name = "f2"
+exe = "fixture-follower"
+"#
+    )
+}
+
+#[test]
+fn clean_run_succeeds_and_leaves_nothing() {
+    let s = Scratch::new("clean");
+    let file = s.write("run.toml", &graph(r#""--frames", "300""#, ""));
+    let id = unique_run_id("clean");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "stdout: {stdout}\nstderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("[clock] done: 300 frames"), "{stdout}");
+    assert!(stdout.contains("[f1] end of run after 300 ticks, 0 lost"), "{stdout}");
+    let run_dir = s.path.join("runs").join(&id);
+    let manifest = std::fs::read_to_string(run_dir.join("manifest.toml")).unwrap();
+    assert!(manifest.contains("seed = 7") && manifest.contains("iceoryx2 = \"0.10.0\""), "{manifest}");
+    assert!(manifest.contains("git_revision"), "{manifest}");
+    let log = std::fs::read_to_string(run_dir.join("logs/f2.log")).unwrap();
+    assert!(log.contains("end of run after 300 ticks"), "{log}");
+    let summary = std::fs::read_to_string(run_dir.join("summary.toml")).unwrap();
+    assert!(summary.contains("outcome = \"succeeded\""), "{summary}");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+}
+
+#[test]
+fn same_seed_gives_the_same_lockstep_digest() {
+    let s = Scratch::new("digest");
+    let file = s.write("run.toml", &graph(r#""--frames", "200""#, ""));
+    let digest = |seed: &str| {
+        let id = unique_run_id("digest");
+        let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--set", &format!("run.seed={seed}")]);
+        assert!(out.status.success());
+        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+        stdout.lines().find(|l| l.contains("digest")).map(str::to_string).expect("digest line")
+    };
+    let a = digest("11");
+    assert_eq!(a, digest("11"));
+    assert_ne!(a, digest("12"), "the seed reaches the processes");
+}
+
+fn start_launcher(s: &Scratch, file: &std::path::Path, id: &str) -> std::process::Child {
+    Command::new(bin("rivals"))
+        .args(["launch", file.to_str().unwrap(), "--run-id", id, "--quiet", "--set", "run.stop_timeout_ms=500"])
+        .current_dir(&s.path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start rivals")
+}
+
+fn wait_ready(run_dir: &std::path::Path, names: &[&str]) {
+    let ok = wait_until(Duration::from_secs(20), || {
+        names.iter().all(|n| {
+            std::fs::read_to_string(run_dir.join("logs").join(format!("{n}.log")))
+                .map(|t| t.contains("ready"))
+                .unwrap_or(false)
+        })
+    });
+    assert!(ok, "processes did not become ready");
+}
+
+#[test]
+fn ctrl_c_tears_down_in_order() {
+    let s = Scratch::new("sigint");
+    // Realtime, endless: only a signal ends it.
+    let file = s.write("run.toml", &graph(r#""--frames", "0""#, "").replace("lockstep", "realtime"));
+    let id = unique_run_id("sigint");
+    let child = start_launcher(&s, &file, &id);
+    let run_dir = s.path.join("runs").join(&id);
+    wait_ready(&run_dir, &["clock", "f1", "f2"]);
+    let pids = logged_pids(&run_dir);
+    assert_eq!(pids.len(), 3);
+    unsafe { libc_kill(child.id() as i32, 2) };
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    let f1 = std::fs::read_to_string(run_dir.join("logs/f1.log")).unwrap();
+    assert!(f1.contains("stopped after"), "follower shut down cleanly on SIGTERM: {f1}");
+    assert!(f1.contains("(stopped by the launcher)"), "{f1}");
+    assert_nothing_left(&id, &pids);
+}
+
+#[test]
+fn a_child_that_ignores_sigterm_is_killed() {
+    let s = Scratch::new("hang");
+    let file = s.write("run.toml", &graph(r#""--frames", "0""#, r#"args = ["--hang"]"#).replace("lockstep", "realtime"));
+    let id = unique_run_id("hang");
+    let child = start_launcher(&s, &file, &id);
+    let run_dir = s.path.join("runs").join(&id);
+    let hanging = wait_until(Duration::from_secs(20), || {
+        std::fs::read_to_string(run_dir.join("logs/f1.log")).map(|t| t.contains("hanging")).unwrap_or(false)
+    });
+    assert!(hanging);
+    let pids = logged_pids(&run_dir);
+    unsafe { libc_kill(child.id() as i32, 15) };
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(128 + 15));
+    let f1 = std::fs::read_to_string(run_dir.join("logs/f1.log")).unwrap();
+    assert!(f1.contains("killed by signal 9 (stopped by the launcher)"), "{f1}");
+    assert_nothing_left(&id, &pids);
+}
+
+#[test]
+fn sigkill_of_the_launcher_takes_the_children_along() {
+    let s = Scratch::new("sigkill");
+    let file = s.write("run.toml", &graph(r#""--frames", "0""#, "").replace("lockstep", "realtime"));
+    let id = unique_run_id("sigkill");
+    let mut child = start_launcher(&s, &file, &id);
+    let run_dir = s.path.join("runs").join(&id);
+    wait_ready(&run_dir, &["clock", "f1", "f2"]);
+    let pids = logged_pids(&run_dir);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let gone = wait_until(Duration::from_secs(1), || pids.iter().all(|p| !rivals_bus::process_alive(*p)));
+    assert!(gone, "children outlived the launcher by more than 1 s");
+    // The launcher could not clean up after itself: `rivals clean` (and every later launch) does.
+    let out = rivals(&s, &["clean"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&id), "{}", String::from_utf8_lossy(&out.stdout));
+    assert_nothing_left(&id, &pids);
+}
+
+#[test]
+fn a_crashing_child_is_restarted_then_fails_the_run() {
+    let s = Scratch::new("crash");
+    let extra = "args = [\"--fail-immediately\", \"3\"]\nrestart = \"on-failure\"\nmax_restarts = 2\nbackoff_ms = 10";
+    let file = s.write("run.toml", &graph(r#""--frames", "0""#, extra));
+    let id = unique_run_id("crash");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--set", "run.stop_timeout_ms=500"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("restart 1/2") && stderr.contains("restart 2/2"), "{stderr}");
+    assert!(stderr.contains("process \"f1\" exited with code 3 after 2 restarts (max_restarts = 2)"), "{stderr}");
+    let run_dir = s.path.join("runs").join(&id);
+    let log = std::fs::read_to_string(run_dir.join("logs/f1.log")).unwrap();
+    assert_eq!(log.matches("--- [rivals] start f1").count(), 3, "{log}");
+    let summary = std::fs::read_to_string(run_dir.join("summary.toml")).unwrap();
+    assert!(summary.contains(r#"failed: process "f1" exited with code 3"#), "{summary}");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+}
+
+#[test]
+fn a_crash_mid_run_fails_the_run_with_a_report() {
+    let s = Scratch::new("abort");
+    let file = s.write("run.toml", &graph(r#""--frames", "1000""#, r#"args = ["--crash-at", "50"]"#));
+    let id = unique_run_id("abort");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--set", "run.stop_timeout_ms=500"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("process \"f1\" killed by signal 6 (restart = \"never\")"), "{stderr}");
+    assert_nothing_left(&id, &logged_pids(&s.path.join("runs").join(&id)));
+}
+
+unsafe fn libc_kill(pid: i32, sig: i32) {
+    unsafe extern "C" {
+        fn kill(pid: i32, sig: i32) -> i32;
+    }
+    unsafe { kill(pid, sig) };
+}
