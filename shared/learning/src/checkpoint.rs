@@ -1,0 +1,126 @@
+//! Checkpoints of a whole learning system (modules, counts, Q, gate state, RNG state) with
+//! serde + postcard, framed by a magic, a format version, the payload length and a CRC-32.
+//! A save writes a temporary file, syncs it and renames it over the target, so a crash never
+//! leaves a half-written checkpoint in place.
+
+use std::fs;
+use std::io::Write;
+use std::path::Path;
+
+use crate::system::LearningSystem;
+
+/// First bytes of every checkpoint file.
+pub const MAGIC: &[u8; 8] = b"RIVALSLS";
+/// Format version this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+const HEADER_LEN: usize = 8 + 4 + 8 + 4;
+
+/// Why a checkpoint could not be saved or loaded. Every variant names the file.
+#[derive(Debug)]
+pub enum CheckpointError {
+    /// Reading or writing failed.
+    Io(String, std::io::Error),
+    /// Not a checkpoint (wrong magic).
+    NotACheckpoint(String),
+    /// Written by another format version.
+    WrongVersion {
+        /// File.
+        file: String,
+        /// Version found.
+        found: u32,
+    },
+    /// Shorter than its header says.
+    Truncated {
+        /// File.
+        file: String,
+        /// Bytes expected.
+        expected: u64,
+        /// Bytes found.
+        found: u64,
+    },
+    /// Checksum mismatch or undecodable payload.
+    Corrupt(String, String),
+}
+
+impl std::fmt::Display for CheckpointError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CheckpointError::Io(file, e) => write!(f, "{file}: {e}"),
+            CheckpointError::NotACheckpoint(file) => write!(f, "{file}: not a rivals learning checkpoint (bad magic)"),
+            CheckpointError::WrongVersion { file, found } => {
+                write!(f, "{file}: checkpoint format version {found}, this build reads version {FORMAT_VERSION}")
+            }
+            CheckpointError::Truncated { file, expected, found } => {
+                write!(f, "{file}: truncated checkpoint: {found} of {expected} bytes")
+            }
+            CheckpointError::Corrupt(file, why) => write!(f, "{file}: corrupt checkpoint: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for CheckpointError {}
+
+/// Serialises a system into checkpoint bytes.
+pub fn to_bytes(system: &LearningSystem) -> Vec<u8> {
+    let payload = postcard::to_allocvec(system).expect("a learning system serialises");
+    let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+    out.extend_from_slice(&payload);
+    out
+}
+
+/// Parses checkpoint bytes; `file` names the source in errors.
+pub fn from_bytes(bytes: &[u8], file: &str) -> Result<LearningSystem, CheckpointError> {
+    if bytes.len() < 8 || &bytes[..8] != MAGIC {
+        return Err(CheckpointError::NotACheckpoint(file.into()));
+    }
+    if bytes.len() < HEADER_LEN {
+        return Err(CheckpointError::Truncated { file: file.into(), expected: HEADER_LEN as u64, found: bytes.len() as u64 });
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != FORMAT_VERSION {
+        return Err(CheckpointError::WrongVersion { file: file.into(), found: version });
+    }
+    let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
+    let crc = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+    let payload = &bytes[HEADER_LEN..];
+    if (payload.len() as u64) < len {
+        return Err(CheckpointError::Truncated { file: file.into(), expected: HEADER_LEN as u64 + len, found: bytes.len() as u64 });
+    }
+    if payload.len() as u64 > len {
+        return Err(CheckpointError::Corrupt(file.into(), format!("{} bytes after the payload", payload.len() as u64 - len)));
+    }
+    if crc32fast::hash(payload) != crc {
+        return Err(CheckpointError::Corrupt(file.into(), "checksum mismatch".into()));
+    }
+    let mut system: LearningSystem =
+        postcard::from_bytes(payload).map_err(|e| CheckpointError::Corrupt(file.into(), format!("cannot decode: {e}")))?;
+    system.config().validate().map_err(|e| CheckpointError::Corrupt(file.into(), e))?;
+    system.rebuild();
+    Ok(system)
+}
+
+/// Saves atomically: write `<path>.tmp`, fsync, rename over `path`.
+pub fn save(system: &LearningSystem, path: &Path) -> Result<(), CheckpointError> {
+    let name = path.display().to_string();
+    let tmp = path.with_extension("tmp");
+    let io = |e| CheckpointError::Io(name.clone(), e);
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        fs::create_dir_all(dir).map_err(io)?;
+    }
+    let mut f = fs::File::create(&tmp).map_err(io)?;
+    f.write_all(&to_bytes(system)).map_err(io)?;
+    f.sync_all().map_err(io)?;
+    drop(f);
+    fs::rename(&tmp, path).map_err(io)
+}
+
+/// Loads a checkpoint file.
+pub fn load(path: &Path) -> Result<LearningSystem, CheckpointError> {
+    let name = path.display().to_string();
+    let bytes = fs::read(path).map_err(|e| CheckpointError::Io(name.clone(), e))?;
+    from_bytes(&bytes, &name)
+}

@@ -1,0 +1,155 @@
+//! Every tunable of the learning system, with documented defaults and validation.
+
+use serde::{Deserialize, Serialize};
+
+/// How a module's forward model scores transitions it has not seen (the paper leaves this open;
+/// it decides which module wins early).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Prior {
+    /// Probability given to any successor of a state-action pair the module never tried. Also the
+    /// prior mass of "a successor not seen yet" for pairs it did try. Default 0.05.
+    pub unseen: f64,
+    /// Pseudo-count of that prior mass: the prediction of a tried pair is
+    /// `(N(s,a,s') + c * unseen * [s' unseen]) / (N(s,a) + c)`. Default 1.
+    pub pseudo_count: f64,
+}
+
+impl Default for Prior {
+    fn default() -> Self {
+        Prior { unseen: 0.05, pseudo_count: 1.0 }
+    }
+}
+
+/// Action-selection rule.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "rule")]
+pub enum Exploration {
+    /// With probability `epsilon` a uniformly random action, else the greedy one.
+    EpsilonGreedy {
+        /// Exploration probability in [0, 1].
+        epsilon: f64,
+    },
+    /// Boltzmann selection over Q with this temperature (> 0).
+    Softmax {
+        /// Temperature.
+        temperature: f64,
+    },
+}
+
+impl Default for Exploration {
+    fn default() -> Self {
+        Exploration::EpsilonGreedy { epsilon: 0.1 }
+    }
+}
+
+/// Configuration of a [`crate::LearningSystem`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearningConfig {
+    /// Discount per frame (semi-MDP: a macro action lasting tau frames discounts `gamma^tau`).
+    /// Default 0.95.
+    pub gamma: f64,
+    /// Scaling factor of the reliabilities `exp(lambda * p)`. Default 10.
+    pub lambda: f64,
+    /// Window T of the reliabilities, in steps. Default 5 (the paper).
+    pub window: usize,
+    /// Steps H a selected module is held before another may take over. Default 5 (the paper).
+    pub hold: usize,
+    /// Prior of unseen transitions.
+    pub prior: Prior,
+    /// Modules that exist from the start (>= 1). Default 1.
+    pub initial_modules: usize,
+    /// Upper bound of the number of modules; 1 = the monolithic baseline. Default 2.
+    pub max_modules: usize,
+    /// A new module is created when every module's mean prediction probability over the update
+    /// window is below this, and the newest module has learnt at least `min_module_experiences`.
+    /// Default 0.02 (below the unseen prior, so an empty module always wins before a new one is made).
+    pub new_module_threshold: f64,
+    /// Experiences the newest module needs before another module may be created. Default 50.
+    pub min_module_experiences: u64,
+    /// Action selection.
+    pub exploration: Exploration,
+    /// Initial Q of pairs never tried (optimism drives exploration). Default 0.
+    pub q_init: f64,
+    /// Prioritised-sweeping backups (state updates) after each experience. Default 32.
+    pub sweeps_per_step: usize,
+    /// Smallest value change that is propagated to predecessors. Default 1e-4.
+    pub sweep_threshold: f64,
+    /// Convergence tolerance (max |dV|) of a full value-iteration solve. Default 1e-6.
+    pub solve_tolerance: f64,
+    /// Iteration limit of a full solve. Default 1000.
+    pub solve_max_iterations: usize,
+}
+
+impl Default for LearningConfig {
+    fn default() -> Self {
+        LearningConfig {
+            gamma: 0.95,
+            lambda: 10.0,
+            window: 5,
+            hold: 5,
+            prior: Prior::default(),
+            initial_modules: 1,
+            max_modules: 2,
+            new_module_threshold: 0.02,
+            min_module_experiences: 50,
+            exploration: Exploration::default(),
+            q_init: 0.0,
+            sweeps_per_step: 32,
+            sweep_threshold: 1e-4,
+            solve_tolerance: 1e-6,
+            solve_max_iterations: 1000,
+        }
+    }
+}
+
+impl LearningConfig {
+    /// The monolithic baseline: one module.
+    pub fn monolithic() -> Self {
+        LearningConfig { initial_modules: 1, max_modules: 1, ..Self::default() }
+    }
+
+    /// Checks every value; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let check = |ok: bool, field: &str, rule: &str| if ok { Ok(()) } else { Err(format!("learning.{field}: {rule}")) };
+        check(self.gamma > 0.0 && self.gamma < 1.0, "gamma", "must be in (0, 1)")?;
+        check(self.lambda.is_finite() && self.lambda > 0.0, "lambda", "must be > 0")?;
+        check(self.window >= 1 && self.window <= 1000, "window", "must be in 1..=1000")?;
+        check(self.hold <= 100_000, "hold", "must be <= 100000")?;
+        check(self.prior.unseen > 0.0 && self.prior.unseen < 1.0, "prior.unseen", "must be in (0, 1)")?;
+        check(self.prior.pseudo_count > 0.0 && self.prior.pseudo_count.is_finite(), "prior.pseudo_count", "must be > 0")?;
+        check(self.max_modules >= 1 && self.max_modules <= 8, "max_modules", "must be in 1..=8")?;
+        check(
+            self.initial_modules >= 1 && self.initial_modules <= self.max_modules,
+            "initial_modules",
+            "must be in 1..=max_modules",
+        )?;
+        check((0.0..=1.0).contains(&self.new_module_threshold), "new_module_threshold", "must be in [0, 1]")?;
+        match self.exploration {
+            Exploration::EpsilonGreedy { epsilon } => check((0.0..=1.0).contains(&epsilon), "exploration.epsilon", "must be in [0, 1]")?,
+            Exploration::Softmax { temperature } => check(temperature > 0.0 && temperature.is_finite(), "exploration.temperature", "must be > 0")?,
+        }
+        check(self.q_init.is_finite(), "q_init", "must be finite")?;
+        check(self.sweep_threshold >= 0.0, "sweep_threshold", "must be >= 0")?;
+        check(self.solve_tolerance > 0.0, "solve_tolerance", "must be > 0")?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_errors_name_the_field() {
+        assert!(LearningConfig::default().validate().is_ok());
+        assert!(LearningConfig::monolithic().validate().is_ok());
+        let bad = LearningConfig { gamma: 1.5, ..Default::default() };
+        assert!(bad.validate().unwrap_err().starts_with("learning.gamma"));
+        let bad = LearningConfig { initial_modules: 3, max_modules: 2, ..Default::default() };
+        assert!(bad.validate().unwrap_err().contains("initial_modules"));
+        let bad = LearningConfig { exploration: Exploration::Softmax { temperature: 0.0 }, ..Default::default() };
+        assert!(bad.validate().unwrap_err().contains("temperature"));
+    }
+}

@@ -1,0 +1,205 @@
+//! The multi-module learning system of one agent: several modules (forward model + planner),
+//! the execution-time gate that picks who acts, and the update-time gate that decides who learns.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::LearningConfig;
+use crate::explore::select_action;
+use crate::gate::{Assignable, DelayBuffer, ExecutionGate, Pending, argmax_masked};
+use crate::model::{Experience, ForwardModel};
+use crate::planner::{Planner, SolveStats};
+
+/// One learning module.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Module {
+    /// What the module has learnt of the world.
+    pub model: ForwardModel,
+    /// Its values.
+    pub planner: Planner,
+}
+
+impl Module {
+    fn new(n_states: u32, n_actions: u32, q_init: f64) -> Self {
+        Module { model: ForwardModel::new(n_states, n_actions), planner: Planner::new(n_states, n_actions, q_init) }
+    }
+}
+
+/// The choice made for one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    /// Action to execute.
+    pub action: u32,
+    /// Module that chose it.
+    pub module: usize,
+    /// `log g_exec_i` of every module (the argmax among usable ones acts, subject to the hold).
+    pub log_reliability: Vec<f64>,
+}
+
+/// The learning system of one agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearningSystem {
+    config: LearningConfig,
+    n_states: u32,
+    n_actions: u32,
+    modules: Vec<Module>,
+    gate: ExecutionGate,
+    delay: DelayBuffer,
+    rng: ChaCha8Rng,
+    usable: Vec<bool>,
+    frozen: bool,
+    steps: u64,
+    assignments: Vec<u64>,
+}
+
+impl LearningSystem {
+    /// A system with `config.initial_modules` empty modules over `n_states x n_actions`.
+    pub fn new(config: LearningConfig, n_states: u32, n_actions: u32, seed: u64) -> Result<Self, String> {
+        config.validate()?;
+        if n_states == 0 || n_actions == 0 || (n_states as u64) * (n_actions as u64) >= u32::MAX as u64 {
+            return Err(format!("state-action space {n_states} x {n_actions} is empty or too large"));
+        }
+        let modules = (0..config.initial_modules).map(|_| Module::new(n_states, n_actions, config.q_init)).collect();
+        Ok(LearningSystem {
+            gate: ExecutionGate::new(config.window, config.hold, config.lambda),
+            delay: DelayBuffer::new(config.window),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            usable: vec![true; config.max_modules],
+            frozen: false,
+            steps: 0,
+            assignments: vec![0; config.initial_modules],
+            modules,
+            config,
+            n_states,
+            n_actions,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LearningConfig {
+        &self.config
+    }
+
+    /// The modules.
+    pub fn modules(&self) -> &[Module] {
+        &self.modules
+    }
+
+    /// Number of states.
+    pub fn n_states(&self) -> u32 {
+        self.n_states
+    }
+
+    /// Number of actions.
+    pub fn n_actions(&self) -> u32 {
+        self.n_actions
+    }
+
+    /// Experiences assigned to each module so far.
+    pub fn assignments(&self) -> &[u64] {
+        &self.assignments
+    }
+
+    /// Restricts the modules that may act (for the paper's Table I). Module indices beyond the
+    /// current count are kept for modules created later. At least one must be usable.
+    pub fn set_usable_modules(&mut self, modules: &[usize]) -> Result<(), String> {
+        if modules.is_empty() {
+            return Err("at least one module must be usable".into());
+        }
+        if let Some(m) = modules.iter().find(|m| **m >= self.config.max_modules) {
+            return Err(format!("module {m} does not exist (max_modules = {})", self.config.max_modules));
+        }
+        self.usable = (0..self.config.max_modules).map(|i| modules.contains(&i)).collect();
+        Ok(())
+    }
+
+    /// Freezes learning and exploration (evaluation) or resumes them.
+    pub fn set_frozen(&mut self, frozen: bool) {
+        self.frozen = frozen;
+    }
+
+    /// True while frozen.
+    pub fn frozen(&self) -> bool {
+        self.frozen
+    }
+
+    /// Records the transition that just happened: scores it with every module (`p_i(t)`), feeds
+    /// the execution gate, and (unless frozen) queues it in the delay buffer; experiences whose
+    /// update window completed are learnt by the module that explains them best.
+    pub fn observe(&mut self, e: Experience) -> Result<(), String> {
+        self.modules[0].model.check(&e)?;
+        let p: Vec<f64> = self.modules.iter().map(|m| m.model.prediction(e.state, e.action, e.next, &self.config.prior)).collect();
+        self.gate.record(&p);
+        if !self.frozen {
+            let step = self.steps;
+            if let Some(ready) = self.delay.push(Pending { experience: e, p, step }) {
+                self.assign(ready);
+            }
+        }
+        self.steps += 1;
+        Ok(())
+    }
+
+    fn assign(&mut self, a: Assignable) {
+        let n = self.modules.len();
+        let mean = |i: usize| a.p_sum.get(i).copied().unwrap_or(self.config.prior.unseen * a.window_len as f64) / a.window_len.max(1) as f64;
+        let newest_mature = self.assignments.last().copied().unwrap_or(0) >= self.config.min_module_experiences;
+        let nobody_explains = (0..n).all(|i| mean(i) < self.config.new_module_threshold);
+        let target = if n < self.config.max_modules && nobody_explains && newest_mature {
+            self.modules.push(Module::new(self.n_states, self.n_actions, self.config.q_init));
+            self.assignments.push(0);
+            n
+        } else {
+            let log_g: Vec<f64> = (0..n).map(|i| self.config.lambda * a.p_sum.get(i).copied().unwrap_or(0.0)).collect();
+            argmax_masked(&log_g, &vec![true; n])
+        };
+        self.learn(target, &a.experience);
+    }
+
+    fn learn(&mut self, module: usize, e: &Experience) {
+        let m = &mut self.modules[module];
+        let key = m.model.learn(e, self.config.gamma);
+        m.planner.update(&m.model, key, self.config.sweeps_per_step, self.config.sweep_threshold);
+        self.assignments[module] += 1;
+    }
+
+    /// Chooses the action for `state`: the gate selects a module (held H steps), whose policy
+    /// picks the action (exploring unless frozen).
+    pub fn act(&mut self, state: u32) -> Result<Decision, String> {
+        if state >= self.n_states {
+            return Err(format!("state {state} out of range 0..{}", self.n_states));
+        }
+        let n = self.modules.len();
+        let usable: Vec<bool> = (0..n).map(|i| self.usable[i]).collect();
+        if !usable.iter().any(|u| *u) {
+            return Err("none of the usable modules exists yet".into());
+        }
+        let module = self.gate.select(&usable);
+        let q = self.modules[module].planner.q_row(state);
+        let action = select_action(q, &self.config.exploration, !self.frozen, &mut self.rng) as u32;
+        Ok(Decision { action, module, log_reliability: self.gate.log_reliabilities(n) })
+    }
+
+    /// Ends a trial: the waiting experiences are assigned with shortened windows, the gate's
+    /// windows restart.
+    pub fn end_trial(&mut self) {
+        for a in self.delay.flush() {
+            self.assign(a);
+        }
+        self.gate.reset();
+    }
+
+    /// Full value-iteration solve of every module (e.g. between trials).
+    pub fn solve_all(&mut self) -> Vec<SolveStats> {
+        let (tol, max) = (self.config.solve_tolerance, self.config.solve_max_iterations);
+        self.modules.iter_mut().map(|m| m.planner.solve(&m.model, tol, max)).collect()
+    }
+
+    /// Rebuilds derived lookup tables after deserialisation.
+    pub(crate) fn rebuild(&mut self) {
+        for m in &mut self.modules {
+            m.model.rebuild_indices();
+        }
+    }
+}
