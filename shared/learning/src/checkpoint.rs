@@ -98,8 +98,7 @@ pub fn from_bytes(bytes: &[u8], file: &str) -> Result<LearningSystem, Checkpoint
     }
     let mut system: LearningSystem =
         postcard::from_bytes(payload).map_err(|e| CheckpointError::Corrupt(file.into(), format!("cannot decode: {e}")))?;
-    system.config().validate().map_err(|e| CheckpointError::Corrupt(file.into(), e))?;
-    system.rebuild();
+    system.rebuild().map_err(|e| CheckpointError::Corrupt(file.into(), e))?;
     Ok(system)
 }
 

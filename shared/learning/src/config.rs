@@ -23,7 +23,7 @@ impl Default for Prior {
 
 /// Action-selection rule.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", tag = "rule")]
+#[serde(rename_all = "kebab-case")]
 pub enum Exploration {
     /// With probability `epsilon` a uniformly random action, else the greedy one.
     EpsilonGreedy {

@@ -59,8 +59,8 @@ pub struct ForwardModel {
     /// `key -> index in pairs`, dense. Rebuilt after deserialisation.
     #[serde(skip)]
     index: Vec<u32>,
-    /// `state -> keys of the pairs that reached it`. Rebuilt after deserialisation.
-    #[serde(skip)]
+    /// `state -> keys of the pairs that reached it`, in discovery order (which fixes the sweep
+    /// order, so it is saved rather than rebuilt).
     predecessors: Vec<Vec<u32>>,
     experiences: u64,
 }
@@ -68,23 +68,45 @@ pub struct ForwardModel {
 impl ForwardModel {
     /// An empty model.
     pub fn new(n_states: u32, n_actions: u32) -> Self {
-        let mut m = ForwardModel { n_states, n_actions, pairs: Vec::new(), index: Vec::new(), predecessors: Vec::new(), experiences: 0 };
+        let mut m = ForwardModel {
+            n_states,
+            n_actions,
+            pairs: Vec::new(),
+            index: Vec::new(),
+            predecessors: vec![Vec::new(); n_states as usize],
+            experiences: 0,
+        };
         m.rebuild_indices();
         m
     }
 
-    /// Rebuilds the dense lookup tables (after deserialisation).
+    /// Rebuilds the dense pair index (after deserialisation).
     pub fn rebuild_indices(&mut self) {
         self.index = vec![NO_PAIR; self.n_states as usize * self.n_actions as usize];
-        self.predecessors = vec![Vec::new(); self.n_states as usize];
         for (i, p) in self.pairs.iter().enumerate() {
             self.index[p.key as usize] = i as u32;
-            for o in &p.outcomes {
-                if o.next != TERMINAL {
-                    self.predecessors[o.next as usize].push(p.key);
-                }
+        }
+    }
+
+    /// Checks the internal consistency of a deserialised model.
+    pub fn validate(&self) -> Result<(), String> {
+        let n_keys = self.n_states as u64 * self.n_actions as u64;
+        if self.predecessors.len() != self.n_states as usize {
+            return Err("predecessor table does not match the state count".into());
+        }
+        for p in &self.pairs {
+            let outcomes: u64 = p.outcomes.iter().map(|o| o.count as u64).sum();
+            if p.key as u64 >= n_keys || outcomes != p.total as u64 {
+                return Err(format!("inconsistent pair {}", p.key));
+            }
+            if p.outcomes.iter().any(|o| o.next != TERMINAL && o.next >= self.n_states) {
+                return Err(format!("pair {} has a successor out of range", p.key));
             }
         }
+        if self.predecessors.iter().flatten().any(|k| *k as u64 >= n_keys) {
+            return Err("predecessor key out of range".into());
+        }
+        Ok(())
     }
 
     /// Number of states.

@@ -76,6 +76,14 @@ impl Planner {
         }
     }
 
+    /// True if the tables have the size of an `n_states x n_actions` space.
+    pub fn fits(&self, n_states: u32, n_actions: u32) -> bool {
+        self.n_actions == n_actions
+            && self.v.len() == n_states as usize
+            && self.q.len() == n_states as usize * n_actions as usize
+            && self.queue.iter().all(|(_, s)| *s < n_states)
+    }
+
     /// `Q(s, a)`.
     pub fn q(&self, state: u32, action: u32) -> f64 {
         self.q[(state * self.n_actions + action) as usize]

@@ -196,10 +196,22 @@ impl LearningSystem {
         self.modules.iter_mut().map(|m| m.planner.solve(&m.model, tol, max)).collect()
     }
 
-    /// Rebuilds derived lookup tables after deserialisation.
-    pub(crate) fn rebuild(&mut self) {
+    /// Checks a deserialised system and rebuilds its lookup tables.
+    pub(crate) fn rebuild(&mut self) -> Result<(), String> {
+        self.config.validate()?;
+        if self.modules.is_empty() || self.modules.len() > self.config.max_modules || self.assignments.len() != self.modules.len() {
+            return Err("module count out of range".into());
+        }
+        if self.usable.len() != self.config.max_modules {
+            return Err("usable-module mask does not match max_modules".into());
+        }
         for m in &mut self.modules {
+            if m.model.n_states() != self.n_states || m.model.n_actions() != self.n_actions || !m.planner.fits(self.n_states, self.n_actions) {
+                return Err("module dimensions do not match the system".into());
+            }
+            m.model.validate()?;
             m.model.rebuild_indices();
         }
+        Ok(())
     }
 }
