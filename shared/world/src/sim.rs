@@ -1,0 +1,413 @@
+//! Physics, trials and the referee.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::WorldConfig;
+use crate::geometry::{Pose, Vec2, wrap_angle};
+
+/// The robots, in wire order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Robot {
+    /// Kicks to a receiver.
+    Passer = 0,
+    /// Blocks the pass way.
+    Interceptor = 1,
+    /// Stationary receiver on the left.
+    ReceiverLeft = 2,
+    /// Stationary receiver on the right.
+    ReceiverRight = 3,
+}
+
+/// How a trial ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Outcome {
+    /// The ball reached receiver 0 (left) or 1 (right) without interception.
+    PasserSuccess {
+        /// 0 left, 1 right.
+        receiver: u8,
+    },
+    /// The interceptor touched or blocked the ball.
+    InterceptorSuccess,
+    /// Time-out or ball out of the field.
+    Draw,
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StepResult {
+    /// Set when the trial ended with this step.
+    pub outcome: Option<Outcome>,
+    /// The passer's kicker fired this step.
+    pub passer_kicked: bool,
+}
+
+/// Number of primitive actions: each of `(x_d, y_d, w_d)` in {-1, 0, +1} x its maximum.
+pub const PRIMITIVE_ACTIONS: u32 = 27;
+
+/// The velocities of primitive action `a` (0..27) as fractions of the maxima:
+/// `a = 9 * ix + 3 * iy + iw` with each index 0 = -1, 1 = 0, 2 = +1.
+pub fn primitive_action(a: u32) -> [f64; 3] {
+    let level = |i: u32| i as f64 - 1.0;
+    [level(a / 9 % 3), level(a / 3 % 3), level(a % 3)]
+}
+
+/// The simulated world.
+#[derive(Debug, Clone)]
+pub struct World {
+    config: WorldConfig,
+    rng: ChaCha8Rng,
+    robots: [Pose; 4],
+    ball: Vec2,
+    ball_vel: Vec2,
+    trial: u32,
+    frame: u32,
+    passer_kicked: bool,
+}
+
+impl World {
+    /// A world seeded with `seed`; call [`World::start_trial`] before stepping.
+    pub fn new(config: WorldConfig, seed: u64) -> Result<World, String> {
+        config.validate()?;
+        let mut w = World {
+            config,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            robots: [Pose::default(); 4],
+            ball: Vec2::default(),
+            ball_vel: Vec2::default(),
+            trial: 0,
+            frame: 0,
+            passer_kicked: false,
+        };
+        w.place();
+        Ok(w)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// Pose of a robot.
+    pub fn pose(&self, r: Robot) -> Pose {
+        self.robots[r as usize]
+    }
+
+    /// All poses, in [`Robot`] order.
+    pub fn poses(&self) -> &[Pose; 4] {
+        &self.robots
+    }
+
+    /// Ball position.
+    pub fn ball(&self) -> Vec2 {
+        self.ball
+    }
+
+    /// Ball velocity.
+    pub fn ball_velocity(&self) -> Vec2 {
+        self.ball_vel
+    }
+
+    /// Current trial (1-based after the first `start_trial`).
+    pub fn trial(&self) -> u32 {
+        self.trial
+    }
+
+    /// Frames since the trial started.
+    pub fn frame(&self) -> u32 {
+        self.frame
+    }
+
+    /// Overrides the state (tests and scene sampling).
+    pub fn set_state(&mut self, robots: [Pose; 4], ball: Vec2, ball_vel: Vec2) {
+        self.robots = robots;
+        self.ball = ball;
+        self.ball_vel = ball_vel;
+    }
+
+    fn jitter(&mut self, amount: f64) -> f64 {
+        if amount > 0.0 { self.rng.random_range(-amount..=amount) } else { 0.0 }
+    }
+
+    fn place(&mut self) {
+        let c = self.config.clone();
+        let pj = c.position_jitter;
+        let hj = c.heading_jitter;
+        let pose = |p: [f64; 3], w: &mut World| Pose {
+            p: Vec2::new(p[0] + w.jitter(pj), p[1] + w.jitter(pj)),
+            theta: wrap_angle(p[2] + w.jitter(hj)),
+        };
+        let passer = pose(c.passer_start, self);
+        let interceptor = pose(c.interceptor_start, self);
+        self.robots = [
+            passer,
+            interceptor,
+            Pose { p: Vec2::new(c.receiver_left[0], c.receiver_left[1]), theta: -std::f64::consts::FRAC_PI_2 },
+            Pose { p: Vec2::new(c.receiver_right[0], c.receiver_right[1]), theta: -std::f64::consts::FRAC_PI_2 },
+        ];
+        self.ball = Vec2::new(c.ball_start[0] + self.jitter(pj), c.ball_start[1] + self.jitter(pj));
+        self.ball_vel = Vec2::default();
+    }
+
+    /// Starts the next trial: Fig. 1's initial positions with seeded jitter.
+    pub fn start_trial(&mut self) {
+        self.trial += 1;
+        self.frame = 0;
+        self.passer_kicked = false;
+        self.place();
+    }
+
+    fn move_robot(&mut self, i: usize, cmd: [f64; 3]) {
+        let c = &self.config;
+        let local = Vec2::new(cmd[0], cmd[1]);
+        let speed = local.norm();
+        let local = if speed > c.max_speed { local * (c.max_speed / speed) } else { local };
+        let w = cmd[2].clamp(-c.max_turn, c.max_turn);
+        let pose = &mut self.robots[i];
+        pose.p = pose.p + local.rotated(pose.theta) * c.dt;
+        pose.theta = wrap_angle(pose.theta + w * c.dt);
+        let (hx, hy) = (c.field_width / 2.0 - c.robot_radius, c.field_length / 2.0 - c.robot_radius);
+        pose.p.x = pose.p.x.clamp(-hx, hx);
+        pose.p.y = pose.p.y.clamp(-hy, hy);
+    }
+
+    fn separate_robots(&mut self) {
+        let min = 2.0 * self.config.robot_radius;
+        // Passer vs interceptor push each other apart equally; receivers are immovable.
+        for (a, b) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3)] {
+            let d = self.robots[b].p - self.robots[a].p;
+            let n = d.norm();
+            if n < min && n > 1e-9 {
+                let push = d * ((min - n) / n);
+                if b >= 2 {
+                    self.robots[a].p = self.robots[a].p - push;
+                } else {
+                    self.robots[a].p = self.robots[a].p - push * 0.5;
+                    self.robots[b].p = self.robots[b].p + push * 0.5;
+                }
+            }
+        }
+    }
+
+    /// Advances one frame with the passer's and interceptor's commands `(x_d, y_d, w_d)`
+    /// (m/s, m/s, rad/s, robot frame). Returns the outcome if the trial ended.
+    pub fn step(&mut self, passer: [f64; 3], interceptor: [f64; 3]) -> StepResult {
+        let mut result = StepResult::default();
+        self.move_robot(0, passer);
+        self.move_robot(1, interceptor);
+        self.separate_robots();
+        let c = self.config.clone();
+
+        self.ball = self.ball + self.ball_vel * c.dt;
+        self.ball_vel = self.ball_vel * (-c.ball_friction * c.dt).exp();
+        if self.ball_vel.norm() < c.ball_stop_speed {
+            self.ball_vel = Vec2::default();
+        }
+
+        for i in 0..2 {
+            let pose = self.robots[i];
+            let local = pose.to_local(self.ball);
+            let dist = local.norm();
+            let bearing = local.y.atan2(local.x);
+            let body = c.robot_radius + c.ball_radius;
+            let in_kick_region = dist <= body + c.kick_depth && bearing.abs() <= c.kick_half_angle;
+            if i == 1 && (in_kick_region || dist < body) {
+                // The interceptor touched the ball: interception.
+                result.outcome = Some(Outcome::InterceptorSuccess);
+                self.frame += 1;
+                return result;
+            }
+            if in_kick_region {
+                self.ball_vel = Vec2::from_angle(pose.theta) * c.kick_speed;
+                self.ball = pose.p + Vec2::from_angle(pose.theta) * (body + c.kick_depth + 1e-3);
+                self.passer_kicked = true;
+                result.passer_kicked = true;
+            } else if dist < body {
+                // Pushed by the body: the ball is moved out and bounces off.
+                let n = (self.ball - pose.p) * (1.0 / dist.max(1e-9));
+                self.ball = pose.p + n * body;
+                let vn = self.ball_vel.dot(n);
+                if vn < 0.0 {
+                    self.ball_vel = self.ball_vel - n * (2.0 * vn);
+                }
+            }
+        }
+
+        for (k, r) in [(0u8, 2usize), (1, 3)] {
+            if (self.ball - self.robots[r].p).norm() <= c.receiver_catch_radius {
+                result.outcome = Some(if self.passer_kicked { Outcome::PasserSuccess { receiver: k } } else { Outcome::Draw });
+            }
+        }
+        if result.outcome.is_none() && (self.ball.x.abs() > c.field_width / 2.0 || self.ball.y.abs() > c.field_length / 2.0) {
+            result.outcome = Some(Outcome::Draw);
+        }
+        self.frame += 1;
+        if result.outcome.is_none() && self.frame >= c.timeout_frames {
+            result.outcome = Some(Outcome::Draw);
+        }
+        result
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn quiet() -> WorldConfig {
+        WorldConfig { position_jitter: 0.0, heading_jitter: 0.0, ..WorldConfig::default() }
+    }
+
+    fn world_with(passer: Pose, interceptor: Pose, ball: Vec2, vel: Vec2) -> World {
+        let mut w = World::new(quiet(), 1).unwrap();
+        w.start_trial();
+        let r = *w.poses();
+        w.set_state([passer, interceptor, r[2], r[3]], ball, vel);
+        w
+    }
+
+    const STILL: [f64; 3] = [0.0; 3];
+    const FAR: Pose = Pose { p: Vec2::new(1.8, -1.3), theta: 0.0 };
+
+    #[test]
+    fn primitive_actions_cover_the_27_combinations() {
+        let all: std::collections::HashSet<[i64; 3]> =
+            (0..PRIMITIVE_ACTIONS).map(|a| primitive_action(a).map(|v| v as i64)).collect();
+        assert_eq!(all.len(), 27);
+        assert_eq!(primitive_action(13), [0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn friction_slows_the_ball_exponentially_and_stops_it() {
+        let mut w = world_with(FAR, Pose { p: Vec2::new(-1.8, -1.3), theta: 0.0 }, Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0));
+        w.step(STILL, STILL);
+        let expect = (-0.6f64 / 30.0).exp();
+        assert!((w.ball_velocity().x - expect).abs() < 1e-12);
+        for _ in 0..300 {
+            w.step(STILL, STILL);
+        }
+        assert_eq!(w.ball_velocity(), Vec2::default(), "the ball came to rest");
+    }
+
+    #[test]
+    fn the_kicker_fires_when_the_ball_enters_the_kick_region() {
+        let passer = Pose { p: Vec2::new(0.0, -1.0), theta: FAR_UP };
+        // Ball just inside the kick region in front of the passer.
+        let mut w = world_with(passer, FAR, Vec2::new(0.0, -1.0 + 0.12 + 0.035 + 0.03), Vec2::default());
+        let r = w.step(STILL, STILL);
+        assert!(r.passer_kicked);
+        assert!((w.ball_velocity().y - 2.5).abs() < 1e-9 && w.ball_velocity().x.abs() < 1e-9);
+        // Beside the robot (outside the half-angle): no kick.
+        let mut w = world_with(passer, FAR, Vec2::new(0.19, -1.0), Vec2::default());
+        assert!(!w.step(STILL, STILL).passer_kicked);
+    }
+
+    const FAR_UP: f64 = FRAC_PI_2;
+
+    #[test]
+    fn a_kick_to_a_receiver_is_a_passer_success() {
+        // Passer aimed at the right receiver (1.4, 1.1) from (0.4, -0.6).
+        let from = Vec2::new(0.4, -0.6);
+        let heading = (Vec2::new(1.4, 1.1) - from).angle();
+        let passer = Pose { p: from, theta: heading };
+        let ball = from + Vec2::from_angle(heading) * 0.18;
+        let mut w = world_with(passer, FAR, ball, Vec2::default());
+        let mut outcome = None;
+        for _ in 0..200 {
+            if let Some(o) = w.step(STILL, STILL).outcome {
+                outcome = Some(o);
+                break;
+            }
+        }
+        assert_eq!(outcome, Some(Outcome::PasserSuccess { receiver: 1 }));
+    }
+
+    #[test]
+    fn the_interceptor_blocking_the_pass_way_wins() {
+        let from = Vec2::new(0.0, -0.6);
+        let heading = (Vec2::new(-1.4, 1.1) - from).angle();
+        let passer = Pose { p: from, theta: heading };
+        let ball = from + Vec2::from_angle(heading) * 0.18;
+        // Interceptor standing on the line to the left receiver.
+        let block = Pose { p: from + Vec2::from_angle(heading) * 1.0, theta: 0.0 };
+        let mut w = world_with(passer, block, ball, Vec2::default());
+        let mut outcome = None;
+        for _ in 0..200 {
+            if let Some(o) = w.step(STILL, STILL).outcome {
+                outcome = Some(o);
+                break;
+            }
+        }
+        assert_eq!(outcome, Some(Outcome::InterceptorSuccess));
+    }
+
+    #[test]
+    fn a_trial_without_a_pass_times_out_as_a_draw() {
+        let mut w = World::new(quiet(), 3).unwrap();
+        w.start_trial();
+        let mut frames = 0;
+        let outcome = loop {
+            frames += 1;
+            if let Some(o) = w.step(STILL, STILL).outcome {
+                break o;
+            }
+        };
+        assert_eq!(outcome, Outcome::Draw);
+        assert_eq!(frames, 300);
+    }
+
+    #[test]
+    fn a_ball_leaving_the_field_is_a_draw() {
+        let mut w = world_with(FAR, Pose { p: Vec2::new(-1.8, -1.3), theta: 0.0 }, Vec2::new(0.0, 1.4), Vec2::new(0.0, 2.0));
+        let mut outcome = None;
+        for _ in 0..30 {
+            if let Some(o) = w.step(STILL, STILL).outcome {
+                outcome = Some(o);
+                break;
+            }
+        }
+        assert_eq!(outcome, Some(Outcome::Draw));
+    }
+
+    #[test]
+    fn robots_do_not_overlap_and_speeds_are_clamped() {
+        let a = Pose { p: Vec2::new(0.0, 0.0), theta: 0.0 };
+        let b = Pose { p: Vec2::new(0.5, 0.0), theta: std::f64::consts::PI };
+        let mut w = world_with(a, b, Vec2::new(-1.5, -1.2), Vec2::default());
+        for _ in 0..60 {
+            w.step([5.0, 0.0, 0.0], [5.0, 0.0, 0.0]);
+            let d = (w.pose(Robot::Passer).p - w.pose(Robot::Interceptor).p).norm();
+            assert!(d >= 0.24 - 1e-9, "overlap: {d}");
+        }
+        let mut w = world_with(a, FAR, Vec2::new(-1.5, -1.2), Vec2::default());
+        w.step([10.0, 0.0, 0.0], STILL);
+        assert!((w.pose(Robot::Passer).p.x - 0.6 / 30.0).abs() < 1e-12, "clamped to max_speed");
+    }
+
+    #[test]
+    fn same_seed_same_trials() {
+        let run = |seed| {
+            let mut w = World::new(WorldConfig::default(), seed).unwrap();
+            let mut trace = Vec::new();
+            for _ in 0..3 {
+                w.start_trial();
+                for k in 0..50 {
+                    w.step(primitive_action(k % 27).map(|v| v * 0.6), primitive_action((k * 7) % 27).map(|v| v * 0.6));
+                }
+                trace.push((w.ball(), w.pose(Robot::Passer), w.pose(Robot::Interceptor)));
+            }
+            trace
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5), run(6));
+    }
+
+    #[test]
+    fn bad_config_is_rejected_with_the_field() {
+        let e = World::new(WorldConfig { dt: 0.0, ..WorldConfig::default() }, 1).unwrap_err();
+        assert!(e.contains("world.dt"));
+        let e = World::new(WorldConfig { ball_start: [9.0, 0.0], ..WorldConfig::default() }, 1).unwrap_err();
+        assert!(e.contains("world.ball_start"));
+    }
+}
