@@ -1,0 +1,234 @@
+//! Camera models and rendering of coloured objects into RGB buffers.
+//!
+//! * **Front camera**: a pinhole at `height` above the ground, pitched down by `pitch`, with a
+//!   horizontal field of view `hfov`. Objects are drawn as anti-aliased discs at the projection
+//!   of their ground position.
+//! * **Omni-directional camera**: a top-down disc around the robot, forward = image up, left =
+//!   image left; a point at distance d appears at radius `R * d / (d + d0)` (compressive, so the
+//!   whole field fits).
+
+use serde::{Deserialize, Serialize};
+
+use rivals_world::{Pose, Robot, Vec2, World};
+
+/// RGB of the field.
+pub const FIELD: [u8; 3] = [30, 110, 40];
+
+/// The coloured object classes perception knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Class {
+    /// The ball (orange).
+    Ball = 0,
+    /// The passer (magenta).
+    Passer = 1,
+    /// The interceptor (yellow).
+    Interceptor = 2,
+    /// The left receiver (blue).
+    ReceiverLeft = 3,
+    /// The right receiver (white).
+    ReceiverRight = 4,
+}
+
+impl Class {
+    /// All classes.
+    pub const ALL: [Class; 5] = [Class::Ball, Class::Passer, Class::Interceptor, Class::ReceiverLeft, Class::ReceiverRight];
+
+    /// The marker colour.
+    pub fn colour(self) -> [u8; 3] {
+        match self {
+            Class::Ball => [255, 130, 0],
+            Class::Passer => [200, 0, 200],
+            Class::Interceptor => [240, 230, 0],
+            Class::ReceiverLeft => [0, 60, 255],
+            Class::ReceiverRight => [255, 255, 255],
+        }
+    }
+
+    /// The class of a robot.
+    pub fn of_robot(r: Robot) -> Class {
+        match r {
+            Robot::Passer => Class::Passer,
+            Robot::Interceptor => Class::Interceptor,
+            Robot::ReceiverLeft => Class::ReceiverLeft,
+            Robot::ReceiverRight => Class::ReceiverRight,
+        }
+    }
+}
+
+/// Front camera model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FrontCamera {
+    /// Image width, px. Default 64.
+    pub width: u16,
+    /// Image height, px. Default 48.
+    pub height: u16,
+    /// Horizontal field of view, rad. Default 1.6 (about 92 degrees).
+    pub hfov: f64,
+    /// Mounting height, m. Default 0.2.
+    pub mount_height: f64,
+    /// Downward pitch, rad. Default 0.55.
+    pub pitch: f64,
+}
+
+impl Default for FrontCamera {
+    fn default() -> Self {
+        FrontCamera { width: 64, height: 48, hfov: 1.6, mount_height: 0.2, pitch: 0.55 }
+    }
+}
+
+/// Omni-directional camera model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OmniCamera {
+    /// Image side, px (square). Default 128.
+    pub size: u16,
+    /// Distance at which an object appears at half the image radius, m. Default 0.8.
+    pub half_radius_distance: f64,
+}
+
+impl Default for OmniCamera {
+    fn default() -> Self {
+        OmniCamera { size: 128, half_radius_distance: 0.8 }
+    }
+}
+
+/// Where an object lands on an image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Projection {
+    /// Column (px, continuous, 0 = left edge).
+    pub u: f64,
+    /// Row (px, continuous, 0 = top edge).
+    pub v: f64,
+    /// Disc radius, px.
+    pub radius: f64,
+}
+
+impl FrontCamera {
+    fn focal(&self) -> f64 {
+        self.width as f64 / 2.0 / (self.hfov / 2.0).tan()
+    }
+
+    /// Projects a ground point given in the robot frame (forward, left) with physical radius
+    /// `size`; `None` if it is behind the camera or its centre falls outside the image.
+    pub fn project(&self, local: Vec2, size: f64) -> Option<Projection> {
+        let (s, c) = self.pitch.sin_cos();
+        let z = local.x * c + self.mount_height * s;
+        let down = self.mount_height * c - local.x * s;
+        if z < 0.05 {
+            return None;
+        }
+        let f = self.focal();
+        let u = self.width as f64 / 2.0 - f * local.y / z;
+        let v = self.height as f64 / 2.0 + f * down / z;
+        let inside = (0.0..self.width as f64).contains(&u) && (0.0..self.height as f64).contains(&v);
+        inside.then_some(Projection { u, v, radius: (f * size / z).max(0.8) })
+    }
+}
+
+impl OmniCamera {
+    /// Image radius, px.
+    pub fn radius(&self) -> f64 {
+        self.size as f64 / 2.0
+    }
+
+    /// Projects a point given in the robot frame (forward, left) with physical radius `size`.
+    pub fn project(&self, local: Vec2, size: f64) -> Projection {
+        let d = local.norm();
+        let bearing = local.y.atan2(local.x);
+        let r = self.radius() * d / (d + self.half_radius_distance);
+        let c = self.radius();
+        // Apparent size shrinks with distance; at least ~1.5 px so the object stays detectable.
+        let radius = (self.radius() * size / (d + self.half_radius_distance) * 1.5).max(1.5);
+        Projection { u: c - r * bearing.sin(), v: c - r * bearing.cos(), radius }
+    }
+
+    /// Bearing (rad, counter-clockwise from forward) of an image point.
+    pub fn bearing(&self, u: f64, v: f64) -> f64 {
+        let c = self.radius();
+        (c - u).atan2(c - v)
+    }
+
+    /// Distance (m) of an image point, inverting the radial mapping.
+    pub fn distance(&self, u: f64, v: f64) -> f64 {
+        let c = self.radius();
+        let rho = ((u - c).hypot(v - c) / self.radius()).min(0.999);
+        self.half_radius_distance * rho / (1.0 - rho)
+    }
+}
+
+/// Robots wear a colour marker of this fraction of their body radius (a smaller marker is
+/// clipped and occluded less often).
+pub const MARKER_FRACTION: f64 = 0.5;
+
+/// An object as a camera of `viewer` sees it: class, robot-frame position, physical radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seen {
+    /// Colour class.
+    pub class: Class,
+    /// (forward, left) in the viewer's frame, m.
+    pub local: Vec2,
+    /// Physical radius, m.
+    pub size: f64,
+}
+
+/// The objects around `viewer` (every robot but itself, and the ball), farthest first.
+pub fn scene(world: &World, viewer: Robot) -> Vec<Seen> {
+    let me: Pose = world.pose(viewer);
+    let c = world.config();
+    let mut seen: Vec<Seen> = [Robot::Passer, Robot::Interceptor, Robot::ReceiverLeft, Robot::ReceiverRight]
+        .into_iter()
+        .filter(|r| *r != viewer)
+        .map(|r| Seen { class: Class::of_robot(r), local: me.to_local(world.pose(r).p), size: c.robot_radius * MARKER_FRACTION })
+        .collect();
+    seen.push(Seen { class: Class::Ball, local: me.to_local(world.ball()), size: c.ball_radius });
+    seen.sort_by(|a, b| b.local.norm().total_cmp(&a.local.norm()));
+    seen
+}
+
+fn fill_field(image: &mut [u8]) {
+    for px in image.chunks_exact_mut(3) {
+        px.copy_from_slice(&FIELD);
+    }
+}
+
+/// Draws an anti-aliased disc (coverage-weighted blend with what is below).
+fn disc(image: &mut [u8], width: usize, height: usize, p: Projection, colour: [u8; 3]) {
+    let (x0, x1) = ((p.u - p.radius - 1.0).floor().max(0.0) as usize, ((p.u + p.radius + 1.0).ceil() as usize).min(width));
+    let (y0, y1) = ((p.v - p.radius - 1.0).floor().max(0.0) as usize, ((p.v + p.radius + 1.0).ceil() as usize).min(height));
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let d = (x as f64 + 0.5 - p.u).hypot(y as f64 + 0.5 - p.v);
+            let a = (p.radius + 0.5 - d).clamp(0.0, 1.0);
+            if a > 0.0 {
+                let i = (y * width + x) * 3;
+                for k in 0..3 {
+                    let below = image[i + k] as f64;
+                    image[i + k] = (below + a * (colour[k] as f64 - below)).round() as u8;
+                }
+            }
+        }
+    }
+}
+
+/// Renders `viewer`'s front camera into `image` (RGB8, `width * height * 3` bytes), in place.
+pub fn render_front(cam: &FrontCamera, objects: &[Seen], image: &mut [u8]) {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    debug_assert_eq!(image.len(), w * h * 3);
+    fill_field(image);
+    for o in objects {
+        if let Some(p) = cam.project(o.local, o.size) {
+            disc(image, w, h, p, o.class.colour());
+        }
+    }
+}
+
+/// Renders `viewer`'s omni camera into `image` (RGB8, `size * size * 3` bytes), in place.
+pub fn render_omni(cam: &OmniCamera, objects: &[Seen], image: &mut [u8]) {
+    let s = cam.size as usize;
+    debug_assert_eq!(image.len(), s * s * 3);
+    fill_field(image);
+    for o in objects {
+        disc(image, s, s, cam.project(o.local, o.size), o.class.colour());
+    }
+}
