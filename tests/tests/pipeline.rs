@@ -1,0 +1,53 @@
+//! The real pipeline (sim, perception, two agents) through `rivals launch` with the project's
+//! own launch files.
+
+use rivals_tests::{Scratch, assert_nothing_left, logged_pids, rivals, unique_run_id};
+
+fn launch_file(name: &str) -> String {
+    format!("{}/../launch/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs a launch file and returns the agents' final summary lines (which carry a digest of
+/// every percept they received and every action they chose).
+fn digests(s: &Scratch, file: &str, sets: &[&str]) -> Vec<String> {
+    let id = unique_run_id("pipe");
+    let mut args = vec!["launch", file, "--run-id", &id];
+    for set in sets {
+        args.extend(["--set", set]);
+    }
+    let out = rivals(s, &args);
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("0 camera frames lost"), "{stdout}");
+    let mut lines: Vec<String> = stdout
+        .lines()
+        .filter(|l| l.contains("digest"))
+        .map(|l| l.to_string())
+        .collect();
+    lines.sort();
+    assert_eq!(lines.len(), 2, "{stdout}");
+    assert!(lines.iter().all(|l| l.contains("0 percepts lost")), "{lines:?}");
+    assert_nothing_left(&id, &logged_pids(&s.path.join("runs").join(&id)));
+    lines
+}
+
+#[test]
+fn a_lockstep_run_is_bit_for_bit_repeatable() {
+    let s = Scratch::new("repeat");
+    let file = launch_file("scripted.toml");
+    let a = digests(&s, &file, &["run.trials=4", "run.seed=5"]);
+    let b = digests(&s, &file, &["run.trials=4", "run.seed=5"]);
+    assert_eq!(a, b, "same seed, same percept and command streams");
+    let c = digests(&s, &file, &["run.trials=4", "run.seed=6"]);
+    assert_ne!(a, c, "the seed changes the trials");
+}
+
+#[test]
+fn the_main_job_runs_end_to_end_and_repeats() {
+    let s = Scratch::new("main");
+    let file = launch_file("sim.toml");
+    let a = digests(&s, &file, &["run.trials=3"]);
+    assert!(a.iter().all(|l| l.contains(": 3 trials")), "{a:?}");
+    assert!(a.iter().any(|l| l.contains("experiences per module")), "{a:?}");
+    assert_eq!(a, digests(&s, &file, &["run.trials=3"]), "learning agents are deterministic too");
+}
