@@ -15,10 +15,31 @@ pub fn bin_dir() -> PathBuf {
     dir
 }
 
-/// Path of a workspace binary; panics with a hint if it was not built.
+/// Builds every binary of the workspace once per test process (a no-op when up to date), so
+/// the tests never run stale process binaries: `cargo test` only builds the binaries of the
+/// package under test.
+fn ensure_built() {
+    static BUILD: std::sync::Once = std::sync::Once::new();
+    BUILD.call_once(|| {
+        let dir = bin_dir();
+        let target_dir = dir.parent().expect("target dir");
+        let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.toml");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--workspace", "--bins", "--quiet", "--manifest-path"]).arg(&manifest).arg("--target-dir").arg(target_dir);
+        if dir.ends_with("release") {
+            cmd.arg("--release");
+        }
+        let status = cmd.status().expect("run cargo build");
+        assert!(status.success(), "cargo build --workspace --bins failed");
+    });
+}
+
+/// Path of a workspace binary, built if needed.
 pub fn bin(name: &str) -> PathBuf {
+    ensure_built();
     let p = bin_dir().join(name);
-    assert!(p.exists(), "{} not built: run the tests with `cargo test --workspace`", p.display());
+    assert!(p.exists(), "{} was not built", p.display());
     p
 }
 
