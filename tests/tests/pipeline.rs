@@ -51,3 +51,14 @@ fn the_main_job_runs_end_to_end_and_repeats() {
     assert!(a.iter().any(|l| l.contains("experiences per module")), "{a:?}");
     assert_eq!(a, digests(&s, &file, &["run.trials=3"]), "learning agents are deterministic too");
 }
+
+#[test]
+fn every_shipped_launch_file_validates() {
+    let s = Scratch::new("check");
+    for name in ["sim.toml", "scripted.toml", "schedule.toml"] {
+        let out = rivals(&s, &["check", &launch_file(name)]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains("sub command/passer") && stdout.contains("pub percept/interceptor"), "{stdout}");
+    }
+}
