@@ -96,13 +96,7 @@ fn main() -> ExitCode {
         println!("sub {}\nsub {}\npub {}", topics::percept(agent).name, topics::TRIAL_EVENTS.name, topics::command(agent).name);
         return ExitCode::SUCCESS;
     }
-    match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e}");
-            ExitCode::FAILURE
-        }
-    }
+    rivals_bus::exit_code(run(&args))
 }
 
 /// A running macro action (semi-MDP step).

@@ -36,13 +36,7 @@ fn main() -> ExitCode {
         println!("sub {}", topics::TRIAL_EVENTS.name);
         return ExitCode::SUCCESS;
     }
-    match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e}");
-            ExitCode::FAILURE
-        }
-    }
+    rivals_bus::exit_code(run(&args))
 }
 
 /// One agent's pipeline: its two camera inputs and its percept output.
