@@ -60,15 +60,10 @@ fn bus_pingpong(rounds: u64, spin_us: u64) -> Vec<u64> {
 /// The same ping-pong with plain iceoryx2 calls (publish, notify, blocking listener).
 fn raw_pingpong(rounds: u64) -> Vec<u64> {
     let guard = RunGuard(RunContext::unique("benchraw"));
-    let node = NodeBuilder::new().config(&guard.0.iceoryx_config()).create::<ipc::Service>().unwrap();
-    let open = |name: &str| {
-        node.service_builder(&ServiceName::new(name).unwrap())
-            .publish_subscribe::<Tick>()
-            .user_header::<Header>()
-            .open_or_create()
-            .unwrap()
-    };
-    let event = |name: &str| node.service_builder(&ServiceName::new(name).unwrap()).event().open_or_create().unwrap();
+    use rivals_benches::raw;
+    let node = raw::node(&guard.0);
+    let open = |name: &str| raw::pubsub(&node, name);
+    let event = |name: &str| raw::event(&node, name);
     let ping_service = open("raw/ping");
     let publ = ping_service.publisher_builder().create().unwrap();
     let sub = open("raw/pong").subscriber_builder().create().unwrap();

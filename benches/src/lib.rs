@@ -51,3 +51,30 @@ pub fn helper(name: &str) -> std::path::PathBuf {
     }
     dir.join(name)
 }
+
+/// Plain iceoryx2 ports for the raw baseline, opened without the bus (both ends of the raw
+/// ping-pong use these, so they open the services identically).
+pub mod raw {
+    use iceoryx2::prelude::*;
+    use iceoryx2::service::port_factory::{event, publish_subscribe};
+    use rivals_contract::{Header, Tick};
+
+    /// A node isolated in the run's prefix and root path.
+    pub fn node(ctx: &rivals_bus::RunContext) -> Node<ipc::Service> {
+        NodeBuilder::new().config(&ctx.iceoryx_config()).create::<ipc::Service>().expect("raw node")
+    }
+
+    /// The `Tick` publish-subscribe service `name`.
+    pub fn pubsub(node: &Node<ipc::Service>, name: &str) -> publish_subscribe::PortFactory<ipc::Service, Tick, Header> {
+        node.service_builder(&ServiceName::new(name).expect("service name"))
+            .publish_subscribe::<Tick>()
+            .user_header::<Header>()
+            .open_or_create()
+            .expect("raw pubsub service")
+    }
+
+    /// The event service `name`.
+    pub fn event(node: &Node<ipc::Service>, name: &str) -> event::PortFactory<ipc::Service> {
+        node.service_builder(&ServiceName::new(name).expect("service name")).event().open_or_create().expect("raw event service")
+    }
+}

@@ -54,15 +54,10 @@ fn bus(ctx: &RunContext, spin_us: u64) {
 
 /// The same exchange with plain iceoryx2 calls: what our wrapper is measured against.
 fn raw(ctx: &RunContext) {
-    let node = NodeBuilder::new().config(&ctx.iceoryx_config()).create::<ipc::Service>().unwrap();
-    let open = |name: &str| {
-        node.service_builder(&ServiceName::new(name).unwrap())
-            .publish_subscribe::<Tick>()
-            .user_header::<Header>()
-            .open_or_create()
-            .unwrap()
-    };
-    let event = |name: &str| node.service_builder(&ServiceName::new(name).unwrap()).event().open_or_create().unwrap();
+    use rivals_benches::raw;
+    let node = raw::node(ctx);
+    let open = |name: &str| raw::pubsub(&node, name);
+    let event = |name: &str| raw::event(&node, name);
     let sub = open("raw/ping").subscriber_builder().create().unwrap();
     let publ = open("raw/pong").publisher_builder().create().unwrap();
     let listener = event("raw/ping").listener_builder().create().unwrap();
