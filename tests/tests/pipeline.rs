@@ -52,6 +52,36 @@ fn the_main_job_runs_end_to_end_and_repeats() {
     assert_eq!(a, digests(&s, &file, &["run.trials=3"]), "learning agents are deterministic too");
 }
 
+/// The same run in one process with no IPC (the pipeline the benchmarks use as the floor).
+fn in_process_digests(trials: u32, seed: u64) -> (Vec<u64>, [u32; 4]) {
+    use rivals_contract::Agent;
+    use rivals_policy::{ActionSet, Brain, Policy, agent_seed, fresh_learner};
+    let brain = |agent| {
+        let s = agent_seed(seed, agent);
+        let learner = fresh_learner(agent, ActionSet::Macro, 2, 60, s).unwrap();
+        Brain::new(agent, Policy::Learn, Some(learner), s).unwrap()
+    };
+    let mut p = rivals_pipeline::Pipeline::new(rivals_vision::SceneConfig::default(), seed, brain(Agent::Passer), brain(Agent::Interceptor)).unwrap();
+    let mut tally = [0u32; 4];
+    for _ in 0..trials {
+        tally[p.run_trial().unwrap().outcome as usize] += 1;
+    }
+    (p.brains().iter().map(|b| b.digest()).collect(), tally)
+}
+
+#[test]
+fn the_multi_process_run_equals_the_in_process_pipeline() {
+    let s = Scratch::new("inproc");
+    let lines = digests(&s, &launch_file("sim.toml"), &["run.trials=12", "run.seed=3"]);
+    let (digests, tally) = in_process_digests(12, 3);
+    // Lines are sorted: interceptor first, then passer.
+    let field = |l: &str| l.split("digest ").nth(1).and_then(|d| d.split(',').next()).map(str::to_string).unwrap();
+    assert_eq!(field(&lines[0]), format!("{:016x}", digests[1]), "interceptor: {}", lines[0]);
+    assert_eq!(field(&lines[1]), format!("{:016x}", digests[0]), "passer: {}", lines[1]);
+    let outcomes = format!("passer {} interceptor {} draw {}", tally[1], tally[2], tally[3]);
+    assert!(lines.iter().all(|l| l.contains(&outcomes)), "{outcomes} vs {lines:?}");
+}
+
 #[test]
 fn every_shipped_launch_file_validates() {
     let s = Scratch::new("check");

@@ -48,12 +48,17 @@ impl Default for Exploration {
 #[serde(deny_unknown_fields, default)]
 pub struct LearningConfig {
     /// Discount per frame (semi-MDP: a macro action lasting tau frames discounts `gamma^tau`).
-    /// Default 0.95.
+    /// Default 0.99 (a success 60 frames = 2 s away is worth 0.55 now).
     pub gamma: f64,
     /// Scaling factor of the reliabilities `exp(lambda * p)`. Default 10.
     pub lambda: f64,
-    /// Window T of the reliabilities, in steps. Default 5 (the paper).
+    /// Window T of the execution-time reliability, in steps. Default 5 (the paper).
     pub window: usize,
+    /// T of the update-time reliability: experience t is assigned over t-T..t+T (cut at trial
+    /// boundaries), so it waits T steps in the delay buffer. The paper gives T only for the
+    /// execution gate; a longer window makes a whole stretch of one opponent behaviour go to
+    /// one module. Default 5 (as T).
+    pub update_window: usize,
     /// Steps H a selected module is held before another may take over. Default 5 (the paper).
     pub hold: usize,
     /// Prior of unseen transitions.
@@ -64,10 +69,15 @@ pub struct LearningConfig {
     pub max_modules: usize,
     /// A new module is created when every module's mean prediction probability over the update
     /// window is below this, and the newest module has learnt at least `min_module_experiences`.
-    /// Default 0.02 (below the unseen prior, so an empty module always wins before a new one is made).
+    /// Default 0.05 (the unseen prior: the newest module is as bad as an empty one).
     pub new_module_threshold: f64,
-    /// Experiences the newest module needs before another module may be created. Default 50.
+    /// Experiences the newest module needs before another module may be created. Default 8000
+    /// (about 150 trials of macro steps), so modules are not split while everything is new.
     pub min_module_experiences: u64,
+    /// Experiences a module needs before the gate lets it act (until then it only learns; an
+    /// empty model predicts novel transitions as well as a trained one and would act at
+    /// random). If no usable module has that many, all usable ones may act. Default 2000.
+    pub min_acting_experiences: u64,
     /// Action selection.
     pub exploration: Exploration,
     /// Initial Q of pairs never tried (optimism drives exploration). Default 0.
@@ -85,15 +95,17 @@ pub struct LearningConfig {
 impl Default for LearningConfig {
     fn default() -> Self {
         LearningConfig {
-            gamma: 0.95,
+            gamma: 0.99,
             lambda: 10.0,
             window: 5,
+            update_window: 5,
             hold: 5,
             prior: Prior::default(),
             initial_modules: 1,
             max_modules: 2,
-            new_module_threshold: 0.02,
-            min_module_experiences: 50,
+            new_module_threshold: 0.05,
+            min_module_experiences: 8000,
+            min_acting_experiences: 2000,
             exploration: Exploration::default(),
             q_init: 0.0,
             sweeps_per_step: 32,
@@ -116,6 +128,7 @@ impl LearningConfig {
         check(self.gamma > 0.0 && self.gamma < 1.0, "gamma", "must be in (0, 1)")?;
         check(self.lambda.is_finite() && self.lambda > 0.0, "lambda", "must be > 0")?;
         check(self.window >= 1 && self.window <= 1000, "window", "must be in 1..=1000")?;
+        check(self.update_window >= 1 && self.update_window <= 1000, "update_window", "must be in 1..=1000")?;
         check(self.hold <= 100_000, "hold", "must be <= 100000")?;
         check(self.prior.unseen > 0.0 && self.prior.unseen < 1.0, "prior.unseen", "must be in (0, 1)")?;
         check(self.prior.pseudo_count > 0.0 && self.prior.pseudo_count.is_finite(), "prior.pseudo_count", "must be > 0")?;

@@ -63,7 +63,7 @@ impl LearningSystem {
         let modules = (0..config.initial_modules).map(|_| Module::new(n_states, n_actions, config.q_init)).collect();
         Ok(LearningSystem {
             gate: ExecutionGate::new(config.window, config.hold, config.lambda),
-            delay: DelayBuffer::new(config.window),
+            delay: DelayBuffer::new(config.update_window),
             rng: ChaCha8Rng::seed_from_u64(seed),
             usable: vec![true; config.max_modules],
             frozen: false,
@@ -175,6 +175,11 @@ impl LearningSystem {
         if !usable.iter().any(|u| *u) {
             return Err("none of the usable modules exists yet".into());
         }
+        // A module acts only once it has learnt `min_acting_experiences` experiences (unless no
+        // usable module has): an empty model predicts every novel transition as well as a
+        // trained one and would act at random.
+        let mature: Vec<bool> = (0..n).map(|i| usable[i] && self.assignments[i] >= self.config.min_acting_experiences).collect();
+        let usable = if mature.iter().any(|m| *m) { mature } else { usable };
         let module = self.gate.select(&usable);
         let q = self.modules[module].planner.q_row(state);
         let action = select_action(q, &self.config.exploration, !self.frozen, &mut self.rng) as u32;

@@ -6,10 +6,12 @@ pub mod accuracy;
 pub mod camera;
 pub mod config;
 pub mod features;
+pub mod percept;
 pub mod segment;
 pub mod states;
 
 pub use config::SceneConfig;
+pub use percept::to_percept;
 pub use camera::{Class, FrontCamera, OmniCamera, render_front, render_omni, scene};
 pub use features::{Cameras, Features, opponent};
 pub use states::{INTERCEPTOR_MACRO, PASSER_MACRO, PRIMITIVE, StateSpace, interceptor_macro, passer_macro, passer_primitive};

@@ -1,0 +1,82 @@
+//! In-process training with no IPC, for quick experiments with rewards and controls:
+//! `cargo run --release -p rivals-pipeline --example train -- [trials] [seed] [passer] [interceptor] [modules]`
+//! where passer is `learn|approach|still` and interceptor `learn|block-left|block-right|random|schedule|still`.
+
+use rivals_contract::{Agent, Outcome};
+use rivals_learning::{LearningConfig, LearningSystem};
+use rivals_pipeline::Pipeline;
+use rivals_policy::{ActionSet, Brain, Learner, Policy, agent_seed};
+use rivals_vision::SceneConfig;
+
+fn policy(s: &str) -> Policy {
+    match s {
+        "learn" => Policy::Learn,
+        "approach" => Policy::Approach,
+        "pass-left" => Policy::PassLeft,
+        "pass-right" => Policy::PassRight,
+        "pass-random" => Policy::PassRandom,
+        "block-left" => Policy::BlockLeft,
+        "block-right" => Policy::BlockRight,
+        "random" => Policy::Random,
+        "schedule" => Policy::Schedule,
+        _ => Policy::Still,
+    }
+}
+
+fn brain(agent: Agent, p: Policy, seed: u64, modules: usize) -> Brain {
+    let seed = agent_seed(seed, agent);
+    let learner = (p == Policy::Learn).then(|| {
+        let prim = agent == Agent::Passer && std::env::var("ACTIONS").is_ok_and(|v| v == "primitive");
+        let set = if prim { ActionSet::Primitive } else { ActionSet::Macro };
+        let (s, a) = set.space(agent).unwrap();
+        let env = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
+        let mut config = LearningConfig { initial_modules: 1, max_modules: modules, ..LearningConfig::default() };
+        config.gamma = env("GAMMA", config.gamma);
+        config.new_module_threshold = env("THRESH", config.new_module_threshold);
+        config.min_module_experiences = env("MINEXP", config.min_module_experiences as f64) as u64;
+        config.lambda = env("LAMBDA", config.lambda);
+        config.update_window = env("UWIN", config.update_window as f64) as usize;
+        config.min_acting_experiences = env("ACTEXP", config.min_acting_experiences as f64) as u64;
+        config.initial_modules = env("INIT", 1.0) as usize;
+        config.exploration = rivals_learning::Exploration::EpsilonGreedy { epsilon: env("EPS", 0.1) };
+        Learner::new(LearningSystem::new(config, s, a, seed).unwrap(), !prim, env("MACRO", 60.0) as u32)
+    });
+    Brain::new(agent, p, learner, seed).unwrap()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |i: usize, d: &str| args.get(i).cloned().unwrap_or_else(|| d.to_string());
+    let trials: u32 = arg(1, "1500").parse().unwrap();
+    let seed: u64 = arg(2, "1").parse().unwrap();
+    let modules: usize = arg(5, "2").parse().unwrap();
+    let passer = brain(Agent::Passer, policy(&arg(3, "learn")), seed, modules);
+    let interceptor = brain(Agent::Interceptor, policy(&arg(4, "learn")), seed, modules);
+    let mut p = Pipeline::new(SceneConfig::default(), seed, passer, interceptor).unwrap();
+    let started = std::time::Instant::now();
+    let mut window = [0u32; 4];
+    let mut timeouts = 0;
+    let mut frames_sum = 0u64;
+    for t in 1..=trials {
+        let trial = p.run_trial().unwrap();
+        window[trial.outcome as usize] += 1;
+        timeouts += (trial.frames >= 300) as u32;
+        frames_sum += trial.frames as u64;
+        if t % 100 == 0 {
+            println!(
+                "trials {:>5}: passer {:>3} interceptor {:>3} draw {:>3} (of the last 100)",
+                t,
+                window[Outcome::PasserSuccess as usize],
+                window[Outcome::InterceptorSuccess as usize],
+                window[Outcome::Draw as usize]
+            );
+            let assigned: Vec<_> = p.brains().iter().filter_map(|b| b.learning_system().map(|s| s.assignments().to_vec())).collect();
+            println!("    time-outs {timeouts}, mean frames {}, experiences per module {assigned:?}", frames_sum / 100);
+            window = [0; 4];
+            timeouts = 0;
+            frames_sum = 0;
+        }
+    }
+    let s = started.elapsed().as_secs_f64();
+    println!("{} frames in {s:.1} s ({:.0} frames/s)", p.frames(), p.frames() as f64 / s);
+}

@@ -1,0 +1,113 @@
+//! The learning system driven step by step from percepts: a macro action runs until the macro
+//! state changes or `max_macro_frames` pass (one semi-MDP step of `tau` frames); a primitive
+//! action lasts one frame.
+
+use rivals_contract::{Agent, Outcome, Percept};
+use rivals_learning::{Decision, Experience, LearningConfig, LearningSystem};
+
+use crate::brain::ActionSet;
+
+/// The default learner of `agent`: a fresh learning system over the agent's space for
+/// `actions`, starting with one module and growing up to `max_modules` (1 = monolithic).
+/// The agent process and the in-process pipeline both build learners with this.
+pub fn fresh_learner(agent: Agent, actions: ActionSet, max_modules: usize, max_macro_frames: u32, seed: u64) -> Result<Learner, String> {
+    let (n_states, n_actions) = actions.space(agent)?;
+    let config = LearningConfig { initial_modules: 1, max_modules, ..LearningConfig::default() };
+    let system = LearningSystem::new(config, n_states, n_actions, seed)?;
+    Ok(Learner::new(system, actions == ActionSet::Macro, max_macro_frames))
+}
+
+/// Per-frame reward, so that shorter successes are preferred.
+pub const STEP_REWARD: f64 = -0.001;
+
+/// Reward of a trial outcome for `agent`: +1 own success, -1 opponent success, 0 draw.
+pub fn terminal_reward(agent: Agent, outcome: u8) -> f64 {
+    match (agent, Outcome::from_u8(outcome)) {
+        (Agent::Passer, Some(Outcome::PasserSuccess)) | (Agent::Interceptor, Some(Outcome::InterceptorSuccess)) => 1.0,
+        (Agent::Passer, Some(Outcome::InterceptorSuccess)) | (Agent::Interceptor, Some(Outcome::PasserSuccess)) => -1.0,
+        _ => 0.0,
+    }
+}
+
+/// A running macro action.
+#[derive(Debug, Clone)]
+struct Running {
+    state: u32,
+    action: u32,
+    reward: f64,
+    frames: u32,
+}
+
+/// The learner side of an agent.
+#[derive(Debug, Clone)]
+pub struct Learner {
+    system: LearningSystem,
+    macro_actions: bool,
+    max_macro_frames: u32,
+    running: Option<Running>,
+    last: Option<Decision>,
+    decisions: u64,
+}
+
+impl Learner {
+    /// Drives `system` with macro actions (`macro_actions`) or primitive ones.
+    pub fn new(system: LearningSystem, macro_actions: bool, max_macro_frames: u32) -> Self {
+        Learner { system, macro_actions, max_macro_frames: max_macro_frames.max(1), running: None, last: None, decisions: 0 }
+    }
+
+    /// The learning system.
+    pub fn system(&self) -> &LearningSystem {
+        &self.system
+    }
+
+    /// Whether actions are macro actions.
+    pub fn macro_actions(&self) -> bool {
+        self.macro_actions
+    }
+
+    /// The decision behind the action running now.
+    pub fn last_decision(&self) -> Option<&Decision> {
+        self.last.as_ref()
+    }
+
+    /// Decisions taken so far (macro or primitive steps started).
+    pub fn decisions(&self) -> u64 {
+        self.decisions
+    }
+
+    fn state_of(&self, p: &Percept) -> u32 {
+        if self.macro_actions { p.state_macro } else { p.state_primitive }
+    }
+
+    /// One frame: closes the running step if it is over (an experience), and returns the
+    /// action to run now and whether it was newly chosen.
+    pub fn step(&mut self, p: &Percept) -> Result<(u32, bool), String> {
+        let s = self.state_of(p);
+        if let Some(r) = &mut self.running {
+            r.frames += 1;
+            r.reward += STEP_REWARD;
+            let done = !self.macro_actions || s != r.state || r.frames >= self.max_macro_frames;
+            if !done {
+                return Ok((r.action, false));
+            }
+            let e = Experience { state: r.state, action: r.action, reward: r.reward, next: Some(s), tau: r.frames };
+            self.system.observe(e)?;
+        }
+        let d = self.system.act(s)?;
+        let action = d.action;
+        self.running = Some(Running { state: s, action, reward: 0.0, frames: 0 });
+        self.last = Some(d);
+        self.decisions += 1;
+        Ok((action, true))
+    }
+
+    /// Ends the trial: the running step ends in the terminal state with `reward`.
+    pub fn end_trial(&mut self, reward: f64) -> Result<(), String> {
+        if let Some(r) = self.running.take() {
+            let e = Experience { state: r.state, action: r.action, reward: r.reward + reward, next: None, tau: r.frames + 1 };
+            self.system.observe(e)?;
+        }
+        self.system.end_trial();
+        Ok(())
+    }
+}
