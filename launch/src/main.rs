@@ -1,6 +1,9 @@
 //! `rivals`: launch runs and work with them.
 
 mod launch_file;
+mod monitor;
+mod plot;
+mod results;
 mod run_dir;
 mod supervisor;
 
@@ -106,11 +109,53 @@ fn launch(args: LaunchArgs, start: bool) -> ExitCode {
     if !args.quiet {
         eprintln!("[rivals] run {run_id}: {} processes, {} mode, seed {} -> {}", plan.processes.len(), plan.run.mode, plan.run.seed, dir.path.display());
     }
-    let result = supervisor::run(&plan, &ctx, &dir, args.quiet);
+    // Watch the trials if some process announces them.
+    let events = rivals_contract::topics::TRIAL_EVENTS.name;
+    let monitor = if plan.processes.iter().any(|p| p.publishes.iter().any(|t| t == events)) {
+        match monitor::Monitor::start(&ctx, plan.run.trials, !args.quiet) {
+            Ok(m) => Some(m),
+            Err(e) => {
+                eprintln!("error: cannot watch the run's trials: {e}");
+                ctx.remove_resources();
+                return ExitCode::FAILURE;
+            }
+        }
+    } else {
+        None
+    };
+    let observers: Vec<&str> = if monitor.is_some() { vec![events] } else { Vec::new() };
+    let result = supervisor::run(&plan, &ctx, &dir, args.quiet, &observers);
+    let trial_log = monitor.map(|m| m.finish());
     let removed = ctx.remove_resources();
     tracing::debug!("removed {removed} shared-memory entries of run {run_id}");
     match result {
-        Ok((outcome, summary)) => {
+        Ok((outcome, mut summary)) => {
+            match trial_log {
+                Some(Ok(log)) if !log.trials.is_empty() => match results::write(&dir.path, &log) {
+                    Ok(table) => {
+                        if !args.quiet {
+                            let get = |k: &str| table.get(k).and_then(|v| v.as_integer()).unwrap_or(0);
+                            let rate = |k: &str| 100.0 * table.get(k).and_then(|v| v.as_float()).unwrap_or(0.0);
+                            eprintln!(
+                                "[rivals] {} trials: passer {} interceptor {} draw {}; last {}: passer {:.0}% interceptor {:.0}% draw {:.0}%; curve: {}",
+                                get("trials"),
+                                get("passer_successes"),
+                                get("interceptor_successes"),
+                                get("draws"),
+                                monitor::WINDOW,
+                                rate("last50_passer"),
+                                rate("last50_interceptor"),
+                                rate("last50_draw"),
+                                dir.path.join("learning_curve.png").display()
+                            );
+                        }
+                        summary.insert("results".into(), toml::Value::Table(table));
+                    }
+                    Err(e) => eprintln!("[rivals] cannot write the results: {e}"),
+                },
+                Some(Err(e)) => eprintln!("[rivals] the trial monitor failed: {e}"),
+                _ => {}
+            }
             let _ = dir.write_summary(&summary);
             match &outcome {
                 supervisor::RunOutcome::Succeeded => eprintln!("[rivals] run {run_id} succeeded"),

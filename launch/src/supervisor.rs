@@ -71,7 +71,9 @@ fn describe(status: ExitStatus) -> String {
 }
 
 /// Runs a validated plan to the end.
-pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool) -> std::io::Result<(RunOutcome, toml::Table)> {
+/// `observers` are topics the launcher itself subscribes to (the monitor): lockstep publishers
+/// wait for them too.
+pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: &[&str]) -> std::io::Result<(RunOutcome, toml::Table)> {
     // Register before the first spawn so no SIGCHLD is missed.
     let mut signals = Signals::new([SIGINT, SIGTERM, SIGCHLD])?;
     let handle = signals.handle();
@@ -85,7 +87,11 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool) -> std::io:
     });
 
     ctx.write_owner(std::process::id()).map_err(|e| std::io::Error::other(e.to_string()))?;
-    let expected = rivals_bus::format_expected(plan.expected_subscribers().iter().map(|(k, v)| (k.as_str(), *v)));
+    let mut counts = plan.expected_subscribers();
+    for t in observers {
+        *counts.entry(t.to_string()).or_insert(0) += 1;
+    }
+    let expected = rivals_bus::format_expected(counts.iter().map(|(k, v)| (k.as_str(), *v)));
 
     let mut slots = Vec::new();
     for p in &plan.processes {

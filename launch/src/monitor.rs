@@ -1,0 +1,138 @@
+//! The launcher's view of a run in progress: it subscribes to the trial events (like any other
+//! process, without disturbing the run), shows a progress bar with the success rates so far, and
+//! keeps every trial's outcome for the summary and the learning curve.
+
+use std::io::IsTerminal;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rivals_bus::{Bus, RunContext};
+use rivals_contract::{Outcome, TrialEventKind, topics};
+
+/// Trials over which the "so far" rates are computed (the paper's success rate window).
+pub const WINDOW: usize = 50;
+
+/// One finished trial.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TrialResult {
+    /// Trial number (1-based).
+    pub trial: u32,
+    /// Outcome.
+    pub outcome: Outcome,
+    /// Frames the trial lasted.
+    pub frames: u32,
+}
+
+/// Everything the monitor saw.
+#[derive(Debug, Clone, Default)]
+pub struct TrialLog {
+    /// Finished trials in order.
+    pub trials: Vec<TrialResult>,
+    /// Trial events lost (sequence gaps); 0 unless the monitor fell behind.
+    pub lost_events: u64,
+    /// True once the simulator announced the end of the run.
+    pub run_ended: bool,
+}
+
+impl TrialLog {
+    /// Rates `(passer, interceptor, draw)` over the last `WINDOW` trials up to index `end`.
+    pub fn window_rates(&self, end: usize) -> (f64, f64, f64) {
+        let start = end.saturating_sub(WINDOW);
+        let slice = &self.trials[start..end];
+        let n = slice.len().max(1) as f64;
+        let count = |o: Outcome| slice.iter().filter(|t| t.outcome == o).count() as f64 / n;
+        (count(Outcome::PasserSuccess), count(Outcome::InterceptorSuccess), count(Outcome::Draw))
+    }
+}
+
+/// A running monitor.
+pub struct Monitor {
+    stop: Sender<()>,
+    handle: JoinHandle<Result<TrialLog, String>>,
+}
+
+fn rates_message(log: &TrialLog) -> String {
+    let (p, i, d) = log.window_rates(log.trials.len());
+    format!("last {WINDOW}: passer {:.0}% interceptor {:.0}% draw {:.0}%", 100.0 * p, 100.0 * i, 100.0 * d)
+}
+
+impl Monitor {
+    /// Subscribes to the run's trial events and returns once the subscription exists (so no
+    /// event of the run is missed). `show` draws the bar on a terminal, or prints a line every
+    /// tenth of the run otherwise.
+    pub fn start(ctx: &RunContext, total_trials: u32, show: bool) -> Result<Monitor, String> {
+        let (stop, stop_rx) = bounded::<()>(1);
+        let (ready_tx, ready_rx) = bounded::<Result<(), String>>(1);
+        let ctx = ctx.clone();
+        let handle = std::thread::Builder::new()
+            .name("monitor".into())
+            .spawn(move || watch(&ctx, total_trials, show, &ready_tx, &stop_rx))
+            .map_err(|e| format!("cannot start the monitor thread: {e}"))?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Monitor { stop, handle }),
+            Ok(Err(e)) => Err(e),
+            Err(_) => Err(handle.join().map_or_else(|_| "the monitor thread panicked".into(), |r| r.err().unwrap_or_default())),
+        }
+    }
+
+    /// Stops watching and returns what was seen.
+    pub fn finish(self) -> Result<TrialLog, String> {
+        let _ = self.stop.send(());
+        self.handle.join().map_err(|_| "the monitor thread panicked".to_string())?
+    }
+}
+
+fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<(), String>>, stop: &Receiver<()>) -> Result<TrialLog, String> {
+    let setup = || -> Result<_, String> {
+        let bus = Bus::join(ctx, "rivals-monitor").map_err(|e| e.to_string())?;
+        let events = bus.subscriber(&topics::TRIAL_EVENTS).map_err(|e| e.to_string())?;
+        Ok((bus, events))
+    };
+    let (_bus, events) = match setup() {
+        Ok(v) => {
+            let _ = ready.send(Ok(()));
+            v
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e.clone()));
+            return Err(e);
+        }
+    };
+    let terminal = show && std::io::stderr().is_terminal();
+    let bar = ProgressBar::with_draw_target(Some(total_trials as u64), if terminal { ProgressDrawTarget::stderr_with_hz(5) } else { ProgressDrawTarget::hidden() });
+    bar.set_style(
+        ProgressStyle::with_template("[rivals] {bar:30.cyan/blue} {pos}/{len} trials  {msg}  ({elapsed} < {eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let step = (total_trials / 10).max(1);
+    let mut log = TrialLog::default();
+    loop {
+        let stopping = match stop.recv_timeout(Duration::from_millis(100)) {
+            Err(RecvTimeoutError::Timeout) => false,
+            _ => true,
+        };
+        while let Some(sample) = events.try_recv().map_err(|e| e.to_string())? {
+            let e = *sample.payload();
+            if e.kind == TrialEventKind::End as u8 {
+                let outcome = Outcome::from_u8(e.outcome).unwrap_or(Outcome::None);
+                log.trials.push(TrialResult { trial: e.trial, outcome, frames: e.frames });
+                bar.set_position(log.trials.len() as u64);
+                bar.set_message(rates_message(&log));
+                if show && !terminal && (log.trials.len() as u32) % step == 0 {
+                    eprintln!("[rivals] {}/{} trials, {}", log.trials.len(), total_trials, rates_message(&log));
+                }
+            } else if e.kind == TrialEventKind::RunEnd as u8 {
+                log.run_ended = true;
+            }
+        }
+        if stopping {
+            break;
+        }
+    }
+    bar.finish_and_clear();
+    log.lost_events = events.gaps();
+    Ok(log)
+}
