@@ -1,5 +1,6 @@
 //! `rivals`: launch runs and work with them.
 
+mod experiment;
 mod launch_file;
 mod monitor;
 mod plot;
@@ -28,6 +29,8 @@ enum Cmd {
     Check(LaunchArgs),
     /// Remove shared memory and files left by runs whose launcher is gone.
     Clean,
+    /// Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report.
+    Experiment(experiment::ExperimentArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -54,6 +57,7 @@ fn main() -> ExitCode {
     match cli.command {
         Cmd::Launch(args) => launch(args, true),
         Cmd::Check(args) => launch(args, false),
+        Cmd::Experiment(args) => experiment::main(args),
         Cmd::Clean => {
             let cleaned = rivals_bus::clean_stale_runs();
             println!("removed the resources of {} stale run(s){}", cleaned.len(), if cleaned.is_empty() { String::new() } else { format!(": {}", cleaned.join(", ")) });

@@ -4,7 +4,8 @@
 //!
 //! Policies: `learn` (the multi-module learning system, macro or primitive actions) or a scripted
 //! behaviour: `approach`, `pass-left`, `pass-right`, `pass-random` (passer), `block-left`, `block-right`, `random` (one side per trial),
-//! `schedule` (right for trials 1-250, left for 251-500, random after), `still`.
+//! `schedule` (right for trials 1-250, left for 251-500, random after), `alternate` (left for
+//! `--period` trials, then right, ...), `still`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -36,6 +37,7 @@ enum PolicyArg {
     BlockRight,
     Random,
     Schedule,
+    Alternate,
     Still,
 }
 
@@ -65,6 +67,9 @@ struct Args {
     /// Evaluation: freeze learning and exploration.
     #[arg(long)]
     eval: bool,
+    /// Trials per side of `--policy alternate` (left first).
+    #[arg(long, default_value_t = 10)]
+    period: u32,
     /// Modules allowed to act, e.g. `0` or `0,1` (default: all).
     #[arg(long, value_delimiter = ',')]
     use_modules: Vec<usize>,
@@ -106,7 +111,7 @@ fn main() -> ExitCode {
     rivals_bus::exit_code(run(&args))
 }
 
-fn policy(p: PolicyArg) -> Policy {
+fn policy(p: PolicyArg, args: &Args) -> Policy {
     match p {
         PolicyArg::Learn => Policy::Learn,
         PolicyArg::Approach => Policy::Approach,
@@ -117,12 +122,13 @@ fn policy(p: PolicyArg) -> Policy {
         PolicyArg::BlockRight => Policy::BlockRight,
         PolicyArg::Random => Policy::Random,
         PolicyArg::Schedule => Policy::Schedule,
+        PolicyArg::Alternate => Policy::Alternate { period: args.period },
         PolicyArg::Still => Policy::Still,
     }
 }
 
 fn build_brain(args: &Args, agent: Agent, seed: u64) -> Result<Brain, String> {
-    let policy = policy(args.policy);
+    let policy = policy(args.policy, args);
     let actions = match args.actions {
         Actions::Macro => ActionSet::Macro,
         Actions::Primitive => ActionSet::Primitive,

@@ -25,6 +25,9 @@ struct Args {
     /// Seed (default: $RIVALS_SEED, else 1).
     #[arg(long)]
     seed: Option<u64>,
+    /// Stop the run after this many frames (the trial in progress is cut; 0 = no limit).
+    #[arg(long, default_value_t = 0)]
+    frames: u64,
     /// How long a lockstep frame may wait for the agents' commands before the run fails, s.
     #[arg(long, default_value_t = 30.0)]
     stall_timeout_s: f64,
@@ -119,6 +122,26 @@ fn velocity(c: &Command) -> [f64; 3] {
     [c.vx as f64, c.vy as f64, c.w as f64]
 }
 
+/// Frame-to-command latencies: camera frame published (the command's `origin_ns`) to command
+/// published, both CLOCK_MONOTONIC stamps of the headers.
+#[derive(Default)]
+struct Latencies(Vec<u64>);
+
+impl Latencies {
+    fn record(&mut self, h: &rivals_contract::Header) {
+        self.0.push(h.publish_ns.saturating_sub(h.origin_ns));
+    }
+
+    fn report(&mut self) -> String {
+        if self.0.is_empty() {
+            return String::new();
+        }
+        self.0.sort_unstable();
+        let at = |q: f64| self.0[((self.0.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0;
+        format!("; frame-to-command latency p50 {:.0} us p99 {:.0} us max {:.0} us over {} commands", at(0.5), at(0.99), at(1.0), self.0.len())
+    }
+}
+
 fn run(args: &Args) -> Result<(), String> {
     let cfg = SceneConfig::load(args.scene.as_deref())?;
     let trials = match args.trials {
@@ -166,9 +189,13 @@ fn run(args: &Args) -> Result<(), String> {
     let mut tally = [0u32; 4];
     let mut deadlines = DeadlineStats::default();
     let mut last_cmd = [[0.0; 3]; 2];
+    let mut latencies = Latencies::default();
     let started = Instant::now();
     let mut stopped = false;
     'trials: for _ in 0..trials {
+        if args.frames > 0 && frame >= args.frames {
+            break;
+        }
         world.start_trial();
         ports.events.send(frame, None, event(TrialEventKind::Start, Outcome::None, world.trial(), 0, trials, 255)).map_err(|e| e.to_string())?;
         loop {
@@ -182,6 +209,7 @@ fn run(args: &Args) -> Result<(), String> {
                             while let Some(c) = sub.try_recv().map_err(|e| e.to_string())? {
                                 if c.user_header().frame == frame {
                                     got[i] = Some(velocity(c.payload()));
+                                    latencies.record(c.user_header());
                                 }
                             }
                         }
@@ -211,6 +239,7 @@ fn run(args: &Args) -> Result<(), String> {
                         while let Some(c) = sub.try_recv().map_err(|e| e.to_string())? {
                             if c.user_header().frame == frame {
                                 got[i] = Some(velocity(c.payload()));
+                                latencies.record(c.user_header());
                             }
                         }
                     }
@@ -224,6 +253,9 @@ fn run(args: &Args) -> Result<(), String> {
             }
             let result = world.step(last_cmd[0], last_cmd[1]);
             frame += 1;
+            if args.frames > 0 && frame >= args.frames && result.outcome.is_none() {
+                break 'trials;
+            }
             if let Some(o) = result.outcome {
                 let (outcome, receiver) = wire_outcome(o);
                 tally[outcome as usize] += 1;
@@ -237,13 +269,14 @@ fn run(args: &Args) -> Result<(), String> {
     ports.events.send(frame, None, event(TrialEventKind::RunEnd, Outcome::None, world.trial(), 0, trials, 255)).map_err(|e| e.to_string())?;
     let secs = started.elapsed().as_secs_f64();
     println!(
-        "sim: {} trials, {frame} frames in {secs:.2} s ({:.0} frames/s); passer {} interceptor {} draw {}{}{}",
+        "sim: {} trials, {frame} frames in {secs:.2} s ({:.0} frames/s); passer {} interceptor {} draw {}{}{}{}",
         world.trial(),
         frame as f64 / secs.max(1e-9),
         tally[Outcome::PasserSuccess as usize],
         tally[Outcome::InterceptorSuccess as usize],
         tally[Outcome::Draw as usize],
         if mode.is_lockstep() { String::new() } else { format!("; deadline misses {} of {}", deadlines.misses, deadlines.frames) },
+        latencies.report(),
         if stopped { " (stopped)" } else { "" }
     );
     Ok(())

@@ -77,6 +77,16 @@ fn main() {
             frames_sum = 0;
         }
     }
+    for b in p.brains_mut() {
+        if let Some(l) = b.learner_mut() {
+            l.system_mut().set_frozen(true);
+        }
+    }
+    let mut eval = [0u32; 4];
+    for _ in 0..100 {
+        eval[p.run_trial().unwrap().outcome as usize] += 1;
+    }
+    println!("frozen, 100 trials: passer {} interceptor {} draw {}", eval[1], eval[2], eval[3]);
     let s = started.elapsed().as_secs_f64();
     println!("{} frames in {s:.1} s ({:.0} frames/s)", p.frames(), p.frames() as f64 / s);
 }

@@ -61,6 +61,11 @@ impl Pipeline {
         &self.brains
     }
 
+    /// Both brains, to change their modes.
+    pub fn brains_mut(&mut self) -> &mut [Brain; 2] {
+        &mut self.brains
+    }
+
     /// Frames run so far.
     pub fn frames(&self) -> u64 {
         self.frames

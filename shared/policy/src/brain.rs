@@ -28,6 +28,11 @@ pub enum Policy {
     Random,
     /// Interceptor: the paper's schedule: right for trials 1-250, left for 251-500, random after.
     Schedule,
+    /// Interceptor: left for `period` trials, then right for `period`, and so on (Fig. 9).
+    Alternate {
+        /// Trials per side.
+        period: u32,
+    },
     /// Stand still.
     Still,
 }
@@ -35,7 +40,7 @@ pub enum Policy {
 impl Policy {
     /// Whether this is a scripted interceptor behaviour.
     pub fn is_blocking(self) -> bool {
-        matches!(self, Policy::BlockLeft | Policy::BlockRight | Policy::Random | Policy::Schedule)
+        matches!(self, Policy::BlockLeft | Policy::BlockRight | Policy::Random | Policy::Schedule | Policy::Alternate { .. })
     }
 }
 
@@ -161,6 +166,7 @@ impl Brain {
             Policy::PassRandom => self.rng.random_bool(0.5),
             Policy::BlockRight | Policy::PassRight => false,
             Policy::Random => self.rng.random_bool(0.5),
+            Policy::Alternate { period } => (trial.saturating_sub(1) / period.max(1)) % 2 == 0,
             Policy::Schedule => match trial {
                 1..=250 => false,
                 251..=500 => true,
@@ -229,6 +235,11 @@ impl Brain {
         cmd.w = v[2];
         fnv(&mut self.digest, &[cmd.action as u8, cmd.module as u8]);
         Ok(cmd)
+    }
+
+    /// The learner, to change its mode.
+    pub fn learner_mut(&mut self) -> Option<&mut Learner> {
+        self.learner.as_mut()
     }
 
     /// Gives the learning system back (for checkpoints).

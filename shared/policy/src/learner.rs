@@ -20,11 +20,17 @@ pub fn fresh_learner(agent: Agent, actions: ActionSet, max_modules: usize, max_m
 /// Per-frame reward, so that shorter successes are preferred.
 pub const STEP_REWARD: f64 = -0.001;
 
-/// Reward of a trial outcome for `agent`: +1 own success, -1 opponent success, 0 draw.
+/// The passer's reward for a draw (time-out or ball out of the field): a failed pass, so that
+/// waiting out the clock is not a safe haven against a good interceptor.
+pub const PASSER_DRAW_REWARD: f64 = -0.5;
+
+/// Reward of a trial outcome for `agent`: +1 own success, -1 opponent success; a draw is
+/// [`PASSER_DRAW_REWARD`] for the passer and 0 for the interceptor (it kept the pass way shut).
 pub fn terminal_reward(agent: Agent, outcome: u8) -> f64 {
     match (agent, Outcome::from_u8(outcome)) {
         (Agent::Passer, Some(Outcome::PasserSuccess)) | (Agent::Interceptor, Some(Outcome::InterceptorSuccess)) => 1.0,
         (Agent::Passer, Some(Outcome::InterceptorSuccess)) | (Agent::Interceptor, Some(Outcome::PasserSuccess)) => -1.0,
+        (Agent::Passer, Some(Outcome::Draw)) => PASSER_DRAW_REWARD,
         _ => 0.0,
     }
 }
@@ -58,6 +64,11 @@ impl Learner {
     /// The learning system.
     pub fn system(&self) -> &LearningSystem {
         &self.system
+    }
+
+    /// The learning system, to change its mode (frozen, usable modules).
+    pub fn system_mut(&mut self) -> &mut LearningSystem {
+        &mut self.system
     }
 
     /// Whether actions are macro actions.

@@ -1,0 +1,178 @@
+//! `rivals experiment`: the paper's experiments, run on the real multi-process system through
+//! the launcher (one `rivals launch` per condition and seed, several at once), with CSV data,
+//! PNG plots and a markdown report that checks the paper's claims on the measured numbers.
+//!
+//! Runs go to `DIR/runs/<run-id>/`, their generated launch files to `DIR/launch/`. A run that
+//! already succeeded in `DIR` with the same launch file is reused, so an interrupted experiment
+//! continues where it stopped, and `all` trains once for Fig. 9 and Table I.
+
+mod data;
+mod fig13;
+mod fig8;
+mod fig9;
+mod jobs;
+mod table1;
+
+use std::fmt::Write as _;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::ValueEnum;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use jobs::Workspace;
+
+/// Which experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Which {
+    /// Fig. 8: multi-module vs monolithic, with and without the schedule.
+    Fig8,
+    /// Fig. 9: the passer's module reliabilities while the opponent changes side.
+    Fig9,
+    /// Fig. 13: simultaneous learning of both agents.
+    Fig13,
+    /// Table I: frozen agents with restricted module sets.
+    Table1,
+    /// Everything above.
+    All,
+}
+
+/// Arguments of `rivals experiment`.
+#[derive(clap::Args, Debug)]
+pub struct ExperimentArgs {
+    /// The experiment.
+    #[arg(value_enum)]
+    which: Which,
+    /// Seeds per condition (1..=N).
+    #[arg(long, default_value_t = 3)]
+    seeds: u32,
+    /// Learning trials per run.
+    #[arg(long, default_value_t = 1500)]
+    trials: u32,
+    /// Evaluation trials per seed and cell of Table I.
+    #[arg(long, default_value_t = 100)]
+    eval_trials: u32,
+    /// Output directory.
+    #[arg(long, default_value = "experiments")]
+    out: PathBuf,
+    /// Runs at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Passer action set in Fig. 8 and 9: `macro` (default) or `primitive` (the paper's Fig. 8).
+    #[arg(long, default_value = "macro", value_parser = ["macro", "primitive"])]
+    passer_actions: String,
+}
+
+/// Shared by every experiment.
+pub struct Context {
+    ws: Workspace,
+    seeds: u32,
+    trials: u32,
+    eval_trials: u32,
+    passer_actions: &'static str,
+    bar: ProgressBar,
+}
+
+impl Context {
+    fn out(&self) -> &Path {
+        &self.ws.out
+    }
+}
+
+/// A part of the report.
+pub struct Section {
+    title: String,
+    markdown: String,
+}
+
+/// Appends a checked claim to a report section.
+fn check(md: &mut String, holds: bool, claim: &str) {
+    let _ = writeln!(md, "- {} {claim}", if holds { "**reproduced:**" } else { "**not reproduced:**" });
+}
+
+fn tag_of(out: &Path) -> String {
+    let key = std::fs::canonicalize(out).unwrap_or_else(|_| out.to_path_buf());
+    let mut h: u32 = 0x811c9dc5;
+    for b in key.display().to_string().bytes() {
+        h = (h ^ b as u32).wrapping_mul(0x01000193);
+    }
+    format!("{:06x}", h & 0xff_ffff)
+}
+
+/// Runs `rivals experiment`.
+pub fn main(args: ExperimentArgs) -> ExitCode {
+    if args.seeds == 0 || args.trials == 0 || args.eval_trials == 0 {
+        eprintln!("error: --seeds, --trials and --eval-trials must be at least 1");
+        return ExitCode::from(2);
+    }
+    if let Err(e) = std::fs::create_dir_all(&args.out) {
+        eprintln!("error: --out {}: {e}", args.out.display());
+        return ExitCode::from(2);
+    }
+    let parallel = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).max(1);
+    let bar = ProgressBar::with_draw_target(Some(0), if std::io::stderr().is_terminal() { ProgressDrawTarget::stderr_with_hz(4) } else { ProgressDrawTarget::hidden() });
+    bar.set_style(ProgressStyle::with_template("[rivals] {bar:30.cyan/blue} {pos}/{len} runs  {msg}  ({elapsed})").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
+    let passer_actions = if args.passer_actions == "primitive" { "primitive" } else { "macro" };
+    let cx = Context { ws: Workspace { out: args.out.clone(), parallel, tag: tag_of(&args.out) }, seeds: args.seeds, trials: args.trials, eval_trials: args.eval_trials, passer_actions, bar };
+    let which: Vec<Which> = match args.which {
+        Which::All => vec![Which::Fig8, Which::Fig13, Which::Fig9, Which::Table1],
+        w => vec![w],
+    };
+    // Progress total: every run the selection makes (cached ones count as done at once).
+    let total: u64 = which
+        .iter()
+        .map(|w| match w {
+            Which::Fig8 => 4 * cx.seeds as u64,
+            Which::Fig9 => 2,
+            Which::Fig13 => cx.seeds as u64,
+            Which::Table1 => 10 * cx.seeds as u64,
+            Which::All => 0,
+        })
+        .sum();
+    cx.bar.set_length(total);
+    let started = std::time::Instant::now();
+    let mut sections = Vec::new();
+    for w in &which {
+        let r = match w {
+            Which::Fig8 => fig8::run(&cx),
+            Which::Fig9 => fig9::run(&cx),
+            Which::Fig13 => fig13::run(&cx),
+            Which::Table1 => table1::run(&cx),
+            Which::All => unreachable!("expanded above"),
+        };
+        match r {
+            Ok(s) => {
+                eprintln!("[rivals] {} done", s.title);
+                sections.push(s);
+            }
+            Err(e) => {
+                cx.bar.finish_and_clear();
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    cx.bar.finish_and_clear();
+    let mut report = String::from("# Rivals: reproduction of the paper's experiments\n\n");
+    let _ = writeln!(
+        report,
+        "Generated by `rivals experiment {}` ({} seed(s), {} trials, {} evaluation trials, {} runs at once) in {:.0} s. Every number comes from real multi-process runs (sim, perception, two agent processes on iceoryx2) under `runs/`; CSV data next to each plot. See docs/reproduction.md for the open choices.\n",
+        format!("{:?}", args.which).to_lowercase(),
+        cx.seeds,
+        cx.trials,
+        cx.eval_trials,
+        parallel,
+        started.elapsed().as_secs_f64()
+    );
+    for s in &sections {
+        let _ = writeln!(report, "## {}\n\n{}", s.title, s.markdown);
+    }
+    let path = args.out.join("report.md");
+    if let Err(e) = std::fs::write(&path, report) {
+        eprintln!("error: {}: {e}", path.display());
+        return ExitCode::FAILURE;
+    }
+    eprintln!("[rivals] report: {}", path.display());
+    ExitCode::SUCCESS
+}

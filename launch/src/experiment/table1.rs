@@ -1,0 +1,126 @@
+//! Table I: after simultaneous learning, both agents are frozen (no learning, no exploration)
+//! and play with each combination of the modules they may use.
+
+use std::fmt::Write as _;
+
+use super::data::{module_experiences, outcomes, wilson};
+use super::jobs::{AgentSpec, Job};
+use super::{Context, Section, check, fig13};
+
+/// Module sets of the table: label and `--use-modules` value.
+const SETS: [(&str, &str); 3] = [("LM0", "0"), ("LM1", "1"), ("LM0+LM1", "0,1")];
+
+/// Pooled counts of one cell.
+#[derive(Default, Clone, Copy)]
+struct Cell {
+    passer: usize,
+    interceptor: usize,
+    draw: usize,
+    runs: usize,
+}
+
+impl Cell {
+    fn n(&self) -> usize {
+        self.passer + self.interceptor + self.draw
+    }
+    fn rate(&self, k: usize) -> f64 {
+        k as f64 / self.n().max(1) as f64
+    }
+    fn pct(&self, k: usize) -> String {
+        let (lo, hi) = wilson(k, self.n());
+        format!("{:.0}% [{:.0}, {:.0}]", 100.0 * self.rate(k), 100.0 * lo, 100.0 * hi)
+    }
+}
+
+/// Trains (or reuses Fig. 13's runs), evaluates every combination; returns the section.
+pub fn run(cx: &Context) -> Result<Section, String> {
+    let trained = fig13::train(cx)?;
+    let mut jobs = Vec::new();
+    let mut cells = Vec::new();
+    let mut missing = Vec::new();
+    for (s, dir) in trained.iter().enumerate() {
+        let seed = s as u32 + 1;
+        let modules = [module_experiences(dir, "passer")?, module_experiences(dir, "interceptor")?];
+        for (pi, (_, pm)) in SETS.iter().enumerate() {
+            for (ii, (_, im)) in SETS.iter().enumerate() {
+                let exists = |have: &[u64], set: &str| set.split(',').all(|m| m.parse::<usize>().is_ok_and(|m| m < have.len()));
+                if !exists(&modules[0], pm) || !exists(&modules[1], im) {
+                    missing.push(format!("seed {seed}: passer modules {:?}, interceptor modules {:?}", modules[0], modules[1]));
+                    continue;
+                }
+                let ckpt = |agent: &str| dir.join("checkpoints").join(format!("{agent}.ckpt")).display().to_string();
+                jobs.push(Job {
+                    run_id: cx.ws.run_id(&format!("t1-s{seed}-p{pi}-i{ii}")),
+                    trials: cx.eval_trials,
+                    seed: 1000 + seed as u64,
+                    passer: AgentSpec::new(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("passer"), "--eval", "--use-modules", pm]),
+                    interceptor: AgentSpec::new(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("interceptor"), "--eval", "--use-modules", im]),
+                });
+                cells.push((pi, ii));
+            }
+        }
+    }
+    missing.dedup();
+    let dirs = cx.ws.run(&format!("table1: {} evaluation runs", jobs.len()), &jobs, &cx.bar)?;
+    let mut table = [[Cell::default(); 3]; 3];
+    for (dir, (pi, ii)) in dirs.iter().zip(&cells) {
+        let c = &mut table[*pi][*ii];
+        for o in outcomes(dir)? {
+            match o.as_str() {
+                "passer" => c.passer += 1,
+                "interceptor" => c.interceptor += 1,
+                _ => c.draw += 1,
+            }
+        }
+        c.runs += 1;
+    }
+    let mut csv = String::from("passer_modules,interceptor_modules,trials,passer,interceptor,draw\n");
+    let mut md = String::new();
+    let _ = writeln!(md, "After the {} trials of Fig. 13's simultaneous learning, both agents are frozen (`--eval`: no learning, no exploration) and restricted to a module set (`--use-modules`); {} evaluation trials per seed and cell, pooled over {} seed(s). Each cell: passer / interceptor / draw rate with its Wilson 95% interval.\n", cx.trials, cx.eval_trials, cx.seeds);
+    let _ = writeln!(md, "| passer \\ interceptor | {} | {} | {} |\n|---|---|---|---|", SETS[0].0, SETS[1].0, SETS[2].0);
+    for (pi, (pl, _)) in SETS.iter().enumerate() {
+        let _ = write!(md, "| **{pl}** |");
+        for (ii, (il, _)) in SETS.iter().enumerate() {
+            let c = table[pi][ii];
+            let _ = writeln!(csv, "{pl},{il},{},{},{},{}", c.n(), c.passer, c.interceptor, c.draw);
+            if c.n() == 0 {
+                let _ = write!(md, " n/a |");
+            } else {
+                let _ = write!(md, " {} / {} / {} |", c.pct(c.passer), c.pct(c.interceptor), c.pct(c.draw));
+            }
+        }
+        md.push('\n');
+    }
+    let path = cx.out().join("table1.csv");
+    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+    for m in &missing {
+        let _ = writeln!(md, "\nCells needing a module that was never created are left out ({m}).");
+    }
+    let _ = writeln!(md, "\nPaper's claims, checked on these numbers:\n");
+    let p = |pi: usize, ii: usize| table[pi][ii].rate(table[pi][ii].passer);
+    let i = |pi: usize, ii: usize| table[pi][ii].rate(table[pi][ii].interceptor);
+    let ok = |pi: usize, ii: usize| table[pi][ii].n() > 0;
+    // The side that switches between its two modules beats the same side with one module.
+    let mut passer_better = Vec::new();
+    let mut interceptor_better = Vec::new();
+    for other in 0..3 {
+        for single in 0..2 {
+            if ok(2, other) && ok(single, other) {
+                passer_better.push((p(2, other) > p(single, other), format!("{} vs {}: {:.2} > {:.2}", SETS[2].0, SETS[single].0, p(2, other), p(single, other))));
+            }
+            if ok(other, 2) && ok(other, single) {
+                interceptor_better.push((i(other, 2) > i(other, single), format!("{} vs {}: {:.2} > {:.2}", SETS[2].0, SETS[single].0, i(other, 2), i(other, single))));
+            }
+        }
+    }
+    let summarise = |v: &[(bool, String)]| format!("{} of {} comparisons ({})", v.iter().filter(|x| x.0).count(), v.len(), v.iter().map(|x| x.1.clone()).collect::<Vec<_>>().join("; "));
+    check(&mut md, !passer_better.is_empty() && passer_better.iter().all(|x| x.0), &format!("a passer switching between LM0 and LM1 beats the passer with one module, against the same interceptor: {}", summarise(&passer_better)));
+    check(&mut md, !interceptor_better.is_empty() && interceptor_better.iter().all(|x| x.0), &format!("an interceptor switching between LM0 and LM1 beats the interceptor with one module, against the same passer: {}", summarise(&interceptor_better)));
+    if ok(2, 0) {
+        let c = table[2][0];
+        let (a, b, d) = (100.0 * c.rate(c.passer), 100.0 * c.rate(c.interceptor), 100.0 * c.rate(c.draw));
+        let close = (a - 59.0).abs() <= 10.0 && (b - 23.0).abs() <= 10.0 && (d - 18.0).abs() <= 10.0;
+        check(&mut md, close, &format!("passer LM0+LM1 vs interceptor LM0 within 10 points of 59 / 23 / 18 % (measured {a:.0} / {b:.0} / {d:.0} %)"));
+    }
+    Ok(Section { title: "Table I: frozen agents with restricted module sets".into(), markdown: md })
+}
