@@ -2,6 +2,7 @@
 
 mod experiment;
 mod launch_file;
+mod log_tools;
 mod monitor;
 mod plot;
 mod results;
@@ -29,6 +30,11 @@ enum Cmd {
     Check(LaunchArgs),
     /// Remove shared memory and files left by runs whose launcher is gone.
     Clean,
+    /// Inspect a recording (MCAP): info, echo, export, plot.
+    #[command(subcommand)]
+    Log(log_tools::LogCmd),
+    /// Record a running run: attach the recorder to its services until the run ends.
+    Record(RecordArgs),
     /// Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report.
     Experiment(experiment::ExperimentArgs),
 }
@@ -51,6 +57,56 @@ struct LaunchArgs {
     quiet: bool,
 }
 
+#[derive(clap::Args, Debug)]
+struct RecordArgs {
+    /// The run id (see `runs/`).
+    #[arg(long)]
+    run: String,
+    /// Output file (default: runs/<run-id>/recording.mcap).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Directory holding the run directories.
+    #[arg(long, default_value = "runs")]
+    runs_dir: PathBuf,
+    /// Only these services (comma-separated).
+    #[arg(long)]
+    topics: Option<String>,
+}
+
+/// `rivals record --run ID`: starts `rivals-logger --attach` on that run's services.
+fn record(args: RecordArgs) -> ExitCode {
+    let ctx = match rivals_bus::RunContext::new(&args.run) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: --run: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if ctx.shm_entries().is_empty() {
+        eprintln!("error: --run {}: no running run with that id (no shared memory of it)", args.run);
+        return ExitCode::from(2);
+    }
+    let exe = std::env::current_exe().ok().and_then(|e| e.parent().map(|d| d.join("rivals-logger"))).filter(|p| p.exists());
+    let Some(exe) = exe else {
+        eprintln!("error: rivals-logger not found next to rivals; build it with `cargo build --release`");
+        return ExitCode::FAILURE;
+    };
+    let out = args.out.unwrap_or_else(|| args.runs_dir.join(&args.run).join("recording.mcap"));
+    let mut cmd = std::process::Command::new(exe);
+    cmd.arg("--attach").arg("--out").arg(&out).env(rivals_bus::ENV_RUN_ID, &args.run);
+    if let Some(t) = &args.topics {
+        cmd.arg("--topics").arg(t);
+    }
+    match cmd.status() {
+        Ok(s) if s.success() => ExitCode::SUCCESS,
+        Ok(s) => ExitCode::from(s.code().unwrap_or(1) as u8),
+        Err(e) => {
+            eprintln!("error: cannot start rivals-logger: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 fn main() -> ExitCode {
     rivals_bus::init_logging();
     let cli = Cli::parse();
@@ -58,6 +114,8 @@ fn main() -> ExitCode {
         Cmd::Launch(args) => launch(args, true),
         Cmd::Check(args) => launch(args, false),
         Cmd::Experiment(args) => experiment::main(args),
+        Cmd::Log(cmd) => log_tools::main(cmd),
+        Cmd::Record(args) => record(args),
         Cmd::Clean => {
             let cleaned = rivals_bus::clean_stale_runs();
             println!("removed the resources of {} stale run(s){}", cleaned.len(), if cleaned.is_empty() { String::new() } else { format!(": {}", cleaned.join(", ")) });

@@ -105,7 +105,10 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             stopped_by_us: false,
         });
     }
-    let env = ChildEnv { plan, ctx, dir, expected: &expected, quiet };
+    // A recorder in the graph publishes `log/ack`: lockstep sources then wait for it.
+    let ack = rivals_contract::topics::LOG_ACK.name;
+    let flow_control = if plan.processes.iter().any(|p| p.publishes.iter().any(|t| t == ack)) { ack } else { "" };
+    let env = ChildEnv { plan, ctx, dir, expected: &expected, flow_control, quiet };
     let mut outcome = None;
     for slot in slots.iter_mut() {
         if let Err(e) = spawn(slot, &env) {
@@ -211,6 +214,7 @@ struct ChildEnv<'a> {
     ctx: &'a RunContext,
     dir: &'a RunDir,
     expected: &'a str,
+    flow_control: &'a str,
     quiet: bool,
 }
 
@@ -230,7 +234,8 @@ fn spawn(slot: &mut Slot, env: &ChildEnv) -> std::io::Result<()> {
         .env(rivals_bus::ENV_RATE_HZ, env.plan.run.rate_hz.to_string())
         .env("RIVALS_SEED", env.plan.run.seed.to_string())
         .env("RIVALS_TRIALS", env.plan.run.trials.to_string())
-        .env(rivals_bus::ENV_SUBSCRIBERS, env.expected);
+        .env(rivals_bus::ENV_SUBSCRIBERS, env.expected)
+        .env(rivals_bus::ENV_FLOW_CONTROL, env.flow_control);
     for (k, v) in &env.plan.run.settings {
         let value = match v {
             toml::Value::String(s) => s.clone(),

@@ -36,6 +36,9 @@ struct Args {
     ports: bool,
 }
 
+/// Frames a recorder may be behind in lockstep (camera queues hold 4).
+const RECORDER_LAG: u64 = 3;
+
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> Result<T, String> {
     match std::env::var(name) {
         Ok(v) => v.parse().map_err(|_| format!("{name}={v:?} is not valid")),
@@ -185,6 +188,16 @@ fn run(args: &Args) -> Result<(), String> {
     }
     .map_err(|e| e.to_string())?;
     let stall = Duration::from_secs_f64(args.stall_timeout_s);
+    // A recorder in a lockstep run: pace on its acknowledgements (at most RECORDER_LAG frames
+    // unacknowledged, fewer than the camera queues hold), so the recording loses nothing.
+    let flow = std::env::var(rivals_bus::ENV_FLOW_CONTROL).unwrap_or_default();
+    let acks = if mode.is_lockstep() && flow == topics::LOG_ACK.name { Some(bus.subscriber(&topics::LOG_ACK).map_err(|e| e.to_string())?) } else { None };
+    let ack_ws = waitset().map_err(|e| e.to_string())?;
+    let ack_waiter = match &acks {
+        Some(a) => Some(Waiter::new(&ack_ws, &[a as &dyn rivals_bus::Waitable]).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    let mut acked: Option<u64> = None;
     let mut frame: u64 = 0;
     let mut tally = [0u32; 4];
     let mut deadlines = DeadlineStats::default();
@@ -199,6 +212,25 @@ fn run(args: &Args) -> Result<(), String> {
         world.start_trial();
         ports.events.send(frame, None, event(TrialEventKind::Start, Outcome::None, world.trial(), 0, trials, 255)).map_err(|e| e.to_string())?;
         loop {
+            if let (Some(a), Some(w)) = (&acks, &ack_waiter) {
+                let deadline = Instant::now() + stall;
+                loop {
+                    while let Some(s) = a.try_recv().map_err(|e| e.to_string())? {
+                        acked = Some(acked.unwrap_or(0).max(s.payload().frame));
+                    }
+                    if frame < RECORDER_LAG || acked.is_some_and(|f| f + RECORDER_LAG >= frame) {
+                        break;
+                    }
+                    match w.wait(deadline.saturating_duration_since(Instant::now())).map_err(|e| e.to_string())? {
+                        Wake::Stop => {
+                            stopped = true;
+                            break 'trials;
+                        }
+                        Wake::Timeout => return Err(format!("lockstep stalled: the recorder acknowledged no frame after {acked:?} within {stall:?}")),
+                        _ => {}
+                    }
+                }
+            }
             publish_frame(&ports, &world, &cfg, frame).map_err(|e| e.to_string())?;
             let mut got: [Option<[f64; 3]>; 2] = [None, None];
             match mode {

@@ -34,7 +34,7 @@ mod wait;
 
 pub use clock::{ClockMode, DEFAULT_RATE_HZ, DeadlineStats, ENV_MODE, ENV_RATE_HZ};
 pub use error::BusError;
-pub use ports::{Bus, CONNECT_TIMEOUT, ENV_SUBSCRIBERS, Publisher, Received, Subscriber, Waitable, format_expected};
+pub use ports::{Bus, CONNECT_TIMEOUT, ENV_FLOW_CONTROL, ENV_SUBSCRIBERS, Publisher, Received, Subscriber, Waitable, format_expected};
 pub use run::{
     DEFAULT_IPC_BASE, ENV_IPC_BASE, ENV_RUN_ID, OWNER_FILE, RunContext, RunError, RunGuard, clean_stale_runs,
     process_alive,

@@ -23,6 +23,11 @@ use crate::run::RunContext;
 /// connected before the first sample.
 pub const ENV_SUBSCRIBERS: &str = "RIVALS_SUBSCRIBERS";
 
+/// Environment variable naming the flow-control topic of a recorder in the run (`log/ack`),
+/// empty or unset when there is none. A lockstep source then paces itself on the recorder's
+/// acknowledgements so the recording loses nothing.
+pub const ENV_FLOW_CONTROL: &str = "RIVALS_FLOW_CONTROL";
+
 /// How long a lockstep publisher waits for its expected subscribers before giving up.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 

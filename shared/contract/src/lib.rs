@@ -12,6 +12,7 @@
 //! The services themselves (name, payload type and QoS) are the [`Topic`] constants in
 //! [`topics`]; every process opens a service through its topic, so they all open it identically.
 
+pub mod layout;
 pub mod samples;
 pub mod topics;
 

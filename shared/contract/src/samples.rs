@@ -375,6 +375,19 @@ pub struct Tick {
     pub pad: [u64; 7],
 }
 
+/// A recorder's flow-control acknowledgement: it drained every queue and `frame` is the newest
+/// frame it has seen.
+/// A lockstep simulator waits for it so a recording loses nothing (see `log/ack`).
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("rivals/Ack/v1")]
+pub struct Ack {
+    /// Newest frame received (after a full drain of every queue).
+    pub frame: u64,
+    /// Samples the recorder received so far (all topics).
+    pub samples: u64,
+}
+
 macro_rules! assert_layout {
     ($t:ty, $size:expr, $align:expr) => {
         const _: () = assert!(size_of::<$t>() == $size, concat!("size of ", stringify!($t)));
@@ -390,3 +403,4 @@ assert_layout!(Command, 20 + 4 * MAX_MODULES, 4);
 assert_layout!(GroundTruth, 8 + 16 + 48, 4);
 assert_layout!(TrialEvent, 16, 4);
 assert_layout!(Tick, 64, 8);
+assert_layout!(Ack, 16, 8);

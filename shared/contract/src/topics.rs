@@ -104,6 +104,8 @@ pub const COMMAND_INTERCEPTOR: Topic<Command> = Topic::new("command/interceptor"
 pub const GROUND_TRUTH: Topic<GroundTruth> = Topic::new("world/ground_truth", Qos::STATE);
 /// Trial start / end and run end.
 pub const TRIAL_EVENTS: Topic<TrialEvent> = Topic::new("world/trial_events", Qos::EVENTS);
+/// Flow control of a recorder: the lockstep simulator waits for it (see [`Ack`]).
+pub const LOG_ACK: Topic<Ack> = Topic::new("log/ack", Qos::STATE);
 /// Clock ticks of the runtime tests and benchmarks.
 pub const TEST_TICK: Topic<Tick> = Topic::new("test/tick", Qos::STATE);
 /// Acknowledgements of the runtime tests and benchmarks.
@@ -153,6 +155,7 @@ pub const ALL_TOPICS: &[TopicInfo] = &[
     info!(COMMAND_INTERCEPTOR, Command, "rivals/Command/v1"),
     info!(GROUND_TRUTH, GroundTruth, "rivals/GroundTruth/v1"),
     info!(TRIAL_EVENTS, TrialEvent, "rivals/TrialEvent/v1"),
+    info!(LOG_ACK, Ack, "rivals/Ack/v1"),
     info!(TEST_TICK, Tick, "rivals/Tick/v1"),
     info!(TEST_ACK, Tick, "rivals/Tick/v1"),
 ];

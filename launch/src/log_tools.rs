@@ -1,0 +1,290 @@
+//! `rivals log info|echo|export|plot FILE`: what a recording holds, decoded with the schemas it
+//! carries. A truncated or corrupt file is read up to the damage, which is reported.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use rivals_recording::{ChannelInfo, GAP_TOPIC, Recording};
+
+use crate::plot::{Chart, Series, line_chart};
+
+/// `rivals log` subcommands.
+#[derive(clap::Subcommand, Debug)]
+pub enum LogCmd {
+    /// Channels, message counts, duration, rates, gaps, and whether the file is complete.
+    Info {
+        /// The recording.
+        file: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Decoded samples of one service, one per line.
+    Echo {
+        /// The recording.
+        file: PathBuf,
+        /// Service name, e.g. `command/passer`.
+        #[arg(long)]
+        topic: String,
+        /// At most this many samples.
+        #[arg(long)]
+        limit: Option<usize>,
+    },
+    /// Every sample of every (or one) service as CSV files (one per service) or JSON lines.
+    Export {
+        /// The recording.
+        file: PathBuf,
+        /// `csv` (a directory of files) or `json` (one file of JSON lines).
+        #[arg(long, default_value = "csv", value_parser = ["csv", "json"])]
+        format: String,
+        /// Output directory (csv) or file (json).
+        #[arg(long)]
+        out: PathBuf,
+        /// Only this service.
+        #[arg(long)]
+        topic: Option<String>,
+    },
+    /// PNG plots: success rates over trials, module reliabilities over time, latency per hop.
+    Plot {
+        /// The recording.
+        file: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn open(file: &Path) -> Result<Recording, String> {
+    Recording::open(file)
+}
+
+fn damage_note(r: &Recording) -> String {
+    match (&r.damage, &r.summary) {
+        (Some(d), _) => format!("damaged or cut short: reading stopped at: {d}; everything before it was read"),
+        (None, None) => "cut short: the recorder did not finish the file (killed?); everything in it was read".into(),
+        (None, Some(_)) => "complete".into(),
+    }
+}
+
+/// Runs a `rivals log` subcommand.
+pub fn main(cmd: LogCmd) -> ExitCode {
+    let r = match cmd {
+        LogCmd::Info { file, json } => info(&file, json),
+        LogCmd::Echo { file, topic, limit } => echo(&file, &topic, limit),
+        LogCmd::Export { file, format, out, topic } => export(&file, &format, &out, topic.as_deref()),
+        LogCmd::Plot { file, out } => plot(&file, &out),
+    };
+    match r {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn info(file: &Path, json: bool) -> Result<ExitCode, String> {
+    let mut r = open(file)?;
+    let channels = r.scan(|_| {});
+    let mut gaps: Vec<String> = Vec::new();
+    let mut r2 = open(file)?;
+    r2.scan(|m| {
+        if m.channel.topic == GAP_TOPIC {
+            gaps.push(String::from_utf8_lossy(m.data).to_string());
+        }
+    });
+    let (first, last) = channels.values().fold((u64::MAX, 0), |(a, b), c| (a.min(c.first_ns), b.max(c.last_ns)));
+    let duration = if last > first { (last - first) as f64 / 1e9 } else { 0.0 };
+    let recorded_missing: u64 = r.summary.as_ref().map_or(0, |s| s.iter().filter(|(k, _)| k.starts_with("missing.")).map(|(_, v)| v.parse::<u64>().unwrap_or(0)).sum());
+    if json {
+        let chans: Vec<serde_json::Value> = channels
+            .values()
+            .map(|c| serde_json::json!({"topic": c.topic, "type": c.type_name, "messages": c.count, "bytes": c.bytes, "rate_hz": c.rate_hz(), "first_seq": c.first_seq, "last_seq": c.last_seq, "missing": c.missing}))
+            .collect();
+        let v = serde_json::json!({"file": file.display().to_string(), "complete": r.complete(), "status": damage_note(&r), "duration_s": duration, "channels": chans, "gaps": gaps.len(), "summary": r.summary});
+        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+    } else {
+        println!("{}: {}", file.display(), damage_note(&r));
+        println!("duration {duration:.3} s, {} channels, {} messages", channels.len(), channels.values().map(|c| c.count).sum::<u64>());
+        println!("{:<26} {:<24} {:>9} {:>11} {:>10} {:>8}", "topic", "type", "messages", "bytes", "rate Hz", "missing");
+        for c in channels.values() {
+            println!("{:<26} {:<24} {:>9} {:>11} {:>10.1} {:>8}", c.topic, c.type_name, c.count, c.bytes, c.rate_hz(), c.missing);
+        }
+        if gaps.is_empty() && recorded_missing == 0 {
+            println!("gaps: none (every sequence number from the first recorded one is there)");
+        } else {
+            println!("gaps: {} reported by the recorder ({} samples lost):", gaps.len(), recorded_missing);
+            for g in gaps.iter().take(20) {
+                println!("  {g}");
+            }
+        }
+    }
+    Ok(if r.complete() { ExitCode::SUCCESS } else { ExitCode::from(3) })
+}
+
+fn find_channel<'a>(channels: &'a BTreeMap<u16, ChannelInfo>, topic: &str) -> Option<&'a ChannelInfo> {
+    channels.values().find(|c| c.topic == topic)
+}
+
+fn echo(file: &Path, topic: &str, limit: Option<usize>) -> Result<ExitCode, String> {
+    let mut r = open(file)?;
+    let mut shown = 0usize;
+    let mut failure = None;
+    let channels = r.scan(|m| {
+        if m.channel.topic != topic || limit.is_some_and(|l| shown >= l) || failure.is_some() {
+            return;
+        }
+        match &m.channel.schema {
+            Some(s) => match s.decode(m.data) {
+                Ok(d) => println!("{}", d.to_line()),
+                Err(e) => failure = Some(format!("{topic}: message {shown}: {e}")),
+            },
+            None => println!("{}", String::from_utf8_lossy(m.data)),
+        }
+        shown += 1;
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if find_channel(&channels, topic).is_none() {
+        let known: Vec<_> = channels.values().map(|c| c.topic.as_str()).collect();
+        return Err(format!("{}: no messages on {topic:?} (topics: {})", file.display(), known.join(", ")));
+    }
+    if !r.complete() {
+        eprintln!("note: {}", damage_note(&r));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn export(file: &Path, format: &str, out: &Path, only: Option<&str>) -> Result<ExitCode, String> {
+    let mut r = open(file)?;
+    let mut files: BTreeMap<String, String> = BTreeMap::new();
+    let mut json = String::new();
+    let mut failure = None;
+    r.scan(|m| {
+        if only.is_some_and(|t| t != m.channel.topic) || failure.is_some() {
+            return;
+        }
+        let Some(schema) = &m.channel.schema else { return };
+        let d = match schema.decode(m.data) {
+            Ok(d) => d,
+            Err(e) => {
+                failure = Some(format!("{}: {e}", m.channel.topic));
+                return;
+            }
+        };
+        if format == "csv" {
+            let text = files.entry(m.channel.topic.clone()).or_insert_with(|| format!("log_time_ns,{}\n", d.csv_header()));
+            let _ = writeln!(text, "{},{}", m.log_time, d.csv_row());
+        } else {
+            let mut v = d.to_json();
+            v["topic"] = serde_json::json!(m.channel.topic);
+            v["log_time_ns"] = serde_json::json!(m.log_time);
+            let _ = writeln!(json, "{v}");
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if format == "csv" {
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        for (topic, text) in &files {
+            let path = out.join(format!("{}.csv", topic.replace('/', "_")));
+            std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+        println!("wrote {} CSV files to {}", files.len(), out.display());
+    } else {
+        std::fs::write(out, &json).map_err(|e| format!("{}: {e}", out.display()))?;
+        println!("wrote {} JSON lines to {}", json.lines().count(), out.display());
+    }
+    if !r.complete() {
+        eprintln!("note: {}", damage_note(&r));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn plot(file: &Path, out: &Path) -> Result<ExitCode, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut r = open(file)?;
+    let mut outcomes: Vec<(f64, u8)> = Vec::new();
+    let mut reliability: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
+    let mut hops: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
+    let mut t0 = None;
+    r.scan(|m| {
+        let Some(schema) = &m.channel.schema else { return };
+        let Ok(d) = schema.decode(m.data) else { return };
+        let t = (m.log_time - *t0.get_or_insert(m.log_time)) as f64 / 1e9;
+        let (publish, origin) = (d.get("publish_ns").unwrap_or(0.0), d.get("origin_ns").unwrap_or(0.0));
+        let hop_us = (publish - origin) / 1e3;
+        match m.channel.type_name.as_str() {
+            "rivals/TrialEvent/v1" if d.get("kind") == Some(1.0) => outcomes.push((d.get("trial").unwrap_or(0.0), d.get("outcome").unwrap_or(0.0) as u8)),
+            "rivals/Command/v1" => {
+                hops.entry("camera -> command").or_default().push(hop_us);
+                let n = d.get("n_modules").unwrap_or(0.0) as usize;
+                if let Some((_, rel)) = d.fields.iter().find(|(name, _)| name == "reliability") {
+                    let lines = reliability.entry(m.channel.topic.clone()).or_default();
+                    lines.resize(n.max(lines.len()), Vec::new());
+                    for (i, g) in rel.iter().take(n).enumerate() {
+                        lines[i].push((t, *g));
+                    }
+                }
+            }
+            "rivals/Percept/v1" => hops.entry("camera -> percept").or_default().push(hop_us),
+            _ => {}
+        }
+    });
+    let mut made = Vec::new();
+    if !outcomes.is_empty() {
+        let window = 50usize;
+        let rate = |k: usize, what: u8| {
+            let s = &outcomes[k.saturating_sub(window - 1)..=k];
+            s.iter().filter(|o| o.1 == what).count() as f64 / s.len() as f64
+        };
+        let series: Vec<Series> = [("passer", 1u8), ("interceptor", 2), ("draw", 3)].iter().map(|(l, w)| Series::line(*l, (0..outcomes.len()).map(|k| (outcomes[k].0, rate(k, *w))).collect())).collect();
+        let path = out.join("success_rates.png");
+        line_chart(&path, &Chart { title: "Success rates over the last 50 trials", x_label: "trial", y_label: "rate", y_range: Some((0.0, 1.0)), markers: Vec::new() }, &series)?;
+        made.push(path);
+    }
+    for (topic, lines) in &reliability {
+        if lines.is_empty() {
+            continue;
+        }
+        let series: Vec<Series> = lines.iter().enumerate().map(|(i, l)| Series::line(format!("LM{i}"), l.clone())).collect();
+        let path = out.join(format!("reliability_{}.png", topic.replace('/', "_")));
+        let title = format!("{topic}: log reliability of each module");
+        line_chart(&path, &Chart { title: &title, x_label: "time [s]", y_label: "log g_exec", y_range: None, markers: Vec::new() }, &series)?;
+        made.push(path);
+    }
+    if !hops.is_empty() {
+        let mut text = String::from("hop,p50_us,p99_us,max_us,samples\n");
+        for (hop, v) in hops.iter_mut() {
+            let (p50, p99, max) = (percentile(v, 0.5), percentile(v, 0.99), percentile(v, 1.0));
+            let _ = writeln!(text, "{hop},{p50:.1},{p99:.1},{max:.1},{}", v.len());
+        }
+        let path = out.join("latency.csv");
+        std::fs::write(&path, &text).map_err(|e| format!("{}: {e}", path.display()))?;
+        print!("{text}");
+        // Latency distributions: sorted values per hop (a CDF).
+        let series: Vec<Series> = hops.iter().map(|(hop, v)| Series::line(*hop, v.iter().enumerate().map(|(i, x)| (100.0 * i as f64 / v.len().max(1) as f64, *x)).collect())).collect();
+        let path = out.join("latency.png");
+        line_chart(&path, &Chart { title: "Latency per hop from the camera frame's publish time (sorted)", x_label: "percentile", y_label: "us", y_range: None, markers: Vec::new() }, &series)?;
+        made.push(path);
+    }
+    for p in &made {
+        println!("wrote {}", p.display());
+    }
+    if !r.complete() {
+        eprintln!("note: {}", damage_note(&r));
+    }
+    Ok(ExitCode::SUCCESS)
+}

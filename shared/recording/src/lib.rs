@@ -1,0 +1,33 @@
+//! Recordings of runs as MCAP files.
+//!
+//! Conventions (what makes a recording self-describing):
+//! * one channel per service, topic = the service name (`camera/passer/front`), message
+//!   encoding [`MESSAGE_ENCODING`]; channel metadata holds the type name, the payload size and
+//!   the QoS;
+//! * one schema per sample type, encoding [`SCHEMA_ENCODING`]: JSON with the type name, layout
+//!   version, size and every field of the header and the payload with its offset and type
+//!   ([`rivals_contract::layout`]);
+//! * a message = the 40-byte user header followed by the payload bytes (a camera frame: only
+//!   the used part of the image); log time = receive time, publish time = the header's
+//!   `publish_ns` (CLOCK_MONOTONIC);
+//! * sequence gaps seen by the recorder are messages on [`GAP_TOPIC`] (JSON);
+//! * a finished recording ends with a metadata record [`SUMMARY_NAME`] (counts, gaps, run id);
+//!   a recording without it was cut short (the recorder was killed), and is read up to its
+//!   last complete chunk.
+
+pub mod decode;
+pub mod reader;
+pub mod writer;
+
+pub use decode::{Decoded, Schema};
+pub use reader::{ChannelInfo, Recording};
+pub use writer::{Sample, Writer, WriterStats};
+
+/// Message encoding of the sample channels.
+pub const MESSAGE_ENCODING: &str = "rivals-raw";
+/// Schema encoding of the sample types.
+pub const SCHEMA_ENCODING: &str = "rivals-layout+json";
+/// Channel of the recorder's gap reports.
+pub const GAP_TOPIC: &str = "rivals/gaps";
+/// Name of the metadata record a finished recording ends with.
+pub const SUMMARY_NAME: &str = "rivals.recording";
