@@ -106,7 +106,7 @@ impl Recording {
     /// statistics. Reading stops at the first damaged record (see [`Recording::damage`]).
     pub fn scan(&mut self, mut visit: impl FnMut(Message<'_>)) -> BTreeMap<u16, ChannelInfo> {
         let mut channels: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
-        let stream = match mcap::MessageStream::new_with_options(&self.bytes, Options::IgnoreEndMagic.into()) {
+        let stream = match mcap::MessageStream::new_with_options(&self.bytes, Options::IgnoreEndMagic | Options::ValidateChunkCrcs) {
             Ok(s) => s,
             Err(e) => {
                 self.damage.get_or_insert(format!("{e}"));

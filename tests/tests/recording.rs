@@ -1,0 +1,176 @@
+//! The recorder on real runs: lossless lockstep recording checked against the publishers' own
+//! counters, an independent reader (the Python `mcap` package), a recorder killed mid-run,
+//! and truncated or corrupt files.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use rivals_tests::{Scratch, assert_nothing_left, logged_pids, rivals, unique_run_id, wait_until};
+
+fn launch_file(name: &str) -> String {
+    format!("{}/../launch/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs `record.toml`; returns the run directory and the launcher's output.
+fn record(s: &Scratch, trials: u32) -> (PathBuf, String) {
+    let id = unique_run_id("rec");
+    let file = launch_file("record.toml");
+    let out = rivals(s, &["launch", &file, "--run-id", &id, "--set", &format!("run.trials={trials}")]);
+    let text = format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    let dir = s.path.join("runs").join(&id);
+    assert_nothing_left(&id, &logged_pids(&dir));
+    (dir, text)
+}
+
+fn info_json(s: &Scratch, file: &Path) -> (Option<i32>, serde_json::Value) {
+    let out = rivals(s, &["log", "info", file.to_str().unwrap(), "--json"]);
+    let v = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)));
+    (out.status.code(), v)
+}
+
+fn count(info: &serde_json::Value, topic: &str) -> u64 {
+    info["channels"].as_array().unwrap().iter().find(|c| c["topic"] == topic).map_or(0, |c| c["messages"].as_u64().unwrap())
+}
+
+/// A number that follows `key` in the line of `output` that contains `line_has`.
+fn number_after(output: &str, line_has: &str, key: &str) -> u64 {
+    let line = output.lines().find(|l| l.contains(line_has)).unwrap_or_else(|| panic!("no line with {line_has:?} in {output}"));
+    let rest = line.split(key).nth(1).unwrap_or_else(|| panic!("no {key:?} in {line}"));
+    rest.trim().split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
+    let s = Scratch::new("record");
+    let (dir, out) = record(&s, 3);
+    let file = dir.join("recording.mcap");
+    let (code, info) = info_json(&s, &file);
+    assert_eq!(code, Some(0), "complete file: {info}");
+    assert_eq!(info["complete"], true);
+    // The publishers' own counters, from their final lines.
+    let frames = number_after(&out, "[sim] sim:", "trials, ");
+    let percepts = number_after(&out, "[perception] perception:", "perception: ");
+    let trials = number_after(&out, "[sim] sim:", "sim: ");
+    for cam in ["camera/passer/front", "camera/passer/omni", "camera/interceptor/front", "camera/interceptor/omni"] {
+        assert_eq!(count(&info, cam), frames, "{cam}");
+    }
+    assert_eq!(count(&info, "world/ground_truth"), frames);
+    assert_eq!(count(&info, "percept/passer") + count(&info, "percept/interceptor"), percepts);
+    for agent in ["passer", "interceptor"] {
+        let answered = number_after(&out, &format!("[{agent}] {agent}:"), "trials, ");
+        assert_eq!(count(&info, &format!("command/{agent}")), answered, "command/{agent}");
+    }
+    assert_eq!(count(&info, "world/trial_events"), 2 * trials + 1, "start + end per trial, and the run end");
+    for c in info["channels"].as_array().unwrap() {
+        assert_eq!(c["missing"], 0, "no sequence gap: {c}");
+        if c["topic"] != "rivals/gaps" {
+            assert_eq!(c["first_seq"], 0, "from the first sample: {c}");
+            assert_eq!(c["last_seq"].as_u64().unwrap() + 1, c["messages"].as_u64().unwrap(), "{c}");
+        }
+    }
+    assert_eq!(count(&info, "rivals/gaps"), 0);
+
+    // Decoding with the schema in the file.
+    let echo = rivals(&s, &["log", "echo", file.to_str().unwrap(), "--topic", "world/trial_events", "--limit", "1"]);
+    let line = String::from_utf8_lossy(&echo.stdout);
+    assert!(line.contains("kind=0") && line.contains("trial=1") && line.contains("seq=0"), "{line}");
+    let export = rivals(&s, &["log", "export", file.to_str().unwrap(), "--format", "csv", "--out", s.path.join("csv").to_str().unwrap()]);
+    assert!(export.status.success());
+    let csv = std::fs::read_to_string(s.path.join("csv").join("command_passer.csv")).unwrap();
+    assert!(csv.starts_with("log_time_ns,frame,seq,publish_ns,origin_ns"), "{}", &csv[..100]);
+    assert_eq!(csv.lines().count() as u64, count(&info, "command/passer") + 1);
+    let plot = rivals(&s, &["log", "plot", file.to_str().unwrap(), "--out", s.path.join("plots").to_str().unwrap()]);
+    assert!(plot.status.success(), "{}", String::from_utf8_lossy(&plot.stderr));
+    assert!(s.path.join("plots").join("latency.png").exists() && s.path.join("plots").join("success_rates.png").exists());
+
+    // An independent reader agrees on every count.
+    let py = python_with_mcap();
+    let out = Command::new(&py.0).env("PYTHONPATH", &py.1).arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/count_mcap.py")).arg(&file).output().expect("python3");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["has_summary"], true);
+    for c in info["channels"].as_array().unwrap() {
+        let topic = c["topic"].as_str().unwrap();
+        assert_eq!(v["counts"][topic].as_u64().unwrap_or(0), c["messages"].as_u64().unwrap(), "python mcap vs rivals on {topic}");
+    }
+    assert_eq!(v["schemas"]["command/passer"][0], "rivals/Command/v1");
+    assert_eq!(v["schemas"]["command/passer"][1], "rivals-layout+json");
+}
+
+/// `python3` and a PYTHONPATH under which `import mcap` works (installed from PyPI into the
+/// target directory if the system has none).
+fn python_with_mcap() -> (String, String) {
+    let ok = |path: &str| Command::new("python3").env("PYTHONPATH", path).args(["-c", "import mcap"]).status().is_ok_and(|s| s.success());
+    let target = format!("{}/../target/python-mcap", env!("CARGO_MANIFEST_DIR"));
+    if ok("") {
+        return ("python3".into(), String::new());
+    }
+    if !ok(&target) {
+        let st = Command::new("python3").args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--target", &target, "mcap"]).status().expect("python3 -m pip");
+        assert!(st.success(), "pip install mcap failed");
+    }
+    ("python3".into(), target)
+}
+
+#[test]
+fn a_recorder_killed_mid_run_leaves_a_readable_file() {
+    let s = Scratch::new("kill");
+    let id = unique_run_id("kill");
+    let file = launch_file("record.toml");
+    let mut child = Command::new(rivals_tests::bin("rivals"))
+        .args(["launch", &file, "--quiet", "--run-id", &id, "--set", "run.trials=2000"])
+        .current_dir(&s.path)
+        .spawn()
+        .unwrap();
+    let dir = s.path.join("runs").join(&id);
+    let mcap = dir.join("recording.mcap");
+    // A few chunks are on disk: then kill the recorder, as a crash would.
+    assert!(wait_until(Duration::from_secs(60), || mcap.metadata().is_ok_and(|m| m.len() > 3_000_000)), "the recording grew");
+    let pid = std::fs::read_to_string(dir.join("logs").join("logger.log")).unwrap().split("(pid ").nth(1).and_then(|r| r.split(',').next()).and_then(|p| p.trim().parse::<i32>().ok()).unwrap();
+    // SAFETY: plain kill(2) on the recorder's pid.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the run fails when its recorder dies");
+    assert_nothing_left(&id, &logged_pids(&dir));
+    let (code, info) = info_json(&s, &mcap);
+    assert_eq!(code, Some(3), "incomplete: {info}");
+    assert_eq!(info["complete"], false);
+    assert!(info["status"].as_str().unwrap().contains("cut short"), "{info}");
+    assert!(count(&info, "command/passer") > 10, "what was written is read: {info}");
+}
+
+#[test]
+fn truncated_and_corrupt_recordings_give_clear_errors_and_what_could_be_read() {
+    let s = Scratch::new("corrupt");
+    let (dir, _) = record(&s, 2);
+    let bytes = std::fs::read(dir.join("recording.mcap")).unwrap();
+    // Truncated in the middle.
+    let cut = s.write("cut.mcap", "");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let (code, info) = info_json(&s, &cut);
+    assert_eq!(code, Some(3));
+    assert!(info["status"].as_str().unwrap().contains("cut short") || info["status"].as_str().unwrap().contains("damaged"), "{info}");
+    // Corrupt bytes in the middle of the data.
+    let mut bad = bytes.clone();
+    let mid = bad.len() / 2;
+    for b in &mut bad[mid..mid + 64] {
+        *b ^= 0xa5;
+    }
+    let corrupt = s.write("corrupt.mcap", "");
+    std::fs::write(&corrupt, &bad).unwrap();
+    let out = rivals(&s, &["log", "info", corrupt.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_ne!(out.status.code(), Some(101), "no panic: {text}");
+    assert!(text.contains("damaged") || text.contains("cut short"), "{text}");
+    // Not a recording at all.
+    let junk = s.write("junk.mcap", "this is not an mcap file");
+    let out = rivals(&s, &["log", "info", junk.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("junk.mcap: not an MCAP file"));
+    // A topic that is not in the file.
+    let out = rivals(&s, &["log", "echo", dir.join("recording.mcap").to_str().unwrap(), "--topic", "nope"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no messages on \"nope\""));
+}
