@@ -1,6 +1,7 @@
 //! `rivals`: launch runs and work with them.
 
 mod experiment;
+mod inspect;
 mod launch_file;
 mod log_tools;
 mod monitor;
@@ -33,6 +34,9 @@ enum Cmd {
     /// Inspect a recording (MCAP): info, echo, export, plot.
     #[command(subcommand)]
     Log(log_tools::LogCmd),
+    /// Live introspection of a running run: topics, echo, hz, latency.
+    #[command(flatten)]
+    Inspect(inspect::InspectCmd),
     /// Record a running run: attach the recorder to its services until the run ends.
     Record(RecordArgs),
     /// Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report.
@@ -115,6 +119,7 @@ fn main() -> ExitCode {
         Cmd::Check(args) => launch(args, false),
         Cmd::Experiment(args) => experiment::main(args),
         Cmd::Log(cmd) => log_tools::main(cmd),
+        Cmd::Inspect(cmd) => inspect::main(cmd),
         Cmd::Record(args) => record(args),
         Cmd::Clean => {
             let cleaned = rivals_bus::clean_stale_runs();

@@ -114,6 +114,20 @@ impl Bus {
             .map_err(|e| BusError::new(topic, format!("cannot open event service: {e:?}")))
     }
 
+    /// Publisher and subscriber counts of `topic` if the service exists; never creates it
+    /// (for introspection that must not disturb a run).
+    pub fn peek<T: Debug + ZeroCopySend + 'static>(&self, topic: &Topic<T>) -> Result<Option<(usize, usize)>, BusError> {
+        let name = service_name(topic.name)?;
+        match self.node.service_builder(&name).publish_subscribe::<T>().user_header::<Header>().open() {
+            Ok(service) => {
+                let d = service.dynamic_config();
+                Ok(Some((d.number_of_publishers(), d.number_of_subscribers())))
+            }
+            Err(iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError::DoesNotExist) => Ok(None),
+            Err(e) => Err(BusError::new(topic.name, format!("cannot open service: {e:?}"))),
+        }
+    }
+
     /// A publisher on `topic`.
     pub fn publisher<T: Debug + ZeroCopySend + 'static>(&self, topic: &Topic<T>) -> Result<Publisher<T>, BusError> {
         let service = self.open_pubsub(topic)?;

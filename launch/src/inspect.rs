@@ -1,0 +1,216 @@
+//! Live introspection of a running run, without disturbing it: `rivals topics`, `rivals echo`,
+//! `rivals hz` and `rivals latency`. They join the run's bus as one more subscriber (lockstep
+//! sources do not wait for it; its queue overflows safely if it is slow).
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use rivals_bus::{Bus, RunContext, Subscriber, Wake, Waiter, waitset};
+use rivals_contract::layout::schema_json;
+use rivals_contract::*;
+use rivals_recording::Schema;
+
+/// `rivals topics|echo|hz|latency` arguments.
+#[derive(clap::Subcommand, Debug)]
+pub enum InspectCmd {
+    /// The run's services: type, publishers, subscribers, and rate over one second.
+    Topics {
+        /// Run id.
+        #[arg(long)]
+        run: String,
+    },
+    /// Print the samples of one service as they arrive, decoded.
+    Echo {
+        /// Run id.
+        #[arg(long)]
+        run: String,
+        /// Service name, e.g. `command/passer`.
+        topic: String,
+        /// Stop after this many samples.
+        #[arg(long, default_value_t = 10)]
+        count: u64,
+    },
+    /// Rate of one service, every second.
+    Hz {
+        /// Run id.
+        #[arg(long)]
+        run: String,
+        /// Service name.
+        topic: String,
+        /// Seconds to measure.
+        #[arg(long, default_value_t = 5)]
+        seconds: u64,
+    },
+    /// End-to-end latency: camera frame published -> command published, p50 / p99 / max.
+    Latency {
+        /// Run id.
+        #[arg(long)]
+        run: String,
+        /// Seconds to measure.
+        #[arg(long, default_value_t = 5)]
+        seconds: u64,
+    },
+}
+
+fn join(run: &str) -> Result<Bus, String> {
+    let ctx = RunContext::new(run).map_err(|e| format!("--run: {e}"))?;
+    if ctx.shm_entries().is_empty() {
+        return Err(format!("--run {run}: no running run with that id"));
+    }
+    Bus::join(&ctx, &format!("inspect-{}", std::process::id())).map_err(|e| e.to_string())
+}
+
+/// What an inspector does with one typed subscriber.
+trait Visit {
+    fn visit<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String>;
+}
+
+/// Calls `v` with the typed topic of a service name.
+fn dispatch(bus: &Bus, name: &str, v: &mut impl Visit) -> Result<(), String> {
+    let info = topics::find(name).ok_or_else(|| format!("unknown service {name:?} (known: {})", topics::ALL_TOPICS.iter().map(|t| t.name).collect::<Vec<_>>().join(", ")))?;
+    match name {
+        n if n == topics::CAMERA_PASSER_FRONT.name => v.visit(bus, &topics::CAMERA_PASSER_FRONT, info),
+        n if n == topics::CAMERA_PASSER_OMNI.name => v.visit(bus, &topics::CAMERA_PASSER_OMNI, info),
+        n if n == topics::CAMERA_INTERCEPTOR_FRONT.name => v.visit(bus, &topics::CAMERA_INTERCEPTOR_FRONT, info),
+        n if n == topics::CAMERA_INTERCEPTOR_OMNI.name => v.visit(bus, &topics::CAMERA_INTERCEPTOR_OMNI, info),
+        n if n == topics::PERCEPT_PASSER.name => v.visit(bus, &topics::PERCEPT_PASSER, info),
+        n if n == topics::PERCEPT_INTERCEPTOR.name => v.visit(bus, &topics::PERCEPT_INTERCEPTOR, info),
+        n if n == topics::COMMAND_PASSER.name => v.visit(bus, &topics::COMMAND_PASSER, info),
+        n if n == topics::COMMAND_INTERCEPTOR.name => v.visit(bus, &topics::COMMAND_INTERCEPTOR, info),
+        n if n == topics::GROUND_TRUTH.name => v.visit(bus, &topics::GROUND_TRUTH, info),
+        n if n == topics::TRIAL_EVENTS.name => v.visit(bus, &topics::TRIAL_EVENTS, info),
+        n if n == topics::LOG_ACK.name => v.visit(bus, &topics::LOG_ACK, info),
+        n if n == topics::TEST_TICK.name => v.visit(bus, &topics::TEST_TICK, info),
+        n if n == topics::TEST_ACK.name => v.visit(bus, &topics::TEST_ACK, info),
+        _ => Err(format!("unknown service {name:?}")),
+    }
+}
+
+fn bytes_of<T>(v: &T) -> &[u8] {
+    // SAFETY: sample types are repr(C) plain data.
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }
+}
+
+/// Receives on `sub` for `secs` (or until `stop` says so), calling `f` per sample.
+fn receive<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header, &T) -> bool) -> Result<(), String> {
+    let ws = waitset().map_err(|e| e.to_string())?;
+    let waiter = Waiter::new(&ws, &[sub]).map_err(|e| e.to_string())?;
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    loop {
+        let left = end.saturating_duration_since(Instant::now());
+        if left.is_zero() || waiter.wait(left).map_err(|e| e.to_string())? == Wake::Stop {
+            return Ok(());
+        }
+        while let Some(s) = sub.try_recv().map_err(|e| e.to_string())? {
+            if !f(s.user_header(), s.payload()) {
+                return Ok(());
+            }
+        }
+    }
+}
+
+struct Row(Vec<String>);
+impl Visit for Row {
+    fn visit<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String> {
+        let Some((pubs, subs)) = bus.peek(topic).map_err(|e| e.to_string())? else { return Ok(()) };
+        let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
+        let mut n = 0u64;
+        receive(&sub, 1.0, |_, _| {
+            n += 1;
+            true
+        })?;
+        self.0.push(format!("{:<26} {:<24} {:>10} {:>11} {:>9}", info.name, info.type_name, pubs, subs, n));
+        Ok(())
+    }
+}
+
+struct Echo(u64);
+impl Visit for Echo {
+    fn visit<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String> {
+        let schema = Schema::parse(schema_json(info.type_name, info.size).ok_or("no layout")?.as_bytes())?;
+        let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
+        let mut left = self.0;
+        receive(&sub, 3600.0, |h, p| {
+            let mut data = bytes_of(h).to_vec();
+            data.extend_from_slice(bytes_of(p));
+            match schema.decode(&data) {
+                Ok(d) => println!("{}", d.to_line()),
+                Err(e) => eprintln!("cannot decode: {e}"),
+            }
+            left -= 1;
+            left > 0
+        })
+    }
+}
+
+struct Hz(u64);
+impl Visit for Hz {
+    fn visit<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(&mut self, bus: &Bus, topic: &Topic<T>, _: &TopicInfo) -> Result<(), String> {
+        let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
+        for _ in 0..self.0 {
+            let mut n = 0u64;
+            receive(&sub, 1.0, |_, _| {
+                n += 1;
+                true
+            })?;
+            println!("{}: {n} Hz, {} lost so far", topic.name, sub.gaps());
+        }
+        Ok(())
+    }
+}
+
+/// Runs an inspection command.
+pub fn main(cmd: InspectCmd) -> ExitCode {
+    let r = match cmd {
+        InspectCmd::Topics { run } => join(&run).and_then(|bus| {
+            let mut rows = Row(Vec::new());
+            for t in topics::ALL_TOPICS {
+                dispatch(&bus, t.name, &mut rows)?;
+            }
+            println!("{:<26} {:<24} {:>10} {:>11} {:>9}", "service", "type", "publishers", "subscribers", "samples/s");
+            for r in rows.0 {
+                println!("{r}");
+            }
+            Ok(())
+        }),
+        InspectCmd::Echo { run, topic, count } => join(&run).and_then(|bus| dispatch(&bus, &topic, &mut Echo(count.max(1)))),
+        InspectCmd::Hz { run, topic, seconds } => join(&run).and_then(|bus| dispatch(&bus, &topic, &mut Hz(seconds.max(1)))),
+        InspectCmd::Latency { run, seconds } => join(&run).and_then(|bus| latency(&bus, seconds)),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn latency(bus: &Bus, seconds: u64) -> Result<(), String> {
+    let subs = [bus.subscriber(&topics::COMMAND_PASSER).map_err(|e| e.to_string())?, bus.subscriber(&topics::COMMAND_INTERCEPTOR).map_err(|e| e.to_string())?];
+    let ws = waitset().map_err(|e| e.to_string())?;
+    let waiter = Waiter::new(&ws, &[&subs[0], &subs[1]]).map_err(|e| e.to_string())?;
+    let end = Instant::now() + Duration::from_secs(seconds);
+    let (mut e2e, mut delivery) = (Vec::new(), Vec::new());
+    while !end.saturating_duration_since(Instant::now()).is_zero() {
+        if waiter.wait(end.saturating_duration_since(Instant::now())).map_err(|e| e.to_string())? == Wake::Stop {
+            break;
+        }
+        for s in &subs {
+            while let Some(c) = s.try_recv().map_err(|e| e.to_string())? {
+                let h = c.user_header();
+                e2e.push(h.publish_ns.saturating_sub(h.origin_ns));
+                delivery.push(monotonic_ns().saturating_sub(h.publish_ns));
+            }
+        }
+    }
+    if e2e.is_empty() {
+        return Err("no command arrived".into());
+    }
+    for (label, v) in [("camera frame published -> command published", &mut e2e), ("command published -> received here", &mut delivery)] {
+        v.sort_unstable();
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize] as f64 / 1e3;
+        println!("{label}: p50 {:.0} us, p99 {:.0} us, max {:.0} us over {} commands", at(0.5), at(0.99), at(1.0), v.len());
+    }
+    Ok(())
+}
