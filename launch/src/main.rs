@@ -34,6 +34,8 @@ enum Cmd {
     /// Inspect a recording (MCAP): info, echo, export, plot.
     #[command(subcommand)]
     Log(log_tools::LogCmd),
+    /// Replay a recording into a fresh run of the consumers of a launch file.
+    Replay(ReplayArgs),
     /// Live introspection of a running run: topics, echo, hz, latency.
     #[command(flatten)]
     Inspect(inspect::InspectCmd),
@@ -75,6 +77,77 @@ struct RecordArgs {
     /// Only these services (comma-separated).
     #[arg(long)]
     topics: Option<String>,
+}
+
+#[derive(clap::Args, Debug)]
+struct ReplayArgs {
+    /// The recording.
+    file: PathBuf,
+    /// Launch file with the consumers (e.g. `launch/replay-perception.toml`); the replayer is
+    /// added to it as the process `replay`.
+    #[arg(long)]
+    into: PathBuf,
+    /// Services to replay (comma-separated; default: all in the file).
+    #[arg(long)]
+    topics: Option<String>,
+    /// Follow the recorded clock, X times faster.
+    #[arg(long, conflicts_with_all = ["as_fast_as_possible", "pace_on"])]
+    speed: Option<f64>,
+    /// Publish without pacing (consumers may drop samples).
+    #[arg(long)]
+    as_fast_as_possible: bool,
+    /// Lockstep pacing: frame k+1 goes out once these consumer outputs delivered frame k
+    /// (e.g. `percept/passer,percept/interceptor`). One of --pace-on, --speed and
+    /// --as-fast-as-possible is required.
+    #[arg(long)]
+    pace_on: Option<String>,
+    /// Directory that receives `<run-id>/`.
+    #[arg(long, default_value = "runs")]
+    runs_dir: PathBuf,
+    /// Run id.
+    #[arg(long)]
+    run_id: Option<String>,
+}
+
+/// `rivals replay FILE --into LAUNCH`: the launch file plus a replayer process, launched.
+fn replay(args: ReplayArgs) -> ExitCode {
+    let text = match std::fs::read_to_string(&args.into) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: --into {}: {e}", args.into.display());
+            return ExitCode::from(2);
+        }
+    };
+    let file = std::fs::canonicalize(&args.file).unwrap_or(args.file.clone());
+    let mut replay_args = vec!["--file".to_string(), file.display().to_string()];
+    if let Some(t) = &args.topics {
+        replay_args.extend(["--topics".into(), t.clone()]);
+    }
+    match (args.speed, args.as_fast_as_possible, &args.pace_on) {
+        (Some(x), _, _) => replay_args.extend(["--speed".into(), x.to_string()]),
+        (None, true, _) => {}
+        (None, false, Some(p)) => replay_args.extend(["--pace-on".into(), p.clone()]),
+        (None, false, None) => {
+            eprintln!("error: give --pace-on TOPICS (lockstep), --speed X or --as-fast-as-possible");
+            return ExitCode::from(2);
+        }
+    }
+    let quoted: Vec<String> = replay_args.iter().map(|a| format!("{a:?}")).collect();
+    let combined = format!("{text}
+[[process]]
+name = \"replay\"
+exe = \"rivals-replay\"
+args = [{}]
+", quoted.join(", "));
+    let dir = args.into.parent().unwrap_or(std::path::Path::new("."));
+    let tmp = dir.join(format!(".replay-{}.toml", std::process::id()));
+    if let Err(e) = std::fs::write(&tmp, combined) {
+        eprintln!("error: {}: {e}", tmp.display());
+        return ExitCode::FAILURE;
+    }
+    let code = launch(LaunchArgs { file: tmp.clone(), set: Vec::new(), runs_dir: args.runs_dir, run_id: args.run_id, quiet: false }, true);
+    let _ = std::fs::remove_file(&tmp);
+    code
 }
 
 /// `rivals record --run ID`: starts `rivals-logger --attach` on that run's services.
@@ -121,6 +194,7 @@ fn main() -> ExitCode {
         Cmd::Log(cmd) => log_tools::main(cmd),
         Cmd::Inspect(cmd) => inspect::main(cmd),
         Cmd::Record(args) => record(args),
+        Cmd::Replay(args) => replay(args),
         Cmd::Clean => {
             let cleaned = rivals_bus::clean_stale_runs();
             println!("removed the resources of {} stale run(s){}", cleaned.len(), if cleaned.is_empty() { String::new() } else { format!(": {}", cleaned.join(", ")) });

@@ -107,7 +107,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    let step = (total_trials / 10).max(1);
+    let mut total = total_trials;
     let mut log = TrialLog::default();
     loop {
         let stopping = match stop.recv_timeout(Duration::from_millis(100)) {
@@ -116,13 +116,17 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
         };
         while let Some(sample) = events.try_recv().map_err(|e| e.to_string())? {
             let e = *sample.payload();
+            if e.total_trials > 0 && bar.length() != Some(e.total_trials as u64) {
+                bar.set_length(e.total_trials as u64);
+                total = e.total_trials;
+            }
             if e.kind == TrialEventKind::End as u8 {
                 let outcome = Outcome::from_u8(e.outcome).unwrap_or(Outcome::None);
                 log.trials.push(TrialResult { trial: e.trial, outcome, frames: e.frames });
                 bar.set_position(log.trials.len() as u64);
                 bar.set_message(rates_message(&log));
-                if show && !terminal && (log.trials.len() as u32) % step == 0 {
-                    eprintln!("[rivals] {}/{} trials, {}", log.trials.len(), total_trials, rates_message(&log));
+                if show && !terminal && (log.trials.len() as u32) % (total / 10).max(1) == 0 {
+                    eprintln!("[rivals] {}/{} trials, {}", log.trials.len(), total, rates_message(&log));
                 }
             } else if e.kind == TrialEventKind::RunEnd as u8 {
                 log.run_ended = true;

@@ -85,7 +85,7 @@ fn the_multi_process_run_equals_the_in_process_pipeline() {
 #[test]
 fn every_shipped_launch_file_validates() {
     let s = Scratch::new("check");
-    for name in ["sim.toml", "scripted.toml", "schedule.toml"] {
+    for name in ["sim.toml", "scripted.toml", "schedule.toml", "record.toml"] {
         let out = rivals(&s, &["check", &launch_file(name)]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));

@@ -174,3 +174,62 @@ fn truncated_and_corrupt_recordings_give_clear_errors_and_what_could_be_read() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no messages on \"nope\""));
 }
+
+/// Payload bytes (after the 40-byte header) of every message of `topic`, in order.
+fn payloads(file: &Path, topic: &str) -> Vec<Vec<u8>> {
+    let mut rec = rivals_recording::Recording::open(file).unwrap();
+    let mut out = Vec::new();
+    rec.scan(|m| {
+        if m.channel.topic == topic {
+            out.push(m.data[40..].to_vec());
+        }
+    });
+    assert!(rec.complete(), "{}", file.display());
+    out
+}
+
+/// A launch file that replays `topics` of `file` into `consumer`, recording `record`.
+fn replay_launch(s: &Scratch, name: &str, file: &Path, topics: &str, pace: &str, consumer: (&str, &[&str]), record: &str) -> PathBuf {
+    let args = consumer.1.iter().map(|a| format!("{a:?}")).collect::<Vec<_>>().join(", ");
+    s.write(
+        name,
+        &format!(
+            "[run]\nmode = \"lockstep\"\nseed = 1\n\n[[process]]\nname = \"replay\"\nexe = \"rivals-replay\"\nargs = [\"--file\", {:?}, \"--topics\", \"{topics}\", \"--pace-on\", \"{pace}\"]\n\n\
+             [[process]]\nname = \"consumer\"\nexe = \"{}\"\nargs = [{args}]\n\n[[process]]\nname = \"logger\"\nexe = \"rivals-logger\"\nargs = [\"--attach\", \"--topics\", \"{record},world/trial_events\"]\n",
+            file.display().to_string(),
+            consumer.0
+        ),
+    )
+}
+
+fn launch_ok(s: &Scratch, file: &Path) -> PathBuf {
+    let id = unique_run_id("replay");
+    let out = rivals(s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dir = s.path.join("runs").join(&id);
+    assert_nothing_left(&id, &logged_pids(&dir));
+    dir.join("recording.mcap")
+}
+
+#[test]
+fn replaying_a_recording_reproduces_perception_and_the_learner_byte_for_byte() {
+    let s = Scratch::new("replay");
+    let (dir, _) = record(&s, 3);
+    let original = dir.join("recording.mcap");
+    // Camera frames into perception: the same percepts.
+    let cams = "camera/passer/front,camera/passer/omni,camera/interceptor/front,camera/interceptor/omni,world/trial_events";
+    let lf = replay_launch(&s, "perception.toml", &original, cams, "percept/passer,percept/interceptor", ("rivals-perception", &[]), "percept/passer,percept/interceptor");
+    let replayed = launch_ok(&s, &lf);
+    for topic in ["percept/passer", "percept/interceptor"] {
+        let (a, b) = (payloads(&original, topic), payloads(&replayed, topic));
+        assert!(!a.is_empty());
+        assert!(a == b, "{topic}: {} recorded, {} replayed, first difference at {:?}", a.len(), b.len(), a.iter().zip(&b).position(|(x, y)| x != y));
+    }
+    // Percepts and trial events into a learner started from the run's seed: the same commands.
+    let agent = ["--role", "passer", "--policy", "learn", "--actions", "macro", "--modules", "2"];
+    let lf = replay_launch(&s, "agent.toml", &original, "percept/passer,world/trial_events", "command/passer", ("rivals-agent", &agent), "command/passer");
+    let replayed = launch_ok(&s, &lf);
+    let (a, b) = (payloads(&original, "command/passer"), payloads(&replayed, "command/passer"));
+    assert!(!a.is_empty());
+    assert!(a == b, "{} recorded, {} replayed, first difference at {:?}", a.len(), b.len(), a.iter().zip(&b).position(|(x, y)| x != y));
+}
