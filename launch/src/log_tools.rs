@@ -36,10 +36,11 @@ pub enum LogCmd {
     Export {
         /// The recording.
         file: PathBuf,
-        /// `csv` (a directory of files) or `json` (one file of JSON lines).
-        #[arg(long, default_value = "csv", value_parser = ["csv", "json"])]
+        /// `csv` (a directory of files), `json` (one file of JSON lines) or `foxglove` (an MCAP
+        /// file Foxglove opens: JSON telemetry with JSON Schemas, camera frames as images).
+        #[arg(long, default_value = "csv", value_parser = ["csv", "json", "foxglove"])]
         format: String,
-        /// Output directory (csv) or file (json).
+        /// Output directory (csv) or file (json, foxglove).
         #[arg(long)]
         out: PathBuf,
         /// Only this service.
@@ -159,6 +160,11 @@ fn echo(file: &Path, topic: &str, limit: Option<usize>) -> Result<ExitCode, Stri
 }
 
 fn export(file: &Path, format: &str, out: &Path, only: Option<&str>) -> Result<ExitCode, String> {
+    if format == "foxglove" {
+        let n = crate::foxglove::export(file, out)?;
+        println!("wrote {n} messages to {} (open it in Foxglove)", out.display());
+        return Ok(ExitCode::SUCCESS);
+    }
     let mut r = open(file)?;
     let mut files: BTreeMap<String, String> = BTreeMap::new();
     let mut json = String::new();

@@ -1,6 +1,7 @@
 //! `rivals`: launch runs and work with them.
 
 mod experiment;
+mod foxglove;
 mod inspect;
 mod launch_file;
 mod log_tools;

@@ -97,6 +97,16 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     }
     assert_eq!(v["schemas"]["command/passer"][0], "rivals/Command/v1");
     assert_eq!(v["schemas"]["command/passer"][1], "rivals-layout+json");
+
+    // The Foxglove export: JSON telemetry with JSON Schemas, camera frames as RawImage.
+    let fox = s.path.join("foxglove.mcap");
+    let r = rivals(&s, &["log", "export", file.to_str().unwrap(), "--format", "foxglove", "--out", fox.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let out = Command::new(&py.0).env("PYTHONPATH", &py.1).arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/check_foxglove.py")).arg(&fox).output().expect("python3");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let counts: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(counts["camera/passer/omni"].as_u64().unwrap(), frames);
+    assert_eq!(counts["command/interceptor"].as_u64(), Some(count(&info, "command/interceptor")));
 }
 
 /// `python3` and a PYTHONPATH under which `import mcap` works (installed from PyPI into the
