@@ -4,8 +4,10 @@
 //! learning on: deadline misses and frame-to-command latency.
 //!
 //! `cargo build --release && cargo bench -p rivals-benches --bench pipeline`
-//! Environment: `PIPELINE_TRIALS` (default 1500, the main job), `REALTIME_FRAMES` (default
-//! 10000; 0 skips the realtime run, which takes frames / 30 seconds).
+//! Environment: `PIPELINE_TRIALS` (default 1500, the main job), `PIPELINE_ROUNDS` (default 3:
+//! floor and multi-process alternate, medians are compared; this machine's run-to-run noise is
+//! about +-10 %), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes
+//! frames / 30 seconds).
 
 use std::path::Path;
 use std::process::Command;
@@ -67,15 +69,27 @@ fn main() {
     let realtime_frames = env_or("REALTIME_FRAMES", 10_000);
     let runs = std::env::temp_dir().join(format!("rivals-bench-pipeline-{}", std::process::id()));
     println!("pipeline: sim + render + perception + two learning agents (macro, 2 modules), seed 1, {trials} trials");
-    let (floor_frames, floor_s) = floor(trials, 1);
-    let floor_fps = floor_frames as f64 / floor_s;
-    println!("  in one process, no IPC (floor):  {floor_frames} frames in {floor_s:.2} s = {floor_fps:.0} frames/s");
-    let (line, wall) = launch(&runs, &[&format!("run.trials={trials}")]);
-    let (mp_frames, mp_fps) = sim_fps(&line);
-    println!("  multi-process through iceoryx2:  {mp_frames} frames, sim loop {mp_fps:.0} frames/s; launcher wall time {wall:.1} s (start-up and teardown included)");
-    assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
-    println!("  ratio multi-process / floor: {:.2}   goal >= 0.8", mp_fps / floor_fps);
-    println!("  [sim] {line}");
+    let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
+    let (mut floors, mut multis) = (Vec::new(), Vec::new());
+    let mut last_line = String::new();
+    for round in 1..=rounds {
+        let (floor_frames, floor_s) = floor(trials, 1);
+        let floor_fps = floor_frames as f64 / floor_s;
+        let (line, wall) = launch(&runs, &[&format!("run.trials={trials}")]);
+        let (mp_frames, mp_fps) = sim_fps(&line);
+        assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
+        println!("  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s; {mp_frames} frames");
+        floors.push(floor_fps);
+        multis.push(mp_fps);
+        last_line = line;
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (f, m) = (median(&mut floors), median(&mut multis));
+    println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 0.8", m / f);
+    println!("  [sim] {last_line}");
     if realtime_frames > 0 {
         println!("realtime at 30 Hz, learning on, {realtime_frames} frames ({:.0} s)", realtime_frames as f64 / 30.0);
         let frames_arg = format!("process.sim.args=[\"--frames\", \"{realtime_frames}\"]");

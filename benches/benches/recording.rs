@@ -36,28 +36,38 @@ fn main() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/");
     let trials_set = format!("run.trials={trials}");
     println!("recorder cost, lockstep main-job pipeline, {trials} trials, seed 1");
-    let (plain, _) = launch(&runs, &format!("{dir}sim.toml"), std::slice::from_ref(&trials_set));
-    let base_fps = field(&plain, "(", " frames/s)");
-    let base_s = field(&plain, "frames in", " s (");
-    println!("  without the recorder:        {base_fps:.0} frames/s ({base_s:.2} s)");
     let cases = [
         ("every service, zstd chunks", vec![trials_set.clone()]),
         ("every service, uncompressed", vec![trials_set.clone(), "process.logger.args=[\"--no-compression\"]".into()]),
         ("all but camera frames, zstd", vec![trials_set.clone(), "process.logger.args=[\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"]".into()]),
     ];
-    for (label, sets) in cases {
-        let (sim, logger) = launch(&runs, &format!("{dir}record.toml"), &sets);
-        let fps = field(&sim, "(", " frames/s)");
-        let secs = field(&sim, "frames in", " s (");
-        let samples = field(&logger, "logger:", " samples");
-        let mb = field(&logger, "(", " MB before");
-        let lost = field(&logger, ",", " lost");
-        println!(
-            "  recording {label:<28} {fps:.0} frames/s ({:+.0} %), {:.0} MB/s and {:.0} samples/s sustained, {lost:.0} lost",
-            100.0 * (fps / base_fps - 1.0),
-            mb / secs.max(1e-9),
-            samples / secs.max(1e-9)
-        );
+    // Rounds alternate the plain run and every case; medians are compared (the machine's
+    // run-to-run noise is about +-10 %).
+    let rounds: usize = std::env::var("RECORDING_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3).max(1);
+    let mut base = Vec::new();
+    let mut per_case: Vec<Vec<(f64, f64, f64, f64)>> = vec![Vec::new(); cases.len()];
+    for _ in 0..rounds {
+        let (plain, _) = launch(&runs, &format!("{dir}sim.toml"), std::slice::from_ref(&trials_set));
+        base.push(field(&plain, "(", " frames/s)"));
+        for (i, (_, sets)) in cases.iter().enumerate() {
+            let (sim, logger) = launch(&runs, &format!("{dir}record.toml"), sets);
+            let secs = field(&sim, "frames in", " s (");
+            let mb = field(&logger, "(", " MB before");
+            per_case[i].push((field(&sim, "(", " frames/s)"), mb / secs.max(1e-9), field(&logger, "logger:", " samples") / secs.max(1e-9), field(&logger, ",", " lost")));
+        }
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let base_fps = median(base.clone());
+    println!("  without the recorder:        {base_fps:.0} frames/s (median of {rounds}: {base:.0?})");
+    for ((label, _), runs) in cases.iter().zip(per_case) {
+        let fps = median(runs.iter().map(|r| r.0).collect());
+        let mbs = median(runs.iter().map(|r| r.1).collect());
+        let sps = median(runs.iter().map(|r| r.2).collect());
+        let lost: f64 = runs.iter().map(|r| r.3).sum();
+        println!("  recording {label:<28} {fps:.0} frames/s ({:+.0} %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs", 100.0 * (fps / base_fps - 1.0));
     }
     println!("  goal: under 10 % slower");
     let _ = std::fs::remove_dir_all(&runs);

@@ -34,6 +34,10 @@ struct Args {
     /// Attached to a run that did not plan for a recorder: no flow control, best effort.
     #[arg(long)]
     attach: bool,
+    /// Scheduling niceness of the recorder (0 = as the pipeline). The default 10 lets the
+    /// pipeline processes have the cores first; flow control keeps the recording lossless.
+    #[arg(long, default_value_t = 10)]
+    nice: i32,
     /// Print the topics this process publishes and subscribes to, then exit.
     #[arg(long)]
     ports: bool,
@@ -176,6 +180,12 @@ fn open_tap(bus: &Bus, info: &TopicInfo, channel: u16) -> Result<Box<dyn Tap>, S
 
 fn run(args: &Args) -> Result<(), String> {
     let selected = selected(args)?;
+    if args.nice != 0 {
+        // SAFETY: setpriority on this process only.
+        if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, args.nice) } != 0 {
+            tracing::warn!("cannot set niceness {}: {}", args.nice, std::io::Error::last_os_error());
+        }
+    }
     let out = match (&args.out, std::env::var_os("RIVALS_RUN_DIR")) {
         (Some(p), _) => p.clone(),
         (None, Some(d)) => PathBuf::from(d).join("recording.mcap"),
