@@ -12,7 +12,7 @@ use crate::learner::{Learner, terminal_reward};
 pub enum Policy {
     /// The multi-module learning system.
     Learn,
-    /// Passer: approach the ball and kick, whatever is in front.
+    /// Passer: the approach macro alone (it aims only when a receiver already is behind the ball).
     Approach,
     /// Passer: aim at the left receiver, then kick.
     PassLeft,
