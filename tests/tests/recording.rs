@@ -205,7 +205,7 @@ fn replay_launch(s: &Scratch, name: &str, file: &Path, topics: &str, pace: &str,
         name,
         &format!(
             "[run]\nmode = \"lockstep\"\nseed = 1\n\n[[process]]\nname = \"replay\"\nexe = \"rivals-replay\"\nargs = [\"--file\", {:?}, \"--topics\", \"{topics}\", \"--pace-on\", \"{pace}\"]\n\n\
-             [[process]]\nname = \"consumer\"\nexe = \"{}\"\nargs = [{args}]\n\n[[process]]\nname = \"logger\"\nexe = \"rivals-logger\"\nargs = [\"--attach\", \"--topics\", \"{record},world/trial_events\"]\n",
+             [[process]]\nname = \"consumer\"\nexe = \"{}\"\nargs = [{args}]\n\n[[process]]\nname = \"logger\"\nexe = \"rivals-logger\"\nargs = [\"--topics\", \"{record},world/trial_events\"]\n",
             file.display().to_string(),
             consumer.0
         ),

@@ -37,6 +37,9 @@ struct Args {
     ports: bool,
 }
 
+/// Frames the replay may run ahead of a recorder (its queues hold at least 4).
+const RECORDER_LAG: u64 = 3;
+
 /// One recorded message to publish.
 struct Item {
     topic: usize,
@@ -191,6 +194,16 @@ fn run(args: &Args) -> Result<(), String> {
     let ws = waitset().map_err(|e| e.to_string())?;
     let waitables: Vec<&dyn Waitable> = paces.iter().map(|p| p.waitable()).collect();
     let waiter = Waiter::new(&ws, &waitables).map_err(|e| e.to_string())?;
+    // A recorder in the run (`log/ack`): stay at most RECORDER_LAG frames ahead of it, as the
+    // simulator does, so the recording of the replayed run loses nothing either.
+    let flow = std::env::var(rivals_bus::ENV_FLOW_CONTROL).unwrap_or_default();
+    let acks: Option<Subscriber<Ack>> = if flow == topics::LOG_ACK.name { Some(bus.subscriber(&topics::LOG_ACK).map_err(|e| e.to_string())?) } else { None };
+    let ack_ws = waitset().map_err(|e| e.to_string())?;
+    let ack_waiter = match &acks {
+        Some(a) => Some(Waiter::new(&ack_ws, &[a as &dyn Waitable]).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    let mut acked: Option<u64> = None;
     let mut delivered: Vec<Option<u64>> = vec![None; paces.len()];
     let is_event: Vec<bool> = names.iter().map(|n| n == topics::TRIAL_EVENTS.name).collect();
     let mut current: Option<u64> = None;
@@ -215,6 +228,22 @@ fn run(args: &Args) -> Result<(), String> {
                 match waiter.wait(deadline.saturating_duration_since(Instant::now())).map_err(|e| e.to_string())? {
                     Wake::Stop => return Ok(()),
                     Wake::Timeout => return Err(format!("replay stalled: {:?} did not deliver frame {c} within 30 s", args.pace_on)),
+                    _ => {}
+                }
+            }
+        }
+        if let (Some(a), Some(w)) = (&acks, &ack_waiter) {
+            let deadline = Instant::now() + Duration::from_secs(30);
+            loop {
+                while let Some(s) = a.try_recv().map_err(|e| e.to_string())? {
+                    acked = Some(acked.unwrap_or(0).max(s.payload().frame));
+                }
+                if m.frame < RECORDER_LAG || acked.is_some_and(|f| f + RECORDER_LAG >= m.frame) {
+                    break;
+                }
+                match w.wait(deadline.saturating_duration_since(Instant::now())).map_err(|e| e.to_string())? {
+                    Wake::Stop => return Ok(()),
+                    Wake::Timeout => return Err(format!("replay stalled: the recorder acknowledged no frame after {acked:?} within 30 s")),
                     _ => {}
                 }
             }
