@@ -34,9 +34,11 @@ struct Args {
     /// Attached to a run that did not plan for a recorder: no flow control, best effort.
     #[arg(long)]
     attach: bool,
-    /// Scheduling niceness of the recorder (0 = as the pipeline). The default 10 lets the
-    /// pipeline processes have the cores first; flow control keeps the recording lossless.
-    #[arg(long, default_value_t = 10)]
+    /// Scheduling niceness of the recorder (0 = as the pipeline). A positive value lets the
+    /// pipeline processes have the cores first (flow control keeps the recording lossless), but
+    /// a starved recorder also starts late and, in lockstep, holds the run back; it measured no
+    /// faster on 2 cores, so the default is 0.
+    #[arg(long, default_value_t = 0)]
     nice: i32,
     /// Print the topics this process publishes and subscribes to, then exit.
     #[arg(long)]
