@@ -1,6 +1,10 @@
 //! In-process training with no IPC, for quick experiments with rewards and controls:
 //! `cargo run --release -p rivals-pipeline --example train -- [trials] [seed] [passer] [interceptor] [modules]`
-//! where passer is `learn|approach|still` and interceptor `learn|block-left|block-right|random|schedule|still`.
+//! where passer is `learn|approach|pass-left|pass-right|pass-random|still` and interceptor
+//! `learn|block-left|block-right|random|schedule|still`. Prints the outcomes of every 100 trials,
+//! then 100 frozen (greedy) trials. Learning knobs from the environment, for quick sweeps:
+//! `GAMMA`, `EPS`, `THRESH` (new-module threshold), `MINEXP`, `ACTEXP`, `LAMBDA`, `UWIN`
+//! (update window), `INIT` (initial modules), `MACRO` (max macro frames), `ACTIONS=primitive`.
 
 use rivals_contract::{Agent, Outcome};
 use rivals_learning::{LearningConfig, LearningSystem};
