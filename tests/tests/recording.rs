@@ -243,3 +243,38 @@ fn replaying_a_recording_reproduces_perception_and_the_learner_byte_for_byte() {
     assert!(!a.is_empty());
     assert!(a == b, "{} recorded, {} replayed, first difference at {:?}", a.len(), b.len(), a.iter().zip(&b).position(|(x, y)| x != y));
 }
+
+#[test]
+fn a_running_run_can_be_inspected_without_disturbing_it() {
+    let s = Scratch::new("inspect");
+    let id = unique_run_id("live");
+    let file = launch_file("sim.toml");
+    let mut child = Command::new(rivals_tests::bin("rivals"))
+        .args(["launch", &file, "--quiet", "--run-id", &id, "--set", "run.mode=\"realtime\"", "--set", "run.trials=100000"])
+        .current_dir(&s.path)
+        .spawn()
+        .unwrap();
+    // The run is up once its commands flow.
+    let up = wait_until(Duration::from_secs(30), || {
+        let out = rivals(&s, &["hz", "--run", &id, "command/passer", "--seconds", "1"]);
+        String::from_utf8_lossy(&out.stdout).lines().any(|l| l.contains("command/passer:") && !l.contains(": 0 Hz"))
+    });
+    assert!(up, "the realtime run publishes commands");
+    let topics = String::from_utf8_lossy(&rivals(&s, &["topics", "--run", &id]).stdout).to_string();
+    let row = topics.lines().find(|l| l.starts_with("command/passer")).unwrap_or_else(|| panic!("{topics}"));
+    let cols: Vec<&str> = row.split_whitespace().collect();
+    assert_eq!(cols[1], "rivals/Command/v1", "{row}");
+    assert_eq!(cols[2], "1", "one publisher: {row}");
+    let rate: f64 = cols[4].parse().unwrap();
+    assert!((20.0..=40.0).contains(&rate), "about 30 samples/s: {row}");
+    let echo = String::from_utf8_lossy(&rivals(&s, &["echo", "--run", &id, "percept/interceptor", "--count", "2"]).stdout).to_string();
+    assert_eq!(echo.lines().filter(|l| l.contains("frame=") && l.contains("state_macro=")).count(), 2, "{echo}");
+    let lat = String::from_utf8_lossy(&rivals(&s, &["latency", "--run", &id, "--seconds", "1"]).stdout).to_string();
+    assert!(lat.contains("camera frame published -> command published: p50"), "{lat}");
+    let bad = rivals(&s, &["topics", "--run", "no-such-run"]);
+    assert_eq!(bad.status.code(), Some(2));
+    // SAFETY: plain kill(2): Ctrl-C to the launcher.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    child.wait().unwrap();
+    assert_nothing_left(&id, &logged_pids(&s.path.join("runs").join(&id)));
+}
