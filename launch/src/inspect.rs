@@ -62,28 +62,27 @@ fn join(run: &str) -> Result<Bus, String> {
 
 /// What an inspector does with one typed subscriber.
 trait Visit {
-    fn visit<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String>;
+    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String>;
+}
+
+/// Adapts a [`Visit`] to the contract's by-name dispatch.
+struct ByName<'a, V: Visit> {
+    bus: &'a Bus,
+    info: &'static TopicInfo,
+    v: &'a mut V,
+}
+
+impl<V: Visit> TopicVisitor for ByName<'_, V> {
+    type Output = Result<(), String>;
+    fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output {
+        self.v.visit(self.bus, topic, self.info)
+    }
 }
 
 /// Calls `v` with the typed topic of a service name.
 fn dispatch(bus: &Bus, name: &str, v: &mut impl Visit) -> Result<(), String> {
     let info = topics::find(name).ok_or_else(|| format!("unknown service {name:?} (known: {})", topics::ALL_TOPICS.iter().map(|t| t.name).collect::<Vec<_>>().join(", ")))?;
-    match name {
-        n if n == topics::CAMERA_PASSER_FRONT.name => v.visit(bus, &topics::CAMERA_PASSER_FRONT, info),
-        n if n == topics::CAMERA_PASSER_OMNI.name => v.visit(bus, &topics::CAMERA_PASSER_OMNI, info),
-        n if n == topics::CAMERA_INTERCEPTOR_FRONT.name => v.visit(bus, &topics::CAMERA_INTERCEPTOR_FRONT, info),
-        n if n == topics::CAMERA_INTERCEPTOR_OMNI.name => v.visit(bus, &topics::CAMERA_INTERCEPTOR_OMNI, info),
-        n if n == topics::PERCEPT_PASSER.name => v.visit(bus, &topics::PERCEPT_PASSER, info),
-        n if n == topics::PERCEPT_INTERCEPTOR.name => v.visit(bus, &topics::PERCEPT_INTERCEPTOR, info),
-        n if n == topics::COMMAND_PASSER.name => v.visit(bus, &topics::COMMAND_PASSER, info),
-        n if n == topics::COMMAND_INTERCEPTOR.name => v.visit(bus, &topics::COMMAND_INTERCEPTOR, info),
-        n if n == topics::GROUND_TRUTH.name => v.visit(bus, &topics::GROUND_TRUTH, info),
-        n if n == topics::TRIAL_EVENTS.name => v.visit(bus, &topics::TRIAL_EVENTS, info),
-        n if n == topics::LOG_ACK.name => v.visit(bus, &topics::LOG_ACK, info),
-        n if n == topics::TEST_TICK.name => v.visit(bus, &topics::TEST_TICK, info),
-        n if n == topics::TEST_ACK.name => v.visit(bus, &topics::TEST_ACK, info),
-        _ => Err(format!("unknown service {name:?}")),
-    }
+    topics::visit(name, ByName { bus, info, v }).unwrap_or_else(|| Err(format!("unknown service {name:?}")))
 }
 
 fn bytes_of<T>(v: &T) -> &[u8] {
@@ -92,7 +91,7 @@ fn bytes_of<T>(v: &T) -> &[u8] {
 }
 
 /// Receives on `sub` for `secs` (or until `stop` says so), calling `f` per sample.
-fn receive<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header, &T) -> bool) -> Result<(), String> {
+fn receive<T: Sample>(sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header, &T) -> bool) -> Result<(), String> {
     let ws = waitset().map_err(|e| e.to_string())?;
     let waiter = Waiter::new(&ws, &[sub]).map_err(|e| e.to_string())?;
     let end = Instant::now() + Duration::from_secs_f64(secs);
@@ -111,7 +110,7 @@ fn receive<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(sub: 
 
 struct Row(Vec<String>);
 impl Visit for Row {
-    fn visit<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String> {
+    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String> {
         let Some((pubs, subs)) = bus.peek(topic).map_err(|e| e.to_string())? else { return Ok(()) };
         let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
         let mut n = 0u64;
@@ -126,7 +125,7 @@ impl Visit for Row {
 
 struct Echo(u64);
 impl Visit for Echo {
-    fn visit<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String> {
+    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String> {
         let schema = Schema::parse(schema_json(info.type_name, info.size).ok_or("no layout")?.as_bytes())?;
         let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
         let mut left = self.0;
@@ -145,7 +144,7 @@ impl Visit for Echo {
 
 struct Hz(u64);
 impl Visit for Hz {
-    fn visit<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(&mut self, bus: &Bus, topic: &Topic<T>, _: &TopicInfo) -> Result<(), String> {
+    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, _: &TopicInfo) -> Result<(), String> {
         let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
         for _ in 0..self.0 {
             let mut n = 0u64;

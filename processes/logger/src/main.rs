@@ -17,7 +17,7 @@ use std::time::Duration;
 use clap::Parser;
 use rivals_bus::{Bus, Publisher, RunContext, Subscriber, Wake, Waitable, Waiter, waitset};
 use rivals_contract::*;
-use rivals_recording::{Sample, Writer};
+use rivals_recording::{Sample as Record, Writer};
 
 #[derive(Parser, Debug)]
 #[command(about = "Rivals recorder: every sample of a run into one MCAP file")]
@@ -85,11 +85,9 @@ trait Tap {
     fn ended(&self) -> bool;
 }
 
-struct TypedTap<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static> {
+struct TypedTap<T: Sample> {
     sub: Subscriber<T>,
     channel: u16,
-    used: fn(&T) -> usize,
-    ends_run: fn(&T) -> bool,
     ended: Cell<bool>,
     last_seq: Cell<Option<u64>>,
     last_frame: Cell<Option<u64>>,
@@ -102,7 +100,7 @@ fn as_bytes<T>(v: &T, len: usize) -> &[u8] {
     unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), len.min(std::mem::size_of::<T>())) }
 }
 
-impl<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static> Tap for TypedTap<T> {
+impl<T: Sample> Tap for TypedTap<T> {
     fn topic(&self) -> &'static str {
         self.sub.topic()
     }
@@ -114,8 +112,8 @@ impl<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static> Tap for Typ
         while let Some(s) = self.sub.try_recv().map_err(|e| e.to_string())? {
             let recv_ns = monotonic_ns();
             let h = *s.user_header();
-            let payload = as_bytes(s.payload(), (self.used)(s.payload()));
-            if (self.ends_run)(s.payload()) {
+            let payload = as_bytes(s.payload(), s.payload().used_bytes());
+            if s.payload().ends_run() {
                 self.ended.set(true);
             }
             let mut data = Vec::with_capacity(std::mem::size_of::<Header>() + payload.len());
@@ -130,7 +128,7 @@ impl<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static> Tap for Typ
             }
             self.last_seq.set(Some(h.seq));
             self.last_frame.set(Some(h.frame));
-            writer.write(Sample { channel: self.channel, recv_ns, publish_ns: h.publish_ns, seq: h.seq, data })?;
+            writer.write(Record { channel: self.channel, recv_ns, publish_ns: h.publish_ns, seq: h.seq, data })?;
             n += 1;
         }
         Ok(n)
@@ -149,35 +147,22 @@ impl<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static> Tap for Typ
     }
 }
 
-fn tap<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(bus: &Bus, topic: &Topic<T>, channel: u16, used: fn(&T) -> usize) -> Result<Box<dyn Tap>, String> {
-    tap_ending(bus, topic, channel, used, |_| false)
+/// Opens the typed subscriber a service's payload type needs.
+struct OpenTap<'a> {
+    bus: &'a Bus,
+    channel: u16,
 }
 
-fn tap_ending<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(bus: &Bus, topic: &Topic<T>, channel: u16, used: fn(&T) -> usize, ends_run: fn(&T) -> bool) -> Result<Box<dyn Tap>, String> {
-    let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
-    Ok(Box::new(TypedTap { sub, channel, used, ends_run, ended: Cell::new(false), last_seq: Cell::new(None), last_frame: Cell::new(None), missing: Cell::new(0) }))
-}
-
-fn whole<T>(_: &T) -> usize {
-    std::mem::size_of::<T>()
-}
-
-/// Opens the tap of a service by name (the typed subscriber its payload type needs).
-fn open_tap(bus: &Bus, info: &TopicInfo, channel: u16) -> Result<Box<dyn Tap>, String> {
-    let camera = |t: Topic<CameraFrame>| tap(bus, &t, channel, CameraFrame::used_bytes);
-    match info.name {
-        n if n == topics::CAMERA_PASSER_FRONT.name => camera(topics::CAMERA_PASSER_FRONT),
-        n if n == topics::CAMERA_PASSER_OMNI.name => camera(topics::CAMERA_PASSER_OMNI),
-        n if n == topics::CAMERA_INTERCEPTOR_FRONT.name => camera(topics::CAMERA_INTERCEPTOR_FRONT),
-        n if n == topics::CAMERA_INTERCEPTOR_OMNI.name => camera(topics::CAMERA_INTERCEPTOR_OMNI),
-        n if n == topics::PERCEPT_PASSER.name => tap(bus, &topics::PERCEPT_PASSER, channel, whole),
-        n if n == topics::PERCEPT_INTERCEPTOR.name => tap(bus, &topics::PERCEPT_INTERCEPTOR, channel, whole),
-        n if n == topics::COMMAND_PASSER.name => tap(bus, &topics::COMMAND_PASSER, channel, whole),
-        n if n == topics::COMMAND_INTERCEPTOR.name => tap(bus, &topics::COMMAND_INTERCEPTOR, channel, whole),
-        n if n == topics::GROUND_TRUTH.name => tap(bus, &topics::GROUND_TRUTH, channel, whole),
-        n if n == topics::TRIAL_EVENTS.name => tap_ending(bus, &topics::TRIAL_EVENTS, channel, whole, |e| e.kind == TrialEventKind::RunEnd as u8),
-        other => Err(format!("the recorder cannot record {other:?}")),
+impl TopicVisitor for OpenTap<'_> {
+    type Output = Result<Box<dyn Tap>, String>;
+    fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output {
+        let sub = self.bus.subscriber(topic).map_err(|e| e.to_string())?;
+        Ok(Box::new(TypedTap { sub, channel: self.channel, ended: Cell::new(false), last_seq: Cell::new(None), last_frame: Cell::new(None), missing: Cell::new(0) }))
     }
+}
+
+fn open_tap(bus: &Bus, info: &TopicInfo, channel: u16) -> Result<Box<dyn Tap>, String> {
+    topics::visit(info.name, OpenTap { bus, channel }).unwrap_or_else(|| Err(format!("the recorder cannot record {:?}", info.name)))
 }
 
 fn run(args: &Args) -> Result<(), String> {

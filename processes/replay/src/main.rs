@@ -12,7 +12,6 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use iceoryx2::prelude::ZeroCopySend;
 use rivals_bus::{Bus, Publisher, RunContext, Subscriber, Wake, Waitable, Waiter, waitset};
 use rivals_contract::*;
 use rivals_recording::Recording;
@@ -54,9 +53,9 @@ trait Out {
     fn wait_ready(&self, bus: &Bus) -> Result<(), String>;
 }
 
-struct TypedOut<T: std::fmt::Debug + ZeroCopySend + 'static>(Publisher<T>);
+struct TypedOut<T: Sample>(Publisher<T>);
 
-impl<T: std::fmt::Debug + ZeroCopySend + 'static> Out for TypedOut<T> {
+impl<T: Sample> Out for TypedOut<T> {
     fn send(&self, frame: u64, payload: &[u8]) -> Result<(), String> {
         if payload.len() > std::mem::size_of::<T>() {
             return Err(format!("{}: recorded payload of {} bytes is larger than the type ({})", self.0.topic(), payload.len(), std::mem::size_of::<T>()));
@@ -74,24 +73,18 @@ impl<T: std::fmt::Debug + ZeroCopySend + 'static> Out for TypedOut<T> {
     }
 }
 
-fn out<T: std::fmt::Debug + ZeroCopySend + 'static>(bus: &Bus, t: &Topic<T>) -> Result<Box<dyn Out>, String> {
-    Ok(Box::new(TypedOut(bus.publisher(t).map_err(|e| e.to_string())?)))
+/// Opens the typed publisher of a service.
+struct OpenOut<'a>(&'a Bus);
+
+impl TopicVisitor for OpenOut<'_> {
+    type Output = Result<Box<dyn Out>, String>;
+    fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output {
+        Ok(Box::new(TypedOut(self.0.publisher(topic).map_err(|e| e.to_string())?)))
+    }
 }
 
 fn open_out(bus: &Bus, name: &str) -> Result<Box<dyn Out>, String> {
-    match name {
-        n if n == topics::CAMERA_PASSER_FRONT.name => out(bus, &topics::CAMERA_PASSER_FRONT),
-        n if n == topics::CAMERA_PASSER_OMNI.name => out(bus, &topics::CAMERA_PASSER_OMNI),
-        n if n == topics::CAMERA_INTERCEPTOR_FRONT.name => out(bus, &topics::CAMERA_INTERCEPTOR_FRONT),
-        n if n == topics::CAMERA_INTERCEPTOR_OMNI.name => out(bus, &topics::CAMERA_INTERCEPTOR_OMNI),
-        n if n == topics::PERCEPT_PASSER.name => out(bus, &topics::PERCEPT_PASSER),
-        n if n == topics::PERCEPT_INTERCEPTOR.name => out(bus, &topics::PERCEPT_INTERCEPTOR),
-        n if n == topics::COMMAND_PASSER.name => out(bus, &topics::COMMAND_PASSER),
-        n if n == topics::COMMAND_INTERCEPTOR.name => out(bus, &topics::COMMAND_INTERCEPTOR),
-        n if n == topics::GROUND_TRUTH.name => out(bus, &topics::GROUND_TRUTH),
-        n if n == topics::TRIAL_EVENTS.name => out(bus, &topics::TRIAL_EVENTS),
-        other => Err(format!("cannot replay {other:?}")),
-    }
+    topics::visit(name, OpenOut(bus)).unwrap_or_else(|| Err(format!("cannot replay {name:?}")))
 }
 
 /// A paced consumer output: the newest frame it delivered.
@@ -100,7 +93,7 @@ trait Pace {
     fn drain(&self) -> Result<Option<u64>, String>;
 }
 
-impl<T: std::fmt::Debug + ZeroCopySend + 'static> Pace for Subscriber<T> {
+impl<T: Sample> Pace for Subscriber<T> {
     fn waitable(&self) -> &dyn Waitable {
         self
     }
@@ -113,15 +106,18 @@ impl<T: std::fmt::Debug + ZeroCopySend + 'static> Pace for Subscriber<T> {
     }
 }
 
+/// Opens the typed subscriber of a paced consumer output.
+struct OpenPace<'a>(&'a Bus);
+
+impl TopicVisitor for OpenPace<'_> {
+    type Output = Result<Box<dyn Pace>, String>;
+    fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output {
+        Ok(Box::new(self.0.subscriber(topic).map_err(|e| e.to_string())?))
+    }
+}
+
 fn open_pace(bus: &Bus, name: &str) -> Result<Box<dyn Pace>, String> {
-    let sub = |e: rivals_bus::BusError| e.to_string();
-    Ok(match name {
-        n if n == topics::PERCEPT_PASSER.name => Box::new(bus.subscriber(&topics::PERCEPT_PASSER).map_err(sub)?),
-        n if n == topics::PERCEPT_INTERCEPTOR.name => Box::new(bus.subscriber(&topics::PERCEPT_INTERCEPTOR).map_err(sub)?),
-        n if n == topics::COMMAND_PASSER.name => Box::new(bus.subscriber(&topics::COMMAND_PASSER).map_err(sub)?),
-        n if n == topics::COMMAND_INTERCEPTOR.name => Box::new(bus.subscriber(&topics::COMMAND_INTERCEPTOR).map_err(sub)?),
-        other => return Err(format!("--pace-on: cannot pace on {other:?} (percept/* or command/*)")),
-    })
+    topics::visit(name, OpenPace(bus)).unwrap_or_else(|| Err(format!("--pace-on: unknown service {name:?}")))
 }
 
 /// Reads the recording: the selected topics and their messages in publish order.

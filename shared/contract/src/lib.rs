@@ -17,7 +17,7 @@ pub mod samples;
 pub mod topics;
 
 pub use samples::*;
-pub use topics::{Qos, Topic, TopicInfo};
+pub use topics::{Qos, Topic, TopicInfo, TopicVisitor};
 
 /// Version of the sample layout. Bump it, and the `/vN` suffix of every changed type name,
 /// whenever a field of a sample type changes.

@@ -388,6 +388,35 @@ pub struct Ack {
     pub samples: u64,
 }
 
+/// What every sample type of the contract is: plain data that crosses processes, with the
+/// bytes a recording keeps and whether it announces the end of a run.
+pub trait Sample: core::fmt::Debug + ZeroCopySend + Sized + 'static {
+    /// Bytes of the payload worth keeping (a camera frame: its used image only).
+    fn used_bytes(&self) -> usize {
+        size_of::<Self>()
+    }
+    /// True for the sample that ends a run ([`TrialEventKind::RunEnd`]).
+    fn ends_run(&self) -> bool {
+        false
+    }
+}
+
+impl Sample for CameraFrame {
+    fn used_bytes(&self) -> usize {
+        CameraFrame::used_bytes(self)
+    }
+}
+impl Sample for Percept {}
+impl Sample for Command {}
+impl Sample for GroundTruth {}
+impl Sample for TrialEvent {
+    fn ends_run(&self) -> bool {
+        self.kind == TrialEventKind::RunEnd as u8
+    }
+}
+impl Sample for Tick {}
+impl Sample for Ack {}
+
 macro_rules! assert_layout {
     ($t:ty, $size:expr, $align:expr) => {
         const _: () = assert!(size_of::<$t>() == $size, concat!("size of ", stringify!($t)));

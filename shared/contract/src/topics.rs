@@ -160,6 +160,40 @@ pub const ALL_TOPICS: &[TopicInfo] = &[
     info!(TEST_ACK, Tick, "rivals/Tick/v1"),
 ];
 
+/// Something done with one typed topic chosen by its service name at run time (recorder,
+/// replay and introspection open services by name).
+pub trait TopicVisitor {
+    /// What the visit gives.
+    type Output;
+    /// Called with the typed topic.
+    fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output;
+}
+
+/// Calls `v` with the typed topic of service `name`; `None` if the contract has none.
+pub fn visit<V: TopicVisitor>(name: &str, v: V) -> Option<V::Output> {
+    macro_rules! by_name {
+        ($($t:ident),*) => {
+            $(if name == $t.name { return Some(v.visit(&$t)); })*
+        };
+    }
+    by_name!(
+        CAMERA_PASSER_FRONT,
+        CAMERA_PASSER_OMNI,
+        CAMERA_INTERCEPTOR_FRONT,
+        CAMERA_INTERCEPTOR_OMNI,
+        PERCEPT_PASSER,
+        PERCEPT_INTERCEPTOR,
+        COMMAND_PASSER,
+        COMMAND_INTERCEPTOR,
+        GROUND_TRUTH,
+        TRIAL_EVENTS,
+        LOG_ACK,
+        TEST_TICK,
+        TEST_ACK
+    );
+    None
+}
+
 /// Looks a topic up by service name.
 pub fn find(name: &str) -> Option<&'static TopicInfo> {
     ALL_TOPICS.iter().find(|t| t.name == name)
@@ -185,6 +219,21 @@ mod tests {
         names.sort();
         names.dedup();
         assert_eq!(names.len(), ALL_TOPICS.len(), "topic names are unique");
+    }
+
+    #[test]
+    fn every_topic_can_be_visited_by_name() {
+        struct Name;
+        impl TopicVisitor for Name {
+            type Output = &'static str;
+            fn visit<T: Sample>(self, topic: &Topic<T>) -> &'static str {
+                topic.name
+            }
+        }
+        for t in ALL_TOPICS {
+            assert_eq!(visit(t.name, Name), Some(t.name));
+        }
+        assert_eq!(visit("nope", Name), None);
     }
 
     #[test]
