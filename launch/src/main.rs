@@ -251,6 +251,12 @@ fn launch(args: LaunchArgs, start: bool) -> ExitCode {
     if !args.quiet {
         eprintln!("[rivals] run {run_id}: {} processes, {} mode, seed {} -> {}", plan.processes.len(), plan.run.mode, plan.run.seed, dir.path.display());
     }
+    // Claim the run before anything of it exists in shared memory, so a concurrent launcher's
+    // stale-run clean-up never takes it for the leftovers of a dead one.
+    if let Err(e) = ctx.write_owner(std::process::id()) {
+        eprintln!("error: cannot claim run {run_id}: {e}");
+        return ExitCode::FAILURE;
+    }
     // Watch the trials if some process announces them.
     let events = rivals_contract::topics::TRIAL_EVENTS.name;
     let monitor = if plan.processes.iter().any(|p| p.publishes.iter().any(|t| t == events)) {

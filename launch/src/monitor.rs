@@ -6,7 +6,7 @@ use std::io::IsTerminal;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
+use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rivals_bus::{Bus, RunContext};
 use rivals_contract::{Outcome, TrialEventKind, topics};
@@ -110,10 +110,13 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
     let mut total = total_trials;
     let mut log = TrialLog::default();
     loop {
-        let stopping = match stop.recv_timeout(Duration::from_millis(100)) {
-            Err(RecvTimeoutError::Timeout) => false,
-            _ => true,
-        };
+        let stopping = !matches!(stop.try_recv(), Err(TryRecvError::Empty));
+        if !stopping {
+            // Wake on the publisher's notification: receiving right away also connects this
+            // subscriber to the publisher while it is alive (iceoryx2 connects lazily, and a
+            // short run's publisher may be gone before a slow poll would first look).
+            events.wait_timeout(Duration::from_millis(50)).map_err(|e| e.to_string())?;
+        }
         while let Some(sample) = events.try_recv().map_err(|e| e.to_string())? {
             let e = *sample.payload();
             if e.total_trials > 0 && bar.length() != Some(e.total_trials as u64) {

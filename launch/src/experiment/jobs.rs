@@ -109,8 +109,12 @@ impl Workspace {
             }
             drop(done_tx);
             let mut first_error = None;
-            for (_, r) in done_rx.iter() {
+            for (i, r) in done_rx.iter() {
                 bar.inc(1);
+                if bar.is_hidden() {
+                    // No terminal (CI, a log file): one line per finished run instead of the bar.
+                    eprintln!("[rivals] {what}: run {} {} ({}/{} runs)", jobs[i].run_id, if r.is_ok() { "done" } else { "failed" }, bar.position(), bar.length().unwrap_or(0));
+                }
                 if let Err(e) = r {
                     first_error.get_or_insert(e);
                     // Drain the queue so idle workers stop; running ones finish their run.

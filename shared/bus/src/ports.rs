@@ -316,6 +316,18 @@ impl<T: Debug + ZeroCopySend + 'static> Subscriber<T> {
         self.subscriber.has_samples().unwrap_or(false)
     }
 
+    /// Blocks until the publisher notifies new data or `timeout` passes, on this subscriber's
+    /// listener alone: no WaitSet and no termination-signal handling, for a thread of a process
+    /// that handles signals itself (the launcher). Returns whether data is queued.
+    pub fn wait_timeout(&self, timeout: Duration) -> Result<bool, BusError> {
+        if self.has_data() {
+            return Ok(true);
+        }
+        // An interrupted wait (EINTR) is a wake like any other.
+        let _ = self.listener.timed_wait(|_| {}, timeout);
+        Ok(self.has_data())
+    }
+
     /// Samples lost between received ones (sequence-number gaps), so far.
     pub fn gaps(&self) -> u64 {
         self.gaps.get()

@@ -172,15 +172,24 @@ pub fn clean_stale_runs() -> Vec<String> {
     for entry in dir.filter_map(|e| e.ok()) {
         let id = entry.file_name().to_string_lossy().to_string();
         let Ok(ctx) = RunContext::new(&id) else { continue };
-        if let Some(pid) = read_owner(&entry.path()) {
-            if process_alive(pid) {
-                continue;
-            }
+        match read_owner(&entry.path()) {
+            Some(pid) if process_alive(pid) => continue,
+            // No owner yet: a run being set up right now (its launcher writes the owner first
+            // thing), unless it has been like that for a while.
+            None if young(&entry.path()) => continue,
+            _ => {}
         }
         ctx.remove_resources();
         cleaned.push(id);
     }
     cleaned
+}
+
+/// Grace for a run root without an owner file before it counts as stale.
+const OWNERLESS_GRACE: std::time::Duration = std::time::Duration::from_secs(60);
+
+fn young(root: &Path) -> bool {
+    fs::metadata(root).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_none_or(|age| age < OWNERLESS_GRACE)
 }
 
 fn read_owner(root: &Path) -> Option<u32> {
