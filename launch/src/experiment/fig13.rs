@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use super::data::{mean_over, outcomes, spread, window_rate};
 use super::jobs::{AgentSpec, Job};
-use super::{Context, Section, check};
+use super::{Context, Section, check, spread_series, write_spread_csv};
 use crate::plot::{Chart, Series, line_chart};
 
 /// The training runs (also the starting point of Table I).
@@ -41,25 +41,8 @@ pub fn run(cx: &Context) -> Result<Section, String> {
         curves.push(spread(&seeds));
     }
     let n = curves.iter().map(Vec::len).min().unwrap_or(0);
-    let mut csv = String::from("trial,passer_mean,passer_min,passer_max,interceptor_mean,interceptor_min,interceptor_max,draw_mean,draw_min,draw_max\n");
-    for t in 0..n {
-        let _ = write!(csv, "{}", t + 1);
-        for c in &curves {
-            let _ = write!(csv, ",{:.4},{:.4},{:.4}", c[t].0, c[t].1, c[t].2);
-        }
-        csv.push('\n');
-    }
-    let path = cx.out().join("fig13.csv");
-    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
-    let series: Vec<Series> = kinds
-        .iter()
-        .zip(&curves)
-        .map(|(k, c)| Series {
-            label: format!("{k} success").replace("draw success", "draw"),
-            points: c.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.0)).collect(),
-            band: if cx.seeds > 1 { c.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.1, v.2)).collect() } else { Vec::new() },
-        })
-        .collect();
+    write_spread_csv(&cx.out().join("fig13.csv"), &kinds.map(String::from), &curves)?;
+    let series: Vec<Series> = kinds.iter().zip(&curves).map(|(k, c)| spread_series(format!("{k} success").replace("draw success", "draw"), c, cx.seeds > 1)).collect();
     let title = format!("Fig. 13: simultaneous learning, rates over the last 50 trials, {} seed(s)", cx.seeds);
     line_chart(&cx.out().join("fig13.png"), &Chart { title: &title, x_label: "trial", y_label: "rate", y_range: Some((0.0, 1.0)), markers: Vec::new() }, &series)?;
 

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use super::data::{mean_over, outcomes, spread, window_rate};
 use super::jobs::{AgentSpec, Job};
-use super::{Context, Section, check};
+use super::{Context, Section, check, spread_series, write_spread_csv};
 use crate::plot::{Chart, Series, line_chart};
 
 /// The four conditions: label, file name, passer modules, interceptor policy.
@@ -49,29 +49,10 @@ pub fn run(cx: &Context) -> Result<Section, String> {
         curves.push((CONDITIONS[c].0, spread(&seeds)));
     }
     let n = curves.iter().map(|c| c.1.len()).min().unwrap_or(0);
-    let mut csv = String::from("trial");
-    for (label, _) in &curves {
-        let k = label.replace([',', ' '], "_");
-        let _ = write!(csv, ",{k}_mean,{k}_min,{k}_max");
-    }
-    csv.push('\n');
-    for t in 0..n {
-        let _ = write!(csv, "{}", t + 1);
-        for (_, c) in &curves {
-            let _ = write!(csv, ",{:.4},{:.4},{:.4}", c[t].0, c[t].1, c[t].2);
-        }
-        csv.push('\n');
-    }
-    let path = cx.out().join("fig8.csv");
-    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
-    let series: Vec<Series> = curves
-        .iter()
-        .map(|(label, c)| Series {
-            label: label.to_string(),
-            points: c.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.0)).collect(),
-            band: if cx.seeds > 1 { c.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.1, v.2)).collect() } else { Vec::new() },
-        })
-        .collect();
+    let names: Vec<String> = curves.iter().map(|(label, _)| label.replace([',', ' '], "_")).collect();
+    let spreads: Vec<_> = curves.iter().map(|(_, c)| c.clone()).collect();
+    write_spread_csv(&cx.out().join("fig8.csv"), &names, &spreads)?;
+    let series: Vec<Series> = curves.iter().map(|(label, c)| spread_series(label.to_string(), c, cx.seeds > 1)).collect();
     let title = format!("Fig. 8: passer success rate (last 50 trials), {} seed(s)", cx.seeds);
     line_chart(&cx.out().join("fig8.png"), &Chart { title: &title, x_label: "trial", y_label: "passer success rate", y_range: Some((0.0, 1.0)), markers: vec![250.0, 500.0] }, &series)?;
 

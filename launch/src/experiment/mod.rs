@@ -91,6 +91,33 @@ fn check(md: &mut String, holds: bool, claim: &str) {
     let _ = writeln!(md, "- {} {claim}", if holds { "**reproduced:**" } else { "**not reproduced:**" });
 }
 
+/// Writes curves of (mean, min, max) per trial as CSV: `trial,<name>_mean,<name>_min,<name>_max,...`.
+fn write_spread_csv(path: &Path, names: &[String], curves: &[Vec<(f64, f64, f64)>]) -> Result<(), String> {
+    let n = curves.iter().map(Vec::len).min().unwrap_or(0);
+    let mut csv = String::from("trial");
+    for k in names {
+        let _ = write!(csv, ",{k}_mean,{k}_min,{k}_max");
+    }
+    csv.push('\n');
+    for t in 0..n {
+        let _ = write!(csv, "{}", t + 1);
+        for c in curves {
+            let _ = write!(csv, ",{:.4},{:.4},{:.4}", c[t].0, c[t].1, c[t].2);
+        }
+        csv.push('\n');
+    }
+    std::fs::write(path, csv).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// A plotted mean curve over trials, with its min..max band when there are several seeds.
+fn spread_series(label: String, curve: &[(f64, f64, f64)], band: bool) -> crate::plot::Series {
+    crate::plot::Series {
+        label,
+        points: curve.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.0)).collect(),
+        band: if band { curve.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.1, v.2)).collect() } else { Vec::new() },
+    }
+}
+
 fn tag_of(out: &Path) -> String {
     let key = std::fs::canonicalize(out).unwrap_or_else(|_| out.to_path_buf());
     let mut h: u32 = 0x811c9dc5;
