@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::*;
 use rivals_benches::{Percentiles, cpu_time, helper};
 use rivals_bus::{Bus, RunContext, RunGuard, Wake, Waiter, waitset};
-use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Header, Tick, monotonic_ns, topics};
+use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Header, monotonic_ns, topics};
+use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 
 fn env_or(name: &str, default: u64) -> u64 {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
@@ -29,8 +30,8 @@ fn spawn_pong(mode: &str, ctx: &RunContext, spin_us: u64) -> Child {
 fn bus_pingpong(rounds: u64, spin_us: u64) -> Vec<u64> {
     let guard = RunGuard(RunContext::unique("benchbus"));
     let bus = Bus::join(&guard.0, "ping").unwrap();
-    let ping = bus.publisher(&topics::TEST_TICK).unwrap();
-    let pong = bus.subscriber(&topics::TEST_ACK).unwrap();
+    let ping = bus.publisher(&TEST_TICK).unwrap();
+    let pong = bus.subscriber(&TEST_ACK).unwrap();
     let mut child = spawn_pong("bus", &guard.0, spin_us);
     while ping.subscriber_count() == 0 {
         bus.node().wait(Duration::from_millis(1)).unwrap();
@@ -75,8 +76,8 @@ fn raw_pingpong(rounds: u64) -> Vec<u64> {
     }
     let send = |v: u64| {
         let mut s = publ.loan_uninit().unwrap();
-        *s.user_header_mut() = Header { publish_ns: monotonic_ns(), ..Header::default() };
-        s.write_payload(Tick { value: v, ..Tick::default() }).send().unwrap();
+        *s.user_header_mut() = rivals_bus::Wire(Header { publish_ns: monotonic_ns(), ..Header::default() });
+        s.write_payload(rivals_bus::Wire(Tick { value: v, ..Tick::default() })).send().unwrap();
         notifier.notify().unwrap();
     };
     let mut lat = Vec::with_capacity(2 * rounds as usize);
@@ -84,9 +85,9 @@ fn raw_pingpong(rounds: u64) -> Vec<u64> {
         send(i);
         loop {
             if let Some(s) = sub.receive().unwrap() {
-                let back = monotonic_ns() - s.user_header().publish_ns;
+                let back = monotonic_ns() - s.user_header().0.publish_ns;
                 if i >= 200 {
-                    lat.push(s.payload().pad[0]);
+                    lat.push(s.payload().0.pad[0]);
                     lat.push(back);
                 }
                 break;
@@ -104,7 +105,7 @@ fn raw_pingpong(rounds: u64) -> Vec<u64> {
 fn idle_cpu(seconds: u64) -> f64 {
     let guard = RunGuard(RunContext::unique("benchidle"));
     let bus = Bus::join(&guard.0, "idlepub").unwrap();
-    let ping = bus.publisher(&topics::TEST_TICK).unwrap();
+    let ping = bus.publisher(&TEST_TICK).unwrap();
     let mut child = spawn_pong("idle", &guard.0, 20);
     let mut line = String::new();
     BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
@@ -125,19 +126,19 @@ fn camera_copy_cost(frames: u64) {
     let bus = Bus::join(&guard.0, "cam").unwrap();
     let cam = bus.publisher(&topics::CAMERA_PASSER_FRONT).unwrap();
     let _sub = bus.subscriber(&topics::CAMERA_PASSER_FRONT).unwrap();
-    let meta = CameraFrameMeta { agent: Agent::Passer, camera: CameraKind::Front, width: 640, height: 480, trial: 1, trial_frame: 0 };
+    let meta = CameraFrameMeta { agent: Agent::Passer, camera: CameraKind::Front, width: 640, height: 480, capture_ns: 0 };
     let mut written = 0usize;
     let mut publish_ns = Vec::new();
     let mut total_ns = Vec::new();
     for i in 0..frames {
         let t0 = monotonic_ns();
         let mut t_rendered = 0;
-        cam.send_in_place(i, None, |slot| {
-            let frame = CameraFrame::init_in_place(slot, meta);
-            let img = frame.image_mut();
+        cam.send_in_place(i, None, |frame: &mut CameraFrame| {
+            let img = frame.set_meta(meta).expect("640x480 fits");
             img.fill((i & 0xff) as u8); // the "renderer": writes every image byte once, in place
             written = img.len();
             t_rendered = monotonic_ns();
+            Ok::<(), rivals_bus::BusError>(())
         })
         .unwrap();
         let t1 = monotonic_ns();

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use rivals_benches::helper;
 use rivals_contract::Agent;
-use rivals_pipeline::Pipeline;
+use rivals_nodes::Pipeline;
 use rivals_policy::{ActionSet, Brain, Policy, agent_seed, fresh_learner};
 use rivals_vision::SceneConfig;
 
@@ -29,7 +29,7 @@ fn floor(trials: u32, seed: u64) -> (u64, f64) {
         let s = agent_seed(seed, agent);
         Brain::new(agent, Policy::Learn, Some(fresh_learner(agent, ActionSet::Macro, 2, 60, s).expect("learner")), s).expect("brain")
     };
-    let mut p = Pipeline::new(SceneConfig::default(), seed, brain(Agent::Passer), brain(Agent::Interceptor)).expect("pipeline");
+    let mut p = Pipeline::with_trials(SceneConfig::default(), seed, trials, brain(Agent::Passer), brain(Agent::Interceptor)).expect("pipeline");
     let start = Instant::now();
     for _ in 0..trials {
         p.run_trial().expect("trial");

@@ -57,7 +57,9 @@ pub fn helper(name: &str) -> std::path::PathBuf {
 pub mod raw {
     use iceoryx2::prelude::*;
     use iceoryx2::service::port_factory::{event, publish_subscribe};
-    use rivals_contract::{Header, Tick};
+    use rivals_bus::Wire;
+    use rivals_contract::Header;
+    use rivals_tests::fixtures::Tick;
 
     /// A node isolated in the run's prefix and root path.
     pub fn node(ctx: &rivals_bus::RunContext) -> Node<ipc::Service> {
@@ -65,10 +67,10 @@ pub mod raw {
     }
 
     /// The `Tick` publish-subscribe service `name`.
-    pub fn pubsub(node: &Node<ipc::Service>, name: &str) -> publish_subscribe::PortFactory<ipc::Service, Tick, Header> {
+    pub fn pubsub(node: &Node<ipc::Service>, name: &str) -> publish_subscribe::PortFactory<ipc::Service, Wire<Tick>, Wire<Header>> {
         node.service_builder(&ServiceName::new(name).expect("service name"))
-            .publish_subscribe::<Tick>()
-            .user_header::<Header>()
+            .publish_subscribe::<Wire<Tick>>()
+            .user_header::<Wire<Header>>()
             .open_or_create()
             .expect("raw pubsub service")
     }

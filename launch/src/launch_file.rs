@@ -80,16 +80,13 @@ pub struct RunSettings {
     /// Grace between SIGTERM and SIGKILL, per process.
     #[serde(default = "default_stop_timeout")]
     pub stop_timeout_ms: u64,
-    /// Free-form settings passed to every process as `RIVALS_SETTING_<KEY>` (upper-cased).
-    #[serde(default)]
-    pub settings: BTreeMap<String, toml::Value>,
 }
 
 fn default_mode() -> String {
     "lockstep".into()
 }
 fn default_rate() -> f64 {
-    rivals_bus::DEFAULT_RATE_HZ
+    rivals_node::settings::DEFAULT_RATE_HZ
 }
 fn default_seed() -> u64 {
     1
@@ -112,7 +109,6 @@ impl Default for RunSettings {
             seed: default_seed(),
             trials: default_trials(),
             stop_timeout_ms: default_stop_timeout(),
-            settings: BTreeMap::new(),
         }
     }
 }
@@ -341,7 +337,7 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
             )
         })?;
         let (publishes, subscribes) = match (&p.publishes, &p.subscribes) {
-            (None, None) => query_ports(&exe, &p.args).map_err(|m| {
+            (None, None) => query_ports(&exe, &p.args).map(|d| (d.outputs.into_iter().map(|p| p.topic).collect(), d.inputs.into_iter().map(|p| p.topic).collect())).map_err(|m| {
                 src.error_at(
                     span_of(i, |p| p.exe.span()),
                     format!(
@@ -421,8 +417,9 @@ pub fn resolve_exe(base: &Path, exe: &str) -> Option<PathBuf> {
 }
 
 /// Asks a rivals process which topics it publishes and subscribes to, given its arguments:
-/// `exe args... --ports` prints lines `pub <topic>` / `sub <topic>`.
-pub fn query_ports(exe: &Path, args: &[String]) -> Result<(Vec<String>, Vec<String>), String> {
+/// `exe args... --ports` prints its port declaration as JSON ([`rivals_node::PortsDecl`]).
+/// A failure shows the process's own error message verbatim.
+pub fn query_ports(exe: &Path, args: &[String]) -> Result<rivals_node::PortsDecl, String> {
     let out = Command::new(exe)
         .args(args)
         .arg("--ports")
@@ -430,18 +427,10 @@ pub fn query_ports(exe: &Path, args: &[String]) -> Result<(Vec<String>, Vec<Stri
         .map_err(|e| format!("cannot run {} --ports: {e}", exe.display()))?;
     if !out.status.success() {
         let err = String::from_utf8_lossy(&out.stderr);
-        return Err(format!("`{} --ports` failed: {}", exe.display(), err.lines().last().unwrap_or("").trim()));
+        return Err(format!("`{} {} --ports` failed:\n{}", exe.display(), args.join(" "), err.trim_end()));
     }
-    let mut pubs = Vec::new();
-    let mut subs = Vec::new();
-    for line in String::from_utf8_lossy(&out.stdout).lines() {
-        match line.split_once(' ') {
-            Some(("pub", t)) => pubs.push(t.trim().to_string()),
-            Some(("sub", t)) => subs.push(t.trim().to_string()),
-            _ => return Err(format!("`{} --ports` printed an unexpected line {line:?}", exe.display())),
-        }
-    }
-    Ok((pubs, subs))
+    rivals_node::PortsDecl::from_json(&String::from_utf8_lossy(&out.stdout))
+        .map_err(|e| format!("`{} --ports` did not print a port declaration: {e}", exe.display()))
 }
 
 #[cfg(test)]

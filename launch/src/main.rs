@@ -171,7 +171,7 @@ fn record(args: RecordArgs) -> ExitCode {
     };
     let out = args.out.unwrap_or_else(|| args.runs_dir.join(&args.run).join("recording.mcap"));
     let mut cmd = std::process::Command::new(exe);
-    cmd.arg("--attach").arg("--out").arg(&out).env(rivals_bus::ENV_RUN_ID, &args.run);
+    cmd.arg("--attach").arg("--out").arg(&out).env(rivals_bus::Settings::RUN_ID, &args.run);
     if let Some(t) = &args.topics {
         cmd.arg("--topics").arg(t);
     }

@@ -124,7 +124,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
                 total = e.total_trials;
             }
             if e.kind == TrialEventKind::End as u8 {
-                let outcome = Outcome::from_u8(e.outcome).unwrap_or(Outcome::None);
+                let outcome = Outcome::try_from(e.outcome).unwrap_or(Outcome::None);
                 log.trials.push(TrialResult { trial: e.trial, outcome, frames: e.frames });
                 bar.set_position(log.trials.len() as u64);
                 bar.set_message(rates_message(&log));

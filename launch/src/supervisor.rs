@@ -91,7 +91,6 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     for t in observers {
         *counts.entry(t.to_string()).or_insert(0) += 1;
     }
-    let expected = rivals_bus::format_expected(counts.iter().map(|(k, v)| (k.as_str(), *v)));
 
     let mut slots = Vec::new();
     for p in &plan.processes {
@@ -107,8 +106,19 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     }
     // A recorder in the graph publishes `log/ack`: lockstep sources then wait for it.
     let ack = rivals_contract::topics::LOG_ACK.name;
-    let flow_control = if plan.processes.iter().any(|p| p.publishes.iter().any(|t| t == ack)) { ack } else { "" };
-    let env = ChildEnv { plan, ctx, dir, expected: &expected, flow_control, quiet };
+    let flow_control = plan.processes.iter().any(|p| p.publishes.iter().any(|t| t == ack)).then(|| ack.to_string());
+    let mode = rivals_bus::ClockMode::parse(&plan.run.mode, plan.run.rate_hz).map_err(std::io::Error::other)?;
+    let settings = rivals_bus::Settings {
+        run_id: ctx.run_id().to_string(),
+        process: String::new(),
+        mode,
+        seed: plan.run.seed,
+        trials: plan.run.trials,
+        run_dir: Some(dir.path.clone()),
+        subscribers: counts,
+        flow_control,
+    };
+    let env = ChildEnv { settings, quiet };
     let mut outcome = None;
     for slot in slots.iter_mut() {
         if let Err(e) = spawn(slot, &env) {
@@ -209,12 +219,9 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     Ok((outcome, summary))
 }
 
-struct ChildEnv<'a> {
-    plan: &'a Plan,
-    ctx: &'a RunContext,
-    dir: &'a RunDir,
-    expected: &'a str,
-    flow_control: &'a str,
+/// What every child of the run gets: the run's settings (its name set per child).
+struct ChildEnv {
+    settings: rivals_bus::Settings,
     quiet: bool,
 }
 
@@ -225,24 +232,9 @@ fn spawn(slot: &mut Slot, env: &ChildEnv) -> std::io::Result<()> {
     cmd.args(&spec.args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .env(rivals_bus::ENV_RUN_ID, env.ctx.run_id())
-        .env("RIVALS_RUN_DIR", &env.dir.path)
-        .env("RIVALS_PROCESS_NAME", &name)
-        .env("RIVALS_RESTART_COUNT", slot.restarts.to_string())
-        .env(rivals_bus::ENV_MODE, &env.plan.run.mode)
-        .env(rivals_bus::ENV_RATE_HZ, env.plan.run.rate_hz.to_string())
-        .env("RIVALS_SEED", env.plan.run.seed.to_string())
-        .env("RIVALS_TRIALS", env.plan.run.trials.to_string())
-        .env(rivals_bus::ENV_SUBSCRIBERS, env.expected)
-        .env(rivals_bus::ENV_FLOW_CONTROL, env.flow_control);
-    for (k, v) in &env.plan.run.settings {
-        let value = match v {
-            toml::Value::String(s) => s.clone(),
-            other => other.to_string(),
-        };
-        cmd.env(format!("RIVALS_SETTING_{}", k.to_ascii_uppercase()), value);
-    }
+        .stderr(Stdio::piped());
+    let settings = rivals_bus::Settings { process: name.clone(), ..env.settings.clone() };
+    cmd.envs(settings.to_env());
     cmd.envs(&spec.env);
     let launcher = std::process::id() as libc::pid_t;
     // SAFETY: only async-signal-safe calls between fork and exec.

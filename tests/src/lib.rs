@@ -123,3 +123,32 @@ pub fn assert_nothing_left(run_id: &str, pids: &[u32]) {
     let alive: Vec<_> = pids.iter().filter(|p| rivals_bus::process_alive(**p)).collect();
     assert!(alive.is_empty(), "run {run_id} left processes {alive:?}");
 }
+
+/// The runtime tests' and benchmarks' own sample and topics (not part of the production contract).
+pub mod fixtures {
+    use rivals_contract::{Qos, Topic};
+
+    /// A clock tick: the minimal sample of the runtime tests and the bus benchmark.
+    #[derive(Debug, Default, Clone, Copy, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+    #[repr(C)]
+    pub struct Tick {
+        /// Free value chosen by the sender (e.g. the frame number being acknowledged).
+        pub value: u64,
+        /// Pads the sample to 64 bytes (a typical small message).
+        pub pad: [u64; 7],
+    }
+
+    impl rivals_contract::Layout for Tick {
+        fn describe(prefix: &str, base: usize, out: &mut Vec<rivals_contract::layout::Field>) {
+            <u64 as rivals_contract::Layout>::describe(&rivals_contract::layout::join(prefix, "value"), base, out);
+            <[u64; 7] as rivals_contract::Layout>::describe(&rivals_contract::layout::join(prefix, "pad"), base + 8, out);
+        }
+    }
+
+    rivals_contract::sample!(Tick, "rivals-test/Tick/v1");
+
+    /// Clock ticks of the runtime tests and benchmarks.
+    pub const TEST_TICK: Topic<Tick> = Topic::new("test/tick", Qos::STATE);
+    /// Acknowledgements of the runtime tests and benchmarks.
+    pub const TEST_ACK: Topic<Tick> = Topic::new("test/ack", Qos::STATE);
+}

@@ -61,7 +61,7 @@ fn in_process_digests(trials: u32, seed: u64) -> (Vec<u64>, [u32; 4]) {
         let learner = fresh_learner(agent, ActionSet::Macro, 2, 60, s).unwrap();
         Brain::new(agent, Policy::Learn, Some(learner), s).unwrap()
     };
-    let mut p = rivals_pipeline::Pipeline::new(rivals_vision::SceneConfig::default(), seed, brain(Agent::Passer), brain(Agent::Interceptor)).unwrap();
+    let mut p = rivals_nodes::Pipeline::with_trials(rivals_vision::SceneConfig::default(), seed, trials, brain(Agent::Passer), brain(Agent::Interceptor)).unwrap();
     let mut tally = [0u32; 4];
     for _ in 0..trials {
         tally[p.run_trial().unwrap().outcome as usize] += 1;

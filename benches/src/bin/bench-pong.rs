@@ -7,7 +7,8 @@ use std::time::Duration;
 use clap::Parser;
 use iceoryx2::prelude::*;
 use rivals_bus::{Bus, RunContext, Wake, Waiter, waitset};
-use rivals_contract::{Header, Tick, monotonic_ns, topics};
+use rivals_contract::{Header, monotonic_ns};
+use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 
 #[derive(Parser)]
 struct Args {
@@ -34,8 +35,8 @@ fn main() {
 
 fn bus(ctx: &RunContext, spin_us: u64) {
     let bus = Bus::join(ctx, "pong").unwrap();
-    let ping = bus.subscriber(&topics::TEST_TICK).unwrap();
-    let pong = bus.publisher(&topics::TEST_ACK).unwrap();
+    let ping = bus.subscriber(&TEST_TICK).unwrap();
+    let pong = bus.publisher(&TEST_ACK).unwrap();
     let ws = waitset().unwrap();
     let waiter = Waiter::new(&ws, &[&ping]).unwrap().with_spin(Duration::from_micros(spin_us));
     loop {
@@ -66,13 +67,13 @@ fn raw(ctx: &RunContext) {
         // Ok(0) is a timeout, Err an EINTR: neither ends the exchange; the end tick does.
         let _ = listener.timed_wait(|_| {}, Duration::from_secs(1));
         while let Some(s) = sub.receive().unwrap() {
-            let one_way = monotonic_ns() - s.user_header().publish_ns;
-            if s.payload().value == u64::MAX {
+            let one_way = monotonic_ns() - s.user_header().0.publish_ns;
+            if s.payload().0.value == u64::MAX {
                 return;
             }
             let mut out = publ.loan_uninit().unwrap();
-            *out.user_header_mut() = Header { publish_ns: monotonic_ns(), ..Header::default() };
-            out.write_payload(Tick { value: s.payload().value, pad: [one_way, 0, 0, 0, 0, 0, 0] }).send().unwrap();
+            *out.user_header_mut() = rivals_bus::Wire(Header { publish_ns: monotonic_ns(), ..Header::default() });
+            out.write_payload(rivals_bus::Wire(Tick { value: s.payload().0.value, pad: [one_way, 0, 0, 0, 0, 0, 0] })).send().unwrap();
             notifier.notify().unwrap();
         }
     }
@@ -80,7 +81,7 @@ fn raw(ctx: &RunContext) {
 
 fn idle(ctx: &RunContext) {
     let bus = Bus::join(ctx, "idle").unwrap();
-    let ping = bus.subscriber(&topics::TEST_TICK).unwrap();
+    let ping = bus.subscriber(&TEST_TICK).unwrap();
     let ws = waitset().unwrap();
     let waiter = Waiter::new(&ws, &[&ping]).unwrap();
     println!("idle-ready");

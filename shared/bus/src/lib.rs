@@ -1,44 +1,27 @@
-//! The Rivals bus: typed publish/subscribe over iceoryx2 shared memory.
+//! The Rivals bus: typed publish/subscribe over iceoryx2 shared memory, and the runner that
+//! runs a [`rivals_node::Node`] as a process on it.
 //!
 //! * [`RunContext`]: per-run isolation (unique iceoryx2 prefix and root path) and clean-up.
 //! * [`Bus`]: a process's node; opens every service through its [`rivals_contract::Topic`], so
 //!   all processes use identical QoS.
 //! * [`Publisher`] / [`Subscriber`]: stamp and check the [`rivals_contract::Header`]; the
-//!   publisher wakes subscribers through a paired event service.
+//!   publisher wakes subscribers through a paired event service. [`Wire`] is where the
+//!   contract's plain types meet iceoryx2.
 //! * [`Waiter`]: blocks on several subscribers (and an optional realtime interval) without
 //!   spinning; SIGINT / SIGTERM end every wait with [`Wake::Stop`].
-//! * [`ClockMode`]: lockstep or realtime.
-//!
-//! ```no_run
-//! use rivals_bus::{Bus, RunContext, Waiter, Wake, waitset};
-//! use rivals_contract::{topics, Tick};
-//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! let run = RunContext::from_env()?;
-//! let bus = Bus::join(&run, "listener")?;
-//! let ticks = bus.subscriber(&topics::TEST_TICK)?;
-//! let ws = waitset()?;
-//! let waiter = Waiter::new(&ws, &[&ticks])?;
-//! while waiter.wait(std::time::Duration::from_secs(1))? != Wake::Stop {
-//!     while let Some(tick) = ticks.try_recv()? {
-//!         println!("frame {} value {}", tick.user_header().frame, tick.payload().value);
-//!     }
-//! }
-//! # Ok(()) }
-//! ```
+//! * [`runner`]: a node in its own process (ports, settings, pacing, statistics).
 
-mod clock;
 mod error;
 mod ports;
 mod run;
+pub mod runner;
 mod wait;
 
-pub use clock::{ClockMode, DEFAULT_RATE_HZ, DeadlineStats, ENV_MODE, ENV_RATE_HZ};
 pub use error::BusError;
-pub use ports::{Bus, CONNECT_TIMEOUT, ENV_FLOW_CONTROL, ENV_SUBSCRIBERS, Publisher, Received, Subscriber, Waitable, format_expected};
-pub use run::{
-    DEFAULT_IPC_BASE, ENV_IPC_BASE, ENV_RUN_ID, OWNER_FILE, RunContext, RunError, RunGuard, clean_stale_runs,
-    process_alive,
-};
+pub use ports::{Bus, CONNECT_TIMEOUT, Publisher, Received, Subscriber, Waitable, Wire};
+pub use rivals_node::{ClockMode, Settings};
+pub use run::{DEFAULT_IPC_BASE, ENV_IPC_BASE, OWNER_FILE, RunContext, RunError, RunGuard, clean_stale_runs, process_alive};
+pub use runner::{RunnerArgs, run};
 pub use wait::{DEFAULT_SPIN, Wake, Waiter, waitset};
 
 /// Routes all output (ours and iceoryx2's) into `tracing`, filtered by `RUST_LOG`

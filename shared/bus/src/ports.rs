@@ -1,9 +1,7 @@
 //! The node of a process and its typed ports.
 
-use core::fmt::Debug;
 use core::mem::MaybeUninit;
 use std::cell::Cell;
-use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -13,30 +11,41 @@ use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
-use rivals_contract::{Header, LAYOUT_VERSION, Topic, monotonic_ns};
+use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, monotonic_ns};
+use rivals_node::Settings;
 
 use crate::error::BusError;
 use crate::run::RunContext;
 
-/// Environment variable with the subscriber count the launcher expects per topic
-/// (`topic=count,topic=count`), used by lockstep publishers to wait until every consumer is
-/// connected before the first sample.
-pub const ENV_SUBSCRIBERS: &str = "RIVALS_SUBSCRIBERS";
-
-/// Environment variable naming the flow-control topic of a recorder in the run (`log/ack`),
-/// empty or unset when there is none. A lockstep source then paces itself on the recorder's
-/// acknowledgements so the recording loses nothing.
-pub const ENV_FLOW_CONTROL: &str = "RIVALS_FLOW_CONTROL";
-
 /// How long a lockstep publisher waits for its expected subscribers before giving up.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// A sample type as iceoryx2 sees it: the contract's plain type under its versioned name. The
+/// contract knows nothing of IPC; this wrapper is where its types meet iceoryx2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(transparent)]
+pub struct Wire<T>(pub T);
+
+impl Default for Wire<Header> {
+    fn default() -> Self {
+        Wire(Header::default())
+    }
+}
+
+// SAFETY: `T: Sample` is `#[repr(C)]` + `Pod` (no pointers, no padding, every bit pattern
+// valid) and `Wire` is `repr(transparent)`; the type name carries the layout version.
+unsafe impl<T: Sample> ZeroCopySend for Wire<T> {
+    unsafe fn type_name() -> &'static str {
+        T::TYPE_NAME
+    }
+}
 
 /// A process's attachment to the bus of a run: one iceoryx2 node, isolated by the run's
 /// prefix and root path.
 pub struct Bus {
     node: Node<ipc::Service>,
     ctx: RunContext,
-    expected_subscribers: HashMap<String, usize>,
+    expected_subscribers: std::collections::BTreeMap<String, usize>,
 }
 
 impl Bus {
@@ -50,7 +59,12 @@ impl Bus {
             .config(&config)
             .create::<ipc::Service>()
             .map_err(|e| BusError::new(name, format!("cannot create node: {e:?}")))?;
-        Ok(Bus { node, ctx: ctx.clone(), expected_subscribers: parse_expected(std::env::var(ENV_SUBSCRIBERS).ok().as_deref()) })
+        Ok(Bus { node, ctx: ctx.clone(), expected_subscribers: Default::default() })
+    }
+
+    /// Sets the subscriber counts lockstep publishers wait for ([`Settings::subscribers`]).
+    pub fn expect_subscribers(&mut self, settings: &Settings) {
+        self.expected_subscribers = settings.subscribers.clone();
     }
 
     /// The run this bus belongs to.
@@ -63,22 +77,17 @@ impl Bus {
         &self.node
     }
 
-    /// True once SIGINT or SIGTERM was received. Cheap; call it in every compute loop.
-    pub fn stop_requested(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_err()
-    }
-
     /// Subscriber count the launcher expects on `topic` (0 when unknown).
     pub fn expected_subscribers(&self, topic: &str) -> usize {
         self.expected_subscribers.get(topic).copied().unwrap_or(0)
     }
 
-    fn open_pubsub<T: Debug + ZeroCopySend>(&self, topic: &Topic<T>) -> Result<PubSubFactory<ipc::Service, T, Header>, BusError> {
+    fn open_pubsub<T: Sample>(&self, topic: &Topic<T>) -> Result<PubSubFactory<ipc::Service, Wire<T>, Wire<Header>>, BusError> {
         let name = service_name(topic.name)?;
         self.node
             .service_builder(&name)
-            .publish_subscribe::<T>()
-            .user_header::<Header>()
+            .publish_subscribe::<Wire<T>>()
+            .user_header::<Wire<Header>>()
             .subscriber_max_buffer_size(topic.qos.subscriber_buffer)
             .history_size(topic.qos.history)
             .max_subscribers(topic.qos.max_subscribers)
@@ -94,8 +103,7 @@ impl Bus {
                     format!(
                         "sample layout mismatch: this process was built with {} (layout v{LAYOUT_VERSION}, {} bytes) \
                          but the running service uses another layout; rebuild all processes from the same source",
-                        // SAFETY: type_name only returns a static string.
-                        unsafe { <T as ZeroCopySend>::type_name() },
+                        T::TYPE_NAME,
                         core::mem::size_of::<T>()
                     ),
                 ),
@@ -116,9 +124,9 @@ impl Bus {
 
     /// Publisher and subscriber counts of `topic` if the service exists; never creates it
     /// (for introspection that must not disturb a run).
-    pub fn peek<T: Debug + ZeroCopySend + 'static>(&self, topic: &Topic<T>) -> Result<Option<(usize, usize)>, BusError> {
+    pub fn peek<T: Sample>(&self, topic: &Topic<T>) -> Result<Option<(usize, usize)>, BusError> {
         let name = service_name(topic.name)?;
-        match self.node.service_builder(&name).publish_subscribe::<T>().user_header::<Header>().open() {
+        match self.node.service_builder(&name).publish_subscribe::<Wire<T>>().user_header::<Wire<Header>>().open() {
             Ok(service) => {
                 let d = service.dynamic_config();
                 Ok(Some((d.number_of_publishers(), d.number_of_subscribers())))
@@ -129,7 +137,7 @@ impl Bus {
     }
 
     /// A publisher on `topic`.
-    pub fn publisher<T: Debug + ZeroCopySend + 'static>(&self, topic: &Topic<T>) -> Result<Publisher<T>, BusError> {
+    pub fn publisher<T: Sample>(&self, topic: &Topic<T>) -> Result<Publisher<T>, BusError> {
         let service = self.open_pubsub(topic)?;
         let publisher = service
             .publisher_builder()
@@ -145,7 +153,7 @@ impl Bus {
     }
 
     /// A subscriber on `topic` that can block until data arrives (see [`crate::Waiter`]).
-    pub fn subscriber<T: Debug + ZeroCopySend + 'static>(&self, topic: &Topic<T>) -> Result<Subscriber<T>, BusError> {
+    pub fn subscriber<T: Sample>(&self, topic: &Topic<T>) -> Result<Subscriber<T>, BusError> {
         let service = self.open_pubsub(topic)?;
         let subscriber = service
             .subscriber_builder()
@@ -162,7 +170,7 @@ impl Bus {
     /// Blocks (sleeping, not spinning) until `publisher` has at least the subscriber count the
     /// launcher expects for its topic. Lockstep publishers call this before their first sample, so
     /// no consumer misses frame 0.
-    pub fn wait_for_subscribers<T: Debug + ZeroCopySend>(&self, publisher: &Publisher<T>) -> Result<(), BusError> {
+    pub fn wait_for_subscribers<T: Sample>(&self, publisher: &Publisher<T>) -> Result<(), BusError> {
         let want = self.expected_subscribers(publisher.topic);
         let start = Instant::now();
         while publisher.subscriber_count() < want {
@@ -188,32 +196,17 @@ fn service_name(topic: &str) -> Result<ServiceName, BusError> {
     ServiceName::new(&format!("rivals/{topic}")).map_err(|e| BusError::new(topic, format!("invalid service name: {e:?}")))
 }
 
-fn parse_expected(spec: Option<&str>) -> HashMap<String, usize> {
-    spec.unwrap_or("")
-        .split(',')
-        .filter_map(|kv| {
-            let (k, v) = kv.split_once('=')?;
-            Some((k.trim().to_string(), v.trim().parse().ok()?))
-        })
-        .collect()
-}
-
-/// Formats an expected-subscriber map for [`ENV_SUBSCRIBERS`].
-pub fn format_expected<'a>(counts: impl IntoIterator<Item = (&'a str, usize)>) -> String {
-    counts.into_iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(",")
-}
-
 /// A typed publisher: stamps the [`Header`] (sequence number, timestamps, layout version) and
 /// wakes the subscribers after every send.
-pub struct Publisher<T: Debug + ZeroCopySend + 'static> {
+pub struct Publisher<T: Sample> {
     topic: &'static str,
-    service: PubSubFactory<ipc::Service, T, Header>,
-    publisher: IoxPublisher<ipc::Service, T, Header>,
+    service: PubSubFactory<ipc::Service, Wire<T>, Wire<Header>>,
+    publisher: IoxPublisher<ipc::Service, Wire<T>, Wire<Header>>,
     notifier: Notifier<ipc::Service>,
     seq: Cell<u64>,
 }
 
-impl<T: Debug + ZeroCopySend + 'static> Publisher<T> {
+impl<T: Sample> Publisher<T> {
     /// The topic name.
     pub fn topic(&self) -> &'static str {
         self.topic
@@ -224,60 +217,76 @@ impl<T: Debug + ZeroCopySend + 'static> Publisher<T> {
         self.service.dynamic_config().number_of_subscribers()
     }
 
-    /// Samples sent so far (the next sequence number).
-    pub fn sent(&self) -> u64 {
-        self.seq.get()
-    }
-
     /// Sends a small sample by value. `origin_ns` is the publish time of the camera frame this
     /// sample derives from (`None` for a source: then it equals the publish time).
-    pub fn send(&self, frame: u64, origin_ns: Option<u64>, value: T) -> Result<(), BusError> {
+    pub fn send(&self, frame: u64, origin_ns: Option<u64>, value: T) -> Result<Header, BusError> {
         self.send_in_place(frame, origin_ns, |slot| {
-            slot.write(value);
+            *slot = value;
+            Ok(())
         })
     }
 
     /// Loans a slot in shared memory and lets `write` fill it in place: nothing is built on the
-    /// stack and copied. `write` must initialise the payload (every field).
-    pub fn send_in_place(&self, frame: u64, origin_ns: Option<u64>, write: impl FnOnce(&mut MaybeUninit<T>)) -> Result<(), BusError> {
+    /// stack and copied. The slot holds whatever bytes it last held (zeros at first): `write`
+    /// sets every field it needs. Returns the header sent.
+    pub fn send_in_place<E: From<BusError>>(&self, frame: u64, origin_ns: Option<u64>, write: impl FnOnce(&mut T) -> Result<(), E>) -> Result<Header, E> {
         let mut sample = self
             .publisher
             .loan_uninit()
             .map_err(|e| BusError::new(self.topic, format!("cannot loan a sample: {e:?}")))?;
-        write(sample.payload_mut());
+        let slot: &mut MaybeUninit<Wire<T>> = sample.payload_mut();
+        // SAFETY: the slot is shared memory that the OS zero-filled when it was mapped and that
+        // since only ever held samples of this type, so every byte is initialised; `T: Pod`
+        // makes any initialised bytes a valid `T`.
+        write(unsafe { &mut slot.assume_init_mut().0 })?;
         let seq = self.seq.get();
         let now = monotonic_ns();
-        *sample.user_header_mut() = Header {
-            frame,
-            seq,
-            publish_ns: now,
-            origin_ns: origin_ns.unwrap_or(now),
-            layout_version: LAYOUT_VERSION,
-            reserved: 0,
-        };
-        // SAFETY: `write` initialised the payload, as its contract requires.
+        let header = Header { frame, seq, publish_ns: now, origin_ns: origin_ns.unwrap_or(now), layout_version: LAYOUT_VERSION, reserved: 0 };
+        *sample.user_header_mut() = Wire(header);
+        // SAFETY: the payload is initialised (see above).
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|e| BusError::new(self.topic, format!("cannot send: {e:?}")))?;
         self.seq.set(seq + 1);
         self.notifier.notify().map_err(|e| BusError::new(self.topic, format!("cannot notify: {e:?}")))?;
-        Ok(())
+        Ok(header)
     }
 }
 
 /// One received sample, borrowed from shared memory until dropped.
-pub type Received<T> = iceoryx2::sample::Sample<ipc::Service, T, Header>;
+pub struct Received<T: Sample>(iceoryx2::sample::Sample<ipc::Service, Wire<T>, Wire<Header>>);
+
+impl<T: Sample> Received<T> {
+    /// The payload, in shared memory.
+    pub fn payload(&self) -> &T {
+        &self.0.payload().0
+    }
+
+    /// The header.
+    pub fn user_header(&self) -> &Header {
+        &self.0.user_header().0
+    }
+}
+
+impl<T: Sample> rivals_node::Delivered<T> for Received<T> {
+    fn header(&self) -> &Header {
+        self.user_header()
+    }
+    fn payload(&self) -> &T {
+        Received::payload(self)
+    }
+}
 
 /// A typed subscriber with a listener to block on, and sequence-gap accounting.
-pub struct Subscriber<T: Debug + ZeroCopySend + 'static> {
+pub struct Subscriber<T: Sample> {
     topic: &'static str,
-    subscriber: IoxSubscriber<ipc::Service, T, Header>,
+    subscriber: IoxSubscriber<ipc::Service, Wire<T>, Wire<Header>>,
     listener: Listener<ipc::Service>,
     last_seq: Cell<Option<u64>>,
     gaps: Cell<u64>,
     received: Cell<u64>,
 }
 
-impl<T: Debug + ZeroCopySend + 'static> Subscriber<T> {
+impl<T: Sample> Subscriber<T> {
     /// The topic name.
     pub fn topic(&self) -> &'static str {
         self.topic
@@ -290,7 +299,7 @@ impl<T: Debug + ZeroCopySend + 'static> Subscriber<T> {
             .receive()
             .map_err(|e| BusError::new(self.topic, format!("cannot receive: {e:?}")))?;
         if let Some(s) = &sample {
-            let seq = s.user_header().seq;
+            let seq = s.user_header().0.seq;
             if let Some(last) = self.last_seq.get() {
                 if seq > last + 1 {
                     self.gaps.set(self.gaps.get() + (seq - last - 1));
@@ -299,16 +308,7 @@ impl<T: Debug + ZeroCopySend + 'static> Subscriber<T> {
             self.last_seq.set(Some(seq));
             self.received.set(self.received.get() + 1);
         }
-        Ok(sample)
-    }
-
-    /// Takes every queued sample and returns the newest (realtime consumers want the latest).
-    pub fn latest(&self) -> Result<Option<Received<T>>, BusError> {
-        let mut newest = None;
-        while let Some(s) = self.try_recv()? {
-            newest = Some(s);
-        }
-        Ok(newest)
+        Ok(sample.map(Received))
     }
 
     /// True if a sample is queued.
@@ -352,7 +352,7 @@ pub trait Waitable {
     fn ready(&self) -> bool;
 }
 
-impl<T: Debug + ZeroCopySend + 'static> Waitable for Subscriber<T> {
+impl<T: Sample> Waitable for Subscriber<T> {
     fn wait_listener(&self) -> &Listener<ipc::Service> {
         self.listener()
     }
@@ -361,16 +361,3 @@ impl<T: Debug + ZeroCopySend + 'static> Waitable for Subscriber<T> {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn expected_subscriber_spec_round_trips() {
-        let s = format_expected([("camera/passer/front", 2), ("command/passer", 1)]);
-        let m = parse_expected(Some(&s));
-        assert_eq!(m["camera/passer/front"], 2);
-        assert_eq!(m["command/passer"], 1);
-        assert!(parse_expected(Some("garbage,,x=y")).is_empty());
-    }
-}

@@ -8,8 +8,6 @@ use std::path::{Path, PathBuf};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::{FileName, SemanticString};
 
-/// Environment variable carrying the run id into every process of a run.
-pub const ENV_RUN_ID: &str = "RIVALS_RUN_ID";
 /// Environment variable overriding the base directory of the runs' iceoryx2 root paths.
 pub const ENV_IPC_BASE: &str = "RIVALS_IPC_BASE";
 /// Default base directory of the runs' iceoryx2 root paths.
@@ -37,7 +35,8 @@ impl std::fmt::Display for RunError {
             ),
             RunError::MissingRunId => write!(
                 f,
-                "{ENV_RUN_ID} is not set: start this process through `rivals launch`, or pass --run-id"
+                "{} is not set: start this process through `rivals launch`, or pass --run-id",
+                rivals_node::Settings::RUN_ID
             ),
             RunError::Io(p, e) => write!(f, "{}: {e}", p.display()),
         }
@@ -83,9 +82,9 @@ impl RunContext {
         RunContext::new(&id).expect("generated run ids are valid")
     }
 
-    /// The run of this process, from `RIVALS_RUN_ID`.
+    /// The run of this process, from `RIVALS_RUN_ID` (tools and fixtures that do not run a node).
     pub fn from_env() -> Result<Self, RunError> {
-        match std::env::var(ENV_RUN_ID) {
+        match std::env::var(rivals_node::Settings::RUN_ID) {
             Ok(id) => RunContext::new(&id),
             Err(_) => Err(RunError::MissingRunId),
         }

@@ -1,27 +1,51 @@
 //! The wire contract of Rivals.
 //!
 //! Every sample type that crosses a process boundary is defined here, once. Each type is
-//! `#[repr(C)]`, [`ZeroCopySend`], carries an explicit versioned type name
-//! (`rivals/<Type>/v<N>`) and has compile-time size and alignment assertions, so two processes
-//! built from different layouts refuse each other at connect time instead of misreading bytes.
+//! `#[repr(C)]` and [`bytemuck::Pod`] (no padding, every bit pattern valid), carries an explicit
+//! versioned type name (`rivals/<Type>/v<N>`, [`Sample::TYPE_NAME`]) and has compile-time size
+//! and alignment assertions, so two processes built from different layouts refuse each other at
+//! connect time instead of misreading bytes.
 //!
-//! Every sample travels with a [`Header`] (the iceoryx2 user header) that carries the frame
-//! number, a per-publisher sequence number and monotonic timestamps, so each hop's latency can be
-//! measured and every gap detected.
+//! Every sample travels with a [`Header`] that carries the frame number, a per-publisher
+//! sequence number and monotonic timestamps, so each hop's latency can be measured and every gap
+//! detected.
 //!
 //! The services themselves (name, payload type and QoS) are the [`Topic`] constants in
-//! [`topics`]; every process opens a service through its topic, so they all open it identically.
+//! [`topics`], declared in one list. This crate knows nothing of IPC: the bus wraps these types
+//! for iceoryx2, the in-process transport moves them as they are.
 
 pub mod layout;
 pub mod samples;
 pub mod topics;
 
+pub use layout::Layout;
 pub use samples::*;
 pub use topics::{Qos, Topic, TopicInfo, TopicVisitor};
 
 /// Version of the sample layout. Bump it, and the `/vN` suffix of every changed type name,
 /// whenever a field of a sample type changes.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
+
+/// A wire value that does not decode.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum WireError {
+    /// An enum byte with no variant.
+    #[error("unknown {what} value {value}")]
+    UnknownValue {
+        /// The enum.
+        what: &'static str,
+        /// The byte.
+        value: u8,
+    },
+    /// A camera image larger than a frame sample holds.
+    #[error("camera image {width}x{height} exceeds {}x{}", MAX_IMAGE_WIDTH, MAX_IMAGE_HEIGHT)]
+    ImageTooLarge {
+        /// Width asked for.
+        width: u16,
+        /// Height asked for.
+        height: u16,
+    },
+}
 
 /// Reads the system-wide monotonic clock (`CLOCK_MONOTONIC`) in nanoseconds.
 ///

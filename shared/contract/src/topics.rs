@@ -3,6 +3,7 @@
 
 use core::marker::PhantomData;
 
+use crate::layout::{Field, Layout};
 use crate::samples::*;
 
 /// Quality-of-service settings of a publish-subscribe service.
@@ -72,7 +73,7 @@ impl<T> Topic<T> {
 }
 
 /// Untyped description of a topic, for tools (launcher validation, logger, introspection).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy)]
 pub struct TopicInfo {
     /// Service name.
     pub name: &'static str,
@@ -80,36 +81,78 @@ pub struct TopicInfo {
     pub type_name: &'static str,
     /// Payload size in bytes.
     pub size: usize,
+    /// QoS.
+    pub qos: Qos,
+    /// The payload's layout.
+    pub fields: fn() -> Vec<Field>,
 }
 
-/// Camera frames of the passer's front camera.
-pub const CAMERA_PASSER_FRONT: Topic<CameraFrame> = Topic::new("camera/passer/front", Qos::SENSOR);
-/// Camera frames of the passer's omni-directional camera.
-pub const CAMERA_PASSER_OMNI: Topic<CameraFrame> = Topic::new("camera/passer/omni", Qos::SENSOR);
-/// Camera frames of the interceptor's front camera.
-pub const CAMERA_INTERCEPTOR_FRONT: Topic<CameraFrame> =
-    Topic::new("camera/interceptor/front", Qos::SENSOR);
-/// Camera frames of the interceptor's omni-directional camera.
-pub const CAMERA_INTERCEPTOR_OMNI: Topic<CameraFrame> =
-    Topic::new("camera/interceptor/omni", Qos::SENSOR);
-/// Percepts of the passer.
-pub const PERCEPT_PASSER: Topic<Percept> = Topic::new("percept/passer", Qos::STATE);
-/// Percepts of the interceptor.
-pub const PERCEPT_INTERCEPTOR: Topic<Percept> = Topic::new("percept/interceptor", Qos::STATE);
-/// Velocity commands of the passer.
-pub const COMMAND_PASSER: Topic<Command> = Topic::new("command/passer", Qos::STATE);
-/// Velocity commands of the interceptor.
-pub const COMMAND_INTERCEPTOR: Topic<Command> = Topic::new("command/interceptor", Qos::STATE);
-/// Ground truth of the simulated world.
-pub const GROUND_TRUTH: Topic<GroundTruth> = Topic::new("world/ground_truth", Qos::STATE);
-/// Trial start / end and run end.
-pub const TRIAL_EVENTS: Topic<TrialEvent> = Topic::new("world/trial_events", Qos::EVENTS);
-/// Flow control of a recorder: the lockstep simulator waits for it (see [`Ack`]).
-pub const LOG_ACK: Topic<Ack> = Topic::new("log/ack", Qos::STATE);
-/// Clock ticks of the runtime tests and benchmarks.
-pub const TEST_TICK: Topic<Tick> = Topic::new("test/tick", Qos::STATE);
-/// Acknowledgements of the runtime tests and benchmarks.
-pub const TEST_ACK: Topic<Tick> = Topic::new("test/ack", Qos::STATE);
+impl PartialEq for TopicInfo {
+    fn eq(&self, other: &Self) -> bool {
+        (self.name, self.type_name, self.size, self.qos) == (other.name, other.type_name, other.size, other.qos)
+    }
+}
+impl Eq for TopicInfo {}
+
+impl<T: Sample> Topic<T> {
+    /// The untyped description.
+    pub fn info(&self) -> TopicInfo {
+        TopicInfo { name: self.name, type_name: T::TYPE_NAME, size: core::mem::size_of::<T>(), qos: self.qos, fields: <T as Layout>::fields }
+    }
+}
+
+/// Something done with one typed topic chosen by its service name at run time (recorder,
+/// replay, introspection and the node runtimes open services by name).
+pub trait TopicVisitor {
+    /// What the visit gives.
+    type Output;
+    /// Called with the typed topic.
+    fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output;
+}
+
+/// Declares every topic of the contract once: the typed constants, [`ALL_TOPICS`] and the
+/// by-name dispatch [`visit`] are generated from this one list.
+macro_rules! topics {
+    ($( $(#[$meta:meta])* $konst:ident : $t:ty = $name:literal, $qos:ident; )*) => {
+        $( $(#[$meta])* pub const $konst: Topic<$t> = Topic::new($name, Qos::$qos); )*
+
+        /// Every topic of the contract, with its payload type name, size and layout.
+        pub const ALL_TOPICS: &[TopicInfo] = &[
+            $( TopicInfo { name: $name, type_name: <$t as Sample>::TYPE_NAME, size: core::mem::size_of::<$t>(), qos: Qos::$qos, fields: <$t as Layout>::fields }, )*
+        ];
+
+        /// Calls `v` with the typed topic of service `name`; `None` if the contract has none.
+        pub fn visit<V: TopicVisitor>(name: &str, v: V) -> Option<V::Output> {
+            $( if name == $name { return Some(v.visit(&$konst)); } )*
+            None
+        }
+    };
+}
+
+topics! {
+    /// Camera frames of the passer's front camera.
+    CAMERA_PASSER_FRONT: CameraFrame = "camera/passer/front", SENSOR;
+    /// Camera frames of the passer's omni-directional camera.
+    CAMERA_PASSER_OMNI: CameraFrame = "camera/passer/omni", SENSOR;
+    /// Camera frames of the interceptor's front camera.
+    CAMERA_INTERCEPTOR_FRONT: CameraFrame = "camera/interceptor/front", SENSOR;
+    /// Camera frames of the interceptor's omni-directional camera.
+    CAMERA_INTERCEPTOR_OMNI: CameraFrame = "camera/interceptor/omni", SENSOR;
+    /// Percepts of the passer.
+    PERCEPT_PASSER: Percept = "percept/passer", STATE;
+    /// Percepts of the interceptor.
+    PERCEPT_INTERCEPTOR: Percept = "percept/interceptor", STATE;
+    /// Velocity commands of the passer.
+    COMMAND_PASSER: Command = "command/passer", STATE;
+    /// Velocity commands of the interceptor.
+    COMMAND_INTERCEPTOR: Command = "command/interceptor", STATE;
+    /// Ground truth of the simulated world.
+    GROUND_TRUTH: GroundTruth = "world/ground_truth", STATE;
+    /// Trial start / end and run end.
+    TRIAL_EVENTS: TrialEvent = "world/trial_events", EVENTS;
+    /// Flow control of a recorder: a lockstep source waits for it (see [`Ack`]).
+    LOG_ACK: Ack = "log/ack", STATE;
+}
 
 /// The camera topic of an agent's camera.
 pub fn camera(agent: Agent, camera: CameraKind) -> Topic<CameraFrame> {
@@ -137,63 +180,6 @@ pub fn command(agent: Agent) -> Topic<Command> {
     }
 }
 
-macro_rules! info {
-    ($topic:expr, $t:ty, $name:literal) => {
-        TopicInfo { name: $topic.name, type_name: $name, size: core::mem::size_of::<$t>() }
-    };
-}
-
-/// Every topic of the contract, with its payload type name and size.
-pub const ALL_TOPICS: &[TopicInfo] = &[
-    info!(CAMERA_PASSER_FRONT, CameraFrame, "rivals/CameraFrame/v1"),
-    info!(CAMERA_PASSER_OMNI, CameraFrame, "rivals/CameraFrame/v1"),
-    info!(CAMERA_INTERCEPTOR_FRONT, CameraFrame, "rivals/CameraFrame/v1"),
-    info!(CAMERA_INTERCEPTOR_OMNI, CameraFrame, "rivals/CameraFrame/v1"),
-    info!(PERCEPT_PASSER, Percept, "rivals/Percept/v1"),
-    info!(PERCEPT_INTERCEPTOR, Percept, "rivals/Percept/v1"),
-    info!(COMMAND_PASSER, Command, "rivals/Command/v1"),
-    info!(COMMAND_INTERCEPTOR, Command, "rivals/Command/v1"),
-    info!(GROUND_TRUTH, GroundTruth, "rivals/GroundTruth/v1"),
-    info!(TRIAL_EVENTS, TrialEvent, "rivals/TrialEvent/v1"),
-    info!(LOG_ACK, Ack, "rivals/Ack/v1"),
-    info!(TEST_TICK, Tick, "rivals/Tick/v1"),
-    info!(TEST_ACK, Tick, "rivals/Tick/v1"),
-];
-
-/// Something done with one typed topic chosen by its service name at run time (recorder,
-/// replay and introspection open services by name).
-pub trait TopicVisitor {
-    /// What the visit gives.
-    type Output;
-    /// Called with the typed topic.
-    fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output;
-}
-
-/// Calls `v` with the typed topic of service `name`; `None` if the contract has none.
-pub fn visit<V: TopicVisitor>(name: &str, v: V) -> Option<V::Output> {
-    macro_rules! by_name {
-        ($($t:ident),*) => {
-            $(if name == $t.name { return Some(v.visit(&$t)); })*
-        };
-    }
-    by_name!(
-        CAMERA_PASSER_FRONT,
-        CAMERA_PASSER_OMNI,
-        CAMERA_INTERCEPTOR_FRONT,
-        CAMERA_INTERCEPTOR_OMNI,
-        PERCEPT_PASSER,
-        PERCEPT_INTERCEPTOR,
-        COMMAND_PASSER,
-        COMMAND_INTERCEPTOR,
-        GROUND_TRUTH,
-        TRIAL_EVENTS,
-        LOG_ACK,
-        TEST_TICK,
-        TEST_ACK
-    );
-    None
-}
-
 /// Looks a topic up by service name.
 pub fn find(name: &str) -> Option<&'static TopicInfo> {
     ALL_TOPICS.iter().find(|t| t.name == name)
@@ -202,19 +188,14 @@ pub fn find(name: &str) -> Option<&'static TopicInfo> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use iceoryx2::prelude::ZeroCopySend;
 
     #[test]
     fn topic_infos_agree_with_the_types() {
-        // SAFETY: type_name only returns a static string.
-        unsafe {
-            assert_eq!(find("camera/passer/omni").unwrap().type_name, CameraFrame::type_name());
-            assert_eq!(find("percept/passer").unwrap().type_name, Percept::type_name());
-            assert_eq!(find("command/interceptor").unwrap().type_name, Command::type_name());
-            assert_eq!(find("world/ground_truth").unwrap().type_name, GroundTruth::type_name());
-            assert_eq!(find("world/trial_events").unwrap().type_name, TrialEvent::type_name());
-            assert_eq!(find("test/tick").unwrap().type_name, Tick::type_name());
-        }
+        assert_eq!(find("camera/passer/omni").unwrap().type_name, CameraFrame::TYPE_NAME);
+        assert_eq!(find("percept/passer").unwrap().type_name, Percept::TYPE_NAME);
+        assert_eq!(find("command/interceptor").unwrap().type_name, Command::TYPE_NAME);
+        assert_eq!(find("world/ground_truth").unwrap(), &GROUND_TRUTH.info());
+        assert_eq!(find("world/trial_events").unwrap().type_name, TrialEvent::TYPE_NAME);
         let mut names: Vec<_> = ALL_TOPICS.iter().map(|t| t.name).collect();
         names.sort();
         names.dedup();
@@ -244,20 +225,16 @@ mod tests {
     }
 
     #[test]
-    fn camera_frame_is_written_in_place() {
-        let mut slot: Box<core::mem::MaybeUninit<CameraFrame>> = Box::new_zeroed();
-        let meta = CameraFrameMeta {
-            agent: Agent::Interceptor,
-            camera: CameraKind::Omni,
-            width: 8,
-            height: 4,
-            trial: 3,
-            trial_frame: 9,
-        };
-        let frame = CameraFrame::init_in_place(&mut slot, meta);
-        frame.image_mut().fill(7);
+    fn camera_frame_metadata_is_written_in_place() {
+        let mut frame: Box<CameraFrame> = bytemuck::zeroed_box();
+        frame.pixels.0[8 * 4 * 3] = 9;
+        let meta = CameraFrameMeta { agent: Agent::Interceptor, camera: CameraKind::Omni, width: 8, height: 4, capture_ns: 5 };
+        frame.set_meta(meta).unwrap().fill(7);
         assert_eq!(frame.image().len(), 8 * 4 * 3);
-        assert_eq!(frame.meta(), Some(meta));
-        assert_eq!(frame.pixels[8 * 4 * 3], 0, "bytes past the image are untouched");
+        assert_eq!(frame.meta().unwrap(), meta);
+        assert_eq!(frame.pixels.0[8 * 4 * 3], 9, "bytes past the image are untouched");
+        assert!(frame.set_meta(CameraFrameMeta { width: 641, ..meta }).is_err());
+        frame.agent = 7;
+        assert!(frame.meta().is_err(), "an unknown agent byte is an error");
     }
 }

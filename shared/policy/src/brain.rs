@@ -38,6 +38,28 @@ pub enum Policy {
 }
 
 impl Policy {
+    /// The policies' names on the command line (`alternate` takes its period separately).
+    pub const NAMES: &'static [&'static str] =
+        &["learn", "approach", "pass-left", "pass-right", "pass-random", "block-left", "block-right", "random", "schedule", "alternate", "still"];
+
+    /// The policy named `name` (one of [`Policy::NAMES`]); `period` is `alternate`'s.
+    pub fn from_name(name: &str, period: u32) -> Option<Policy> {
+        Some(match name {
+            "learn" => Policy::Learn,
+            "approach" => Policy::Approach,
+            "pass-left" => Policy::PassLeft,
+            "pass-right" => Policy::PassRight,
+            "pass-random" => Policy::PassRandom,
+            "block-left" => Policy::BlockLeft,
+            "block-right" => Policy::BlockRight,
+            "random" => Policy::Random,
+            "schedule" => Policy::Schedule,
+            "alternate" => Policy::Alternate { period },
+            "still" => Policy::Still,
+            _ => return None,
+        })
+    }
+
     /// Whether this is a scripted interceptor behaviour.
     pub fn is_blocking(self) -> bool {
         matches!(self, Policy::BlockLeft | Policy::BlockRight | Policy::Random | Policy::Schedule | Policy::Alternate { .. })
@@ -54,6 +76,18 @@ pub enum ActionSet {
 }
 
 impl ActionSet {
+    /// The action sets' names on the command line.
+    pub const NAMES: &'static [&'static str] = &["macro", "primitive"];
+
+    /// The action set named `name`.
+    pub fn from_name(name: &str) -> Option<ActionSet> {
+        match name {
+            "macro" => Some(ActionSet::Macro),
+            "primitive" => Some(ActionSet::Primitive),
+            _ => None,
+        }
+    }
+
     /// `(states, actions)` of `agent`'s learner with this action set.
     pub fn space(self, agent: Agent) -> Result<(u32, u32), String> {
         match (agent, self) {
@@ -97,6 +131,7 @@ pub struct Brain {
     block_left: bool,
     trial: u32,
     current: TrialRecord,
+    last: Option<TrialRecord>,
     digest: u64,
 }
 
@@ -134,7 +169,7 @@ impl Brain {
             _ => {}
         }
         let learner = if policy == Policy::Learn { learner } else { None };
-        Ok(Brain { agent, policy, learner, rng: ChaCha8Rng::seed_from_u64(seed), block_left: false, trial: 0, current: TrialRecord::default(), digest: 0xcbf29ce484222325 })
+        Ok(Brain { agent, policy, learner, rng: ChaCha8Rng::seed_from_u64(seed), block_left: false, trial: 0, current: TrialRecord::default(), last: None, digest: 0xcbf29ce484222325 })
     }
 
     /// The agent.
@@ -191,7 +226,13 @@ impl Brain {
         }
         let mut record = std::mem::take(&mut self.current);
         record.outcome = outcome;
+        self.last = Some(record.clone());
         Ok(record)
+    }
+
+    /// The record of the last finished trial.
+    pub fn last_record(&self) -> Option<&TrialRecord> {
+        self.last.as_ref()
     }
 
     /// Answers one percept with this frame's command.

@@ -27,7 +27,7 @@ pub const PASSER_DRAW_REWARD: f64 = -0.5;
 /// Reward of a trial outcome for `agent`: +1 own success, -1 opponent success; a draw is
 /// [`PASSER_DRAW_REWARD`] for the passer and 0 for the interceptor (it kept the pass way shut).
 pub fn terminal_reward(agent: Agent, outcome: u8) -> f64 {
-    match (agent, Outcome::from_u8(outcome)) {
+    match (agent, Outcome::try_from(outcome).ok()) {
         (Agent::Passer, Some(Outcome::PasserSuccess)) | (Agent::Interceptor, Some(Outcome::InterceptorSuccess)) => 1.0,
         (Agent::Passer, Some(Outcome::InterceptorSuccess)) | (Agent::Interceptor, Some(Outcome::PasserSuccess)) => -1.0,
         (Agent::Passer, Some(Outcome::Draw)) => PASSER_DRAW_REWARD,

@@ -1,7 +1,7 @@
 //! What an agent does with what it sees. A [`Brain`] takes trial starts, trial ends and
 //! percepts and answers each percept with a [`Command`](rivals_contract::Command). It is
 //! the same code in the agent process (`rivals-agent`) and in the in-process pipeline
-//! (`rivals-pipeline`), so both produce the same commands from the same percepts.
+//! (`rivals_nodes::Pipeline`), so both produce the same commands from the same percepts.
 //!
 //! * [`control`]: ball-gazing controls behind the macro actions and the scripted opponents;
 //! * [`learner`]: the multi-module learning system driven by macro (semi-MDP) or primitive steps;

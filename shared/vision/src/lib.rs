@@ -33,3 +33,11 @@ pub fn render_and_perceive(world: &rivals_world::World, agent: rivals_world::Rob
     render_omni(&cams.omni, &seen, omni);
     Features::from_images(agent, cams, front, omni)
 }
+
+/// The robot of the world that an agent of the contract drives.
+pub fn robot(agent: rivals_contract::Agent) -> rivals_world::Robot {
+    match agent {
+        rivals_contract::Agent::Passer => rivals_world::Robot::Passer,
+        rivals_contract::Agent::Interceptor => rivals_world::Robot::Interceptor,
+    }
+}

@@ -5,8 +5,9 @@
 use std::time::Duration;
 
 use clap::Parser;
-use rivals_bus::{Bus, ClockMode, DeadlineStats, RunContext, Wake, Waiter, waitset};
-use rivals_contract::{Tick, topics};
+use rivals_bus::{Bus, ClockMode, RunContext, Settings, Wake, Waiter, waitset};
+use rivals_node::stats::DeadlineStats;
+use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 
 /// Tick value that ends the run.
 const END_OF_RUN: u64 = u64::MAX;
@@ -25,7 +26,10 @@ fn main() -> std::process::ExitCode {
     rivals_bus::init_logging();
     let args = Args::parse();
     if args.ports {
-        println!("pub {}\nsub {}", topics::TEST_TICK.name, topics::TEST_ACK.name);
+        let mut ports = rivals_node::Ports::new();
+        ports.output(&TEST_TICK);
+        ports.input(&TEST_ACK);
+        println!("{}", ports.to_json());
         return std::process::ExitCode::SUCCESS;
     }
     match run(&args) {
@@ -40,11 +44,13 @@ fn main() -> std::process::ExitCode {
 
 fn run(args: &Args) -> Result<(), rivals_bus::BusError> {
     let ctx = RunContext::from_env().map_err(|e| rivals_bus::BusError::new("run", e.to_string()))?;
-    let mode = ClockMode::from_env().map_err(|e| rivals_bus::BusError::new("mode", e))?;
-    let bus = Bus::join(&ctx, "clock")?;
-    let ticks = bus.publisher(&topics::TEST_TICK)?;
-    let acks = bus.subscriber(&topics::TEST_ACK)?;
-    let followers = bus.expected_subscribers(topics::TEST_TICK.name) as u64;
+    let settings = Settings::from_env().map_err(|e| rivals_bus::BusError::new("settings", e.to_string()))?;
+    let mode = settings.mode;
+    let mut bus = Bus::join(&ctx, "clock")?;
+    bus.expect_subscribers(&settings);
+    let ticks = bus.publisher(&TEST_TICK)?;
+    let acks = bus.subscriber(&TEST_ACK)?;
+    let followers = bus.expected_subscribers(TEST_TICK.name) as u64;
     bus.wait_for_subscribers(&ticks)?;
     println!("ready: {followers} followers, {mode:?}");
     let ws = waitset()?;

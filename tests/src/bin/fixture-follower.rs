@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use rivals_bus::{Bus, RunContext, Wake, Waiter, waitset};
-use rivals_contract::{Tick, topics};
+use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 
 #[derive(Parser)]
 struct Args {
@@ -27,7 +27,10 @@ fn main() -> std::process::ExitCode {
     rivals_bus::init_logging();
     let args = Args::parse();
     if args.ports {
-        println!("pub {}\nsub {}", topics::TEST_ACK.name, topics::TEST_TICK.name);
+        let mut ports = rivals_node::Ports::new();
+        ports.output(&TEST_ACK);
+        ports.input(&TEST_TICK);
+        println!("{}", ports.to_json());
         return std::process::ExitCode::SUCCESS;
     }
     if let Some(code) = args.fail_immediately {
@@ -48,8 +51,8 @@ fn run(args: &Args) -> Result<(), rivals_bus::BusError> {
     let seed: u64 = std::env::var("RIVALS_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
     let name = std::env::var("RIVALS_PROCESS_NAME").unwrap_or_else(|_| "follower".into());
     let bus = Bus::join(&ctx, &name)?;
-    let ticks = bus.subscriber(&topics::TEST_TICK)?;
-    let acks = bus.publisher(&topics::TEST_ACK)?;
+    let ticks = bus.subscriber(&TEST_TICK)?;
+    let acks = bus.publisher(&TEST_ACK)?;
     let ws = waitset()?;
     let waiter = Waiter::new(&ws, &[&ticks])?;
     println!("ready");

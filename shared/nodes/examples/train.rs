@@ -8,7 +8,7 @@
 
 use rivals_contract::{Agent, Outcome};
 use rivals_learning::{LearningConfig, LearningSystem};
-use rivals_pipeline::Pipeline;
+use rivals_nodes::Pipeline;
 use rivals_policy::{ActionSet, Brain, Learner, Policy, agent_seed};
 use rivals_vision::SceneConfig;
 
@@ -81,8 +81,8 @@ fn main() {
             frames_sum = 0;
         }
     }
-    for b in p.brains_mut() {
-        if let Some(l) = b.learner_mut() {
+    for i in 0..2 {
+        if let Some(l) = p.brain_mut(i).learner_mut() {
             l.system_mut().set_frozen(true);
         }
     }

@@ -22,7 +22,7 @@ fn create(path: PathBuf) -> Result<(PathBuf, BufWriter<File>, bool), String> {
 }
 
 fn outcome_name(o: u8) -> &'static str {
-    match Outcome::from_u8(o) {
+    match Outcome::try_from(o).ok() {
         Some(Outcome::PasserSuccess) => "passer",
         Some(Outcome::InterceptorSuccess) => "interceptor",
         Some(Outcome::Draw) => "draw",

@@ -2,7 +2,7 @@
 //! perception included): an aimed pass reaches the open receiver, a blocked one is intercepted.
 
 use rivals_contract::{Agent, Outcome};
-use rivals_pipeline::Pipeline;
+use rivals_nodes::Pipeline;
 use rivals_policy::{Brain, Policy};
 use rivals_vision::SceneConfig;
 

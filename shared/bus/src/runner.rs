@@ -1,0 +1,333 @@
+//! The one runner: a [`Node`] in its own process over iceoryx2.
+//!
+//! It owns what every process loop needs: `--ports` (JSON from the node's declaration), the
+//! run's [`Settings`] from the environment, joining the run's bus, opening the declared ports,
+//! waiting for the graph's subscribers, pacing ([`Kind::Source`]: lockstep barrier or realtime
+//! ticks, recorder flow control, stall detection; [`Kind::Reactive`]: wake on input), stopping
+//! on SIGINT / SIGTERM, and the statistics (gaps, deadline misses, frame-to-input latency)
+//! appended to the node's summary line.
+
+use std::cell::RefCell;
+use std::process::ExitCode;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use rivals_contract::{Ack, Header, Sample, Topic, topics};
+use rivals_node::io::{RawInput, RawOutput, Transport, Wired};
+use rivals_node::stats::{DeadlineStats, Latencies};
+use rivals_node::{Ended, Flow, Kind, Node, NodeError, Role, Settings};
+
+use crate::error::BusError;
+use crate::ports::{Bus, Publisher, Received, Subscriber, Waitable};
+use crate::run::RunContext;
+use crate::wait::{Wake, Waiter, waitset};
+
+/// Frames a lockstep source may run ahead of a recorder's acknowledgements (camera queues hold 4).
+pub const RECORDER_LAG: u64 = 3;
+
+/// What the runner takes from a process's command line.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunnerArgs {
+    /// Print this process's ports (topics, types, roles) as JSON, then exit.
+    #[arg(long)]
+    pub ports: bool,
+    /// How long a lockstep source waits for a frame's barrier inputs (or the recorder) before
+    /// the run fails, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub stall_timeout_s: f64,
+}
+
+impl From<BusError> for RunnerError {
+    fn from(e: BusError) -> Self {
+        RunnerError::Bus(e)
+    }
+}
+
+/// Why a run of a node failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunnerError {
+    /// The node failed.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// The bus failed.
+    #[error(transparent)]
+    Bus(BusError),
+    /// The run id is not valid.
+    #[error(transparent)]
+    Run(#[from] crate::run::RunError),
+}
+
+fn bus_err(e: BusError) -> NodeError {
+    NodeError::port(&e.subject, e.message)
+}
+
+/// A subscriber shared between a node's port table and the runner's waits.
+pub struct SharedSubscriber<T: Sample>(Rc<Subscriber<T>>);
+
+impl<T: Sample> RawInput<T> for SharedSubscriber<T> {
+    type Msg = Received<T>;
+    fn receive(&self) -> Result<Option<Received<T>>, NodeError> {
+        self.0.try_recv().map_err(bus_err)
+    }
+    fn has_data(&self) -> bool {
+        self.0.has_data()
+    }
+    fn gaps(&self) -> u64 {
+        self.0.gaps()
+    }
+    fn received(&self) -> u64 {
+        self.0.received()
+    }
+}
+
+impl<T: Sample> RawOutput<T> for Publisher<T> {
+    fn send_with(&self, frame: u64, origin_ns: Option<u64>, write: &mut dyn FnMut(&mut T) -> Result<(), NodeError>) -> Result<Header, NodeError> {
+        self.send_in_place(frame, origin_ns, write)
+    }
+    fn subscribers(&self) -> usize {
+        self.subscriber_count()
+    }
+}
+
+impl From<BusError> for NodeError {
+    fn from(e: BusError) -> Self {
+        bus_err(e)
+    }
+}
+
+/// The iceoryx2 transport: every opened subscriber is also kept here, by role, for the waits.
+pub struct IoxTransport<'a> {
+    bus: &'a Bus,
+    waitables: RefCell<Vec<(Role, Rc<dyn Waitable>)>>,
+}
+
+impl<'a> IoxTransport<'a> {
+    /// Opens ports on `bus`.
+    pub fn new(bus: &'a Bus) -> Self {
+        IoxTransport { bus, waitables: RefCell::new(Vec::new()) }
+    }
+
+    fn waitables(&self, roles: &[Role]) -> Vec<Rc<dyn Waitable>> {
+        self.waitables.borrow().iter().filter(|(r, _)| roles.contains(r)).map(|(_, w)| Rc::clone(w)).collect()
+    }
+}
+
+impl Transport for IoxTransport<'_> {
+    type In<T: Sample> = SharedSubscriber<T>;
+    type Out<T: Sample> = Publisher<T>;
+
+    fn open_input<T: Sample>(&self, topic: &Topic<T>, role: Role) -> Result<SharedSubscriber<T>, NodeError> {
+        let sub = Rc::new(self.bus.subscriber(topic)?);
+        self.waitables.borrow_mut().push((role, Rc::clone(&sub) as Rc<dyn Waitable>));
+        Ok(SharedSubscriber(sub))
+    }
+
+    fn open_output<T: Sample>(&self, topic: &Topic<T>) -> Result<Publisher<T>, NodeError> {
+        Ok(self.bus.publisher(topic)?)
+    }
+}
+
+/// A process's main: builds the node (an error is logged and fails the process), then [`run`].
+pub fn main<N: Node, E: std::fmt::Display>(built: Result<N, E>, args: &RunnerArgs) -> ExitCode {
+    match built {
+        Ok(node) => run(node, args),
+        Err(e) => {
+            tracing::error!("{e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs `node` as this process: answers `--ports`, else joins the run and runs the node to
+/// its end. Returns the process's exit code (errors are logged).
+pub fn run<N: Node>(mut node: N, args: &RunnerArgs) -> ExitCode {
+    if args.ports {
+        println!("{}", node.ports().to_json());
+        return ExitCode::SUCCESS;
+    }
+    crate::exit_code(run_node(&mut node, args))
+}
+
+/// Runs `node` in this process to its end; prints its summary line.
+pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerError> {
+    let settings = Settings::from_env().map_err(NodeError::from)?;
+    if !(args.stall_timeout_s.is_finite() && args.stall_timeout_s > 0.0) {
+        return Err(NodeError::logic(format!("--stall-timeout-s {}: must be a positive number of seconds", args.stall_timeout_s)).into());
+    }
+    let ctx = RunContext::new(&settings.run_id)?;
+    let name = if settings.process.is_empty() { node.name().to_string() } else { settings.process.clone() };
+    let mut bus = Bus::join(&ctx, &name)?;
+    bus.expect_subscribers(&settings);
+    let transport = IoxTransport::new(&bus);
+    let mut io = Wired::open(&transport, node.ports())?;
+    for out in io.outputs() {
+        wait_for_subscribers(&bus, out.topic(), || out.subscribers(), settings.expected_subscribers(out.topic()))?;
+    }
+    node.start(&settings)?;
+    let stall = Duration::from_secs_f64(args.stall_timeout_s);
+    let (ended, extra) = match node.kind() {
+        Kind::Source => run_source(node, &mut io, &transport, &bus, &settings, stall)?,
+        Kind::Reactive => (run_reactive(node, &mut io, &transport)?, String::new()),
+    };
+    let summary = node.stop(&mut io, ended)?;
+    println!("{summary}{extra}{}", if ended == Ended::Stopped { " (stopped)" } else { "" });
+    Ok(())
+}
+
+fn wait_for_subscribers(bus: &Bus, topic: &str, count: impl Fn() -> usize, want: usize) -> Result<(), RunnerError> {
+    let start = Instant::now();
+    while count() < want {
+        if bus.node().wait(Duration::from_millis(1)).is_err() {
+            return Err(BusError::stopped(topic).into());
+        }
+        if start.elapsed() > crate::CONNECT_TIMEOUT {
+            return Err(BusError::new(topic, format!("only {} of {want} expected subscribers connected after {:?}", count(), crate::CONNECT_TIMEOUT)).into());
+        }
+    }
+    Ok(())
+}
+
+fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport) -> Result<Ended, RunnerError> {
+    let waking = transport.waitables(&[Role::Wake]);
+    let refs: Vec<&dyn Waitable> = waking.iter().map(|w| w.as_ref()).collect();
+    let ws = waitset()?;
+    let waiter = Waiter::new(&ws, &refs)?;
+    loop {
+        if waiter.wait(Duration::from_secs(3600))? == Wake::Stop {
+            return Ok(Ended::Stopped);
+        }
+        if node.step(io)? == Flow::Finished {
+            return Ok(Ended::Finished);
+        }
+    }
+}
+
+
+fn run_source<N: Node>(
+    node: &mut N,
+    io: &mut Wired<IoxTransport>,
+    transport: &IoxTransport,
+    bus: &Bus,
+    settings: &Settings,
+    stall: Duration,
+) -> Result<(Ended, String), RunnerError> {
+    let barriers = transport.waitables(&[Role::Barrier]);
+    let refs: Vec<&dyn Waitable> = barriers.iter().map(|w| w.as_ref()).collect();
+    let ws = waitset()?;
+    let waiter = match settings.mode.period() {
+        None => Waiter::new(&ws, &refs)?,
+        Some(p) => Waiter::new(&ws, &refs)?.with_interval(p)?,
+    };
+    // A recorder in a lockstep run: pace on its acknowledgements, so the recording loses nothing.
+    let acks: Option<Subscriber<Ack>> = match &settings.flow_control {
+        Some(t) if settings.mode.is_lockstep() && t == topics::LOG_ACK.name => Some(bus.subscriber(&topics::LOG_ACK)?),
+        _ => None,
+    };
+    let ack_ws = waitset()?;
+    let ack_waiter = match &acks {
+        Some(a) => Some(Waiter::new(&ack_ws, &[a as &dyn Waitable])?),
+        None => None,
+    };
+    let mut acked: Option<u64> = None;
+    let mut deadlines = DeadlineStats::default();
+    let mut latencies = Latencies::default();
+    let ended = loop {
+        let next = io.last_sent().map_or(0, |f| f + 1);
+        if let (Some(a), Some(w)) = (&acks, &ack_waiter) {
+            if wait_for_recorder(a, &mut acked, w, next, stall)? == Wake::Stop {
+                break Ended::Stopped;
+            }
+        }
+        if node.step(io)? == Flow::Finished {
+            break Ended::Finished;
+        }
+        let Some(frame) = io.last_sent() else { continue };
+        if settings.mode.is_lockstep() {
+            let deadline = Instant::now() + stall;
+            loop {
+                let missing = barrier_missing(io, frame)?;
+                if missing.is_empty() {
+                    record_latencies(io, frame, &mut latencies)?;
+                    break;
+                }
+                match waiter.wait(deadline.saturating_duration_since(Instant::now()))? {
+                    Wake::Stop => return Ok((Ended::Stopped, String::new())),
+                    Wake::Timeout => return Err(NodeError::Stalled(format!("no sample of frame {frame} on {missing:?} within {stall:?}")).into()),
+                    _ => {}
+                }
+            }
+        } else {
+            // Sleep until the next tick; whatever arrived for this frame by then counts.
+            loop {
+                match waiter.wait(Duration::from_secs(3600))? {
+                    Wake::Stop => return Ok((Ended::Stopped, format_stats(settings, &deadlines, &mut latencies))),
+                    Wake::Tick => break,
+                    _ => {}
+                }
+            }
+            deadlines.record(barrier_missing(io, frame)?.is_empty());
+            record_latencies(io, frame, &mut latencies)?;
+        }
+    };
+    Ok((ended, format_stats(settings, &deadlines, &mut latencies)))
+}
+
+fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut Latencies) -> String {
+    let mut s = String::new();
+    if !settings.mode.is_lockstep() {
+        s.push_str(&format!("; deadline misses {} of {}", deadlines.misses, deadlines.frames));
+    }
+    let n = latencies.len();
+    if let Some((p50, p99, max)) = latencies.summary_us() {
+        s.push_str(&format!("; frame-to-command latency p50 {p50:.0} us p99 {p99:.0} us max {max:.0} us over {n} commands"));
+    }
+    s
+}
+
+/// The barrier inputs that have not delivered `frame` yet (older samples are dropped).
+fn barrier_missing(io: &mut Wired<IoxTransport>, frame: u64) -> Result<Vec<&'static str>, NodeError> {
+    let mut missing = Vec::new();
+    for port in io.inputs_mut().iter_mut().filter(|p| p.role() == Role::Barrier) {
+        loop {
+            match port.peek()? {
+                Some(h) if h.frame < frame => port.discard(),
+                Some(_) => break,
+                None => {
+                    missing.push(port.topic());
+                    break;
+                }
+            }
+        }
+    }
+    Ok(missing)
+}
+
+/// Records the frame-to-input latency of every barrier input holding its sample of `frame`:
+/// the camera frame's publish time (the sample's `origin_ns`) to the sample's publish time.
+fn record_latencies(io: &mut Wired<IoxTransport>, frame: u64, latencies: &mut Latencies) -> Result<(), NodeError> {
+    for port in io.inputs_mut().iter_mut().filter(|p| p.role() == Role::Barrier) {
+        if let Some(h) = port.peek()?.filter(|h| h.frame == frame) {
+            latencies.record(h.publish_ns.saturating_sub(h.origin_ns));
+        }
+    }
+    Ok(())
+}
+
+/// Waits until the recorder acknowledged frame `next - RECORDER_LAG` (at most that many frames
+/// unacknowledged, fewer than the camera queues hold).
+pub fn wait_for_recorder(acks: &Subscriber<Ack>, acked: &mut Option<u64>, waiter: &Waiter, next: u64, stall: Duration) -> Result<Wake, RunnerError> {
+    let deadline = Instant::now() + stall;
+    loop {
+        while let Some(s) = acks.try_recv()? {
+            *acked = Some(acked.unwrap_or(0).max(s.payload().frame));
+        }
+        if next < RECORDER_LAG || acked.is_some_and(|a| a + RECORDER_LAG >= next) {
+            return Ok(Wake::Data);
+        }
+        match waiter.wait(deadline.saturating_duration_since(Instant::now()))? {
+            Wake::Stop => return Ok(Wake::Stop),
+            Wake::Timeout => return Err(NodeError::Stalled(format!("the recorder acknowledged no frame after {acked:?} within {stall:?}")).into()),
+            _ => {}
+        }
+    }
+}

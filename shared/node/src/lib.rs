@@ -1,0 +1,83 @@
+//! Nodes: the one shape every Rivals process has.
+//!
+//! A [`Node`] declares its [`Ports`] (inputs and outputs, each a contract topic) as data when it
+//! is built, and has a lifecycle: [`Node::start`] once with the run's [`Settings`],
+//! [`Node::step`] on its inputs producing outputs, [`Node::stop`] once with a summary line.
+//! A node reaches the world only through an [`Io`], so its logic runs unchanged
+//!
+//! * in its own process, over iceoryx2 shared memory (`rivals_bus::runner`), and
+//! * wired to other nodes in one process over memory ([`local::Local`], the in-process
+//!   pipeline and the tests' way to run a node without a bus).
+//!
+//! The runtimes own everything every loop needs: settings, waits for subscribers, lockstep and
+//! realtime pacing ([`Kind`]), stall detection, statistics. A node only says what to do with a
+//! sample.
+
+mod error;
+pub mod io;
+pub mod local;
+pub mod ports;
+pub mod settings;
+pub mod stats;
+
+pub use error::NodeError;
+pub use io::{Delivered, Io, Transport, Wired};
+pub use ports::{AnyInput, AnyOutput, Input, Output, PortDecl, PortsDecl, Ports, Role};
+pub use settings::{ClockMode, Settings, SettingsError};
+
+/// How a runtime paces a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// The clock of the run (simulator, camera, replay): stepped once per frame. In lockstep the
+    /// next step waits until every [`Role::Barrier`] input delivered the frame just published; in
+    /// realtime it is stepped at the run's rate and a frame whose barrier inputs are late counts
+    /// as a deadline miss.
+    Source,
+    /// Stepped whenever a sample arrives on one of its waking inputs (perception, agents,
+    /// recorder).
+    Reactive,
+}
+
+/// What a step tells the runtime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Step again.
+    Continue,
+    /// The node is done (a source ran its last frame, a consumer saw the run's end).
+    Finished,
+}
+
+/// How a node's run ended, passed to [`Node::stop`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    /// The node finished its work.
+    Finished,
+    /// A stop was requested (SIGINT / SIGTERM) before that.
+    Stopped,
+}
+
+/// A unit of computation with declared ports. See the crate docs and ARCHITECTURE.md's "how to
+/// write a node".
+pub trait Node {
+    /// The node's name (the iceoryx2 node name, the summary's prefix).
+    fn name(&self) -> &str;
+
+    /// The ports, declared when the node was built.
+    fn ports(&self) -> &Ports;
+
+    /// How the runtime paces it.
+    fn kind(&self) -> Kind {
+        Kind::Reactive
+    }
+
+    /// Called once after the ports are open, before the first step.
+    fn start(&mut self, _settings: &Settings) -> Result<(), NodeError> {
+        Ok(())
+    }
+
+    /// One step: take what arrived, publish what follows from it.
+    fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError>;
+
+    /// Called once at the end, also after a stop request; returns the node's summary line.
+    fn stop<I: Io>(&mut self, io: &mut I, ended: Ended) -> Result<String, NodeError>;
+}

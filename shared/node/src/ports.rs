@@ -1,0 +1,195 @@
+//! A node's ports, declared as data: the one declaration that the runtimes open, the launcher
+//! checks the graph with (`--ports` prints it as JSON), and typed handles index into.
+
+use core::marker::PhantomData;
+
+use rivals_contract::{Sample, Topic, topics};
+use serde::{Deserialize, Serialize};
+
+use crate::NodeError;
+
+/// What an input is to the runtime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Role {
+    /// A sample wakes the node.
+    Wake,
+    /// Read when the node steps, but its arrival does not wake it (a recorder's camera frames).
+    Passive,
+    /// A source's lockstep input: the next frame waits until it delivered the current one; in
+    /// realtime a late one is a deadline miss. Frame-to-input latency is measured on it.
+    Barrier,
+}
+
+/// One declared port.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PortDecl {
+    /// Service name.
+    pub topic: String,
+    /// Versioned payload type name.
+    #[serde(rename = "type")]
+    pub type_name: String,
+    /// Inputs: how the runtime treats it (absent for outputs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub role: Option<Role>,
+}
+
+/// The ports of a node, as `--ports` prints them and the launcher reads them.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PortsDecl {
+    /// Inputs in declaration order.
+    pub inputs: Vec<PortDecl>,
+    /// Outputs in declaration order.
+    pub outputs: Vec<PortDecl>,
+}
+
+impl PortsDecl {
+    /// Parses `--ports` output.
+    pub fn from_json(text: &str) -> Result<PortsDecl, serde_json::Error> {
+        serde_json::from_str(text)
+    }
+}
+
+/// A typed input handle: an index into its node's [`Ports`].
+#[derive(Debug)]
+pub struct Input<T> {
+    index: usize,
+    _t: PhantomData<fn() -> T>,
+}
+impl<T> Clone for Input<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Input<T> {}
+impl<T> Input<T> {
+    /// Position among the node's inputs.
+    pub fn index(self) -> usize {
+        self.index
+    }
+    /// The untyped handle.
+    pub fn any(self) -> AnyInput {
+        AnyInput(self.index)
+    }
+}
+
+/// A typed output handle: an index into its node's [`Ports`].
+#[derive(Debug)]
+pub struct Output<T> {
+    index: usize,
+    _t: PhantomData<fn() -> T>,
+}
+impl<T> Clone for Output<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Output<T> {}
+impl<T> Output<T> {
+    /// Position among the node's outputs.
+    pub fn index(self) -> usize {
+        self.index
+    }
+    /// The untyped handle.
+    pub fn any(self) -> AnyOutput {
+        AnyOutput(self.index)
+    }
+}
+
+/// An untyped input handle (byte-level nodes: recorder).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AnyInput(pub usize);
+
+/// An untyped output handle (byte-level nodes: replay).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AnyOutput(pub usize);
+
+/// The declaration a node builds when it is constructed.
+#[derive(Debug, Clone, Default)]
+pub struct Ports {
+    decl: PortsDecl,
+}
+
+impl Ports {
+    /// No ports yet.
+    pub fn new() -> Ports {
+        Ports::default()
+    }
+
+    fn add_input(&mut self, topic: &str, type_name: &str, role: Role) -> usize {
+        self.decl.inputs.push(PortDecl { topic: topic.to_string(), type_name: type_name.to_string(), role: Some(role) });
+        self.decl.inputs.len() - 1
+    }
+
+    fn add_output(&mut self, topic: &str, type_name: &str) -> usize {
+        self.decl.outputs.push(PortDecl { topic: topic.to_string(), type_name: type_name.to_string(), role: None });
+        self.decl.outputs.len() - 1
+    }
+
+    /// An input whose samples wake the node.
+    pub fn input<T: Sample>(&mut self, topic: &Topic<T>) -> Input<T> {
+        self.input_with(topic, Role::Wake)
+    }
+
+    /// A source's lockstep input (see [`Role::Barrier`]).
+    pub fn barrier<T: Sample>(&mut self, topic: &Topic<T>) -> Input<T> {
+        self.input_with(topic, Role::Barrier)
+    }
+
+    /// An input with an explicit role.
+    pub fn input_with<T: Sample>(&mut self, topic: &Topic<T>, role: Role) -> Input<T> {
+        Input { index: self.add_input(topic.name, T::TYPE_NAME, role), _t: PhantomData }
+    }
+
+    /// An output.
+    pub fn output<T: Sample>(&mut self, topic: &Topic<T>) -> Output<T> {
+        Output { index: self.add_output(topic.name, T::TYPE_NAME), _t: PhantomData }
+    }
+
+    /// An input on a contract topic chosen by name at run time.
+    pub fn input_named(&mut self, name: &str, role: Role) -> Result<AnyInput, NodeError> {
+        let info = topics::find(name).ok_or_else(|| unknown(name))?;
+        Ok(AnyInput(self.add_input(info.name, info.type_name, role)))
+    }
+
+    /// An output on a contract topic chosen by name at run time.
+    pub fn output_named(&mut self, name: &str) -> Result<AnyOutput, NodeError> {
+        let info = topics::find(name).ok_or_else(|| unknown(name))?;
+        Ok(AnyOutput(self.add_output(info.name, info.type_name)))
+    }
+
+    /// The declaration.
+    pub fn decl(&self) -> &PortsDecl {
+        &self.decl
+    }
+
+    /// The declaration as JSON (what `--ports` prints).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(&self.decl).expect("ports serialise")
+    }
+}
+
+fn unknown(name: &str) -> NodeError {
+    let known: Vec<&str> = topics::ALL_TOPICS.iter().map(|t| t.name).collect();
+    NodeError::port(name, format!("no such topic in the contract (known: {})", known.join(", ")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rivals_contract::topics::{COMMAND_PASSER, PERCEPT_PASSER};
+
+    #[test]
+    fn ports_round_trip_through_json() {
+        let mut p = Ports::new();
+        let i = p.input(&PERCEPT_PASSER);
+        let o = p.output(&COMMAND_PASSER);
+        let b = p.barrier(&COMMAND_PASSER);
+        assert_eq!((i.index(), o.index(), b.index()), (0, 0, 1));
+        let back = PortsDecl::from_json(&p.to_json()).unwrap();
+        assert_eq!(&back, p.decl());
+        assert_eq!(back.inputs[1].role, Some(Role::Barrier));
+        assert_eq!(back.outputs[0].type_name, "rivals/Command/v1");
+        assert!(p.input_named("nope", Role::Wake).unwrap_err().to_string().contains("no such topic"));
+    }
+}

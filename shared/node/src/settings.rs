@@ -1,0 +1,288 @@
+//! The run's settings every node gets, read from the environment in one place.
+//!
+//! The launcher writes them with [`Settings::to_env`]; a process reads them with
+//! [`Settings::from_env`], and a value that does not parse stops it with an error naming the
+//! variable and the value. No other code reads `RIVALS_*` variables.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+/// Default realtime rate: the paper's 30 Hz camera.
+pub const DEFAULT_RATE_HZ: f64 = 30.0;
+
+/// The clock mode of a run.
+///
+/// * **Lockstep**: the source is the clock master. It publishes frame k+1 only after every
+///   barrier input delivered frame k; every consumer processes every sample in order. A run is a
+///   pure function of its config and seed.
+/// * **Realtime**: the source publishes at a fixed rate; consumers act on what arrived; a frame
+///   whose barrier inputs did not arrive in time counts as a deadline miss.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "mode", rename_all = "kebab-case")]
+pub enum ClockMode {
+    /// Deterministic: frame k+1 after all barrier inputs of frame k.
+    Lockstep,
+    /// Fixed rate, deadline misses counted.
+    Realtime {
+        /// Frames per second.
+        rate_hz: f64,
+    },
+}
+
+impl ClockMode {
+    /// Parses a mode name and rate (`lockstep`, or `realtime` at `rate_hz`).
+    pub fn parse(mode: &str, rate_hz: f64) -> Result<ClockMode, String> {
+        match mode {
+            "lockstep" => Ok(ClockMode::Lockstep),
+            "realtime" if rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 10_000.0 => Ok(ClockMode::Realtime { rate_hz }),
+            "realtime" => Err(format!("rate_hz must be in (0, 10000], got {rate_hz}")),
+            other => Err(format!("unknown mode {other:?}: expected \"lockstep\" or \"realtime\"")),
+        }
+    }
+
+    /// The mode's name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ClockMode::Lockstep => "lockstep",
+            ClockMode::Realtime { .. } => "realtime",
+        }
+    }
+
+    /// The realtime rate (the default rate in lockstep).
+    pub fn rate_hz(&self) -> f64 {
+        match self {
+            ClockMode::Lockstep => DEFAULT_RATE_HZ,
+            ClockMode::Realtime { rate_hz } => *rate_hz,
+        }
+    }
+
+    /// The frame period in realtime mode.
+    pub fn period(&self) -> Option<Duration> {
+        match self {
+            ClockMode::Lockstep => None,
+            ClockMode::Realtime { rate_hz } => Some(Duration::from_secs_f64(1.0 / rate_hz)),
+        }
+    }
+
+    /// True in lockstep mode.
+    pub fn is_lockstep(&self) -> bool {
+        matches!(self, ClockMode::Lockstep)
+    }
+}
+
+/// A run setting that is missing or does not parse.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SettingsError {
+    /// A variable's value does not parse.
+    #[error("{var}={value:?} is not valid: {reason}")]
+    Invalid {
+        /// The variable.
+        var: &'static str,
+        /// Its value.
+        value: String,
+        /// What was expected.
+        reason: String,
+    },
+    /// A required variable is not set.
+    #[error("{var} is not set: start this process through `rivals launch`")]
+    Missing {
+        /// The variable.
+        var: &'static str,
+    },
+}
+
+/// The settings of a run, the same for every node of it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Run id (`[a-z0-9-]{1,32}`): isolates the run's shared memory.
+    pub run_id: String,
+    /// The process's name in the launch file (its node name and log name).
+    pub process: String,
+    /// Clock mode and rate.
+    pub mode: ClockMode,
+    /// Seed of every random choice of the run.
+    pub seed: u64,
+    /// Trials the source runs.
+    pub trials: u32,
+    /// The run directory (logs, checkpoints, records), if any.
+    pub run_dir: Option<PathBuf>,
+    /// Subscribers the launcher's graph has per topic: lockstep publishers wait for them before
+    /// their first sample, so no consumer misses frame 0.
+    pub subscribers: BTreeMap<String, usize>,
+    /// A recorder's flow-control topic (`log/ack`) when the graph has a recorder.
+    pub flow_control: Option<String>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            run_id: String::new(),
+            process: String::new(),
+            mode: ClockMode::Lockstep,
+            seed: 1,
+            trials: 10,
+            run_dir: None,
+            subscribers: BTreeMap::new(),
+            flow_control: None,
+        }
+    }
+}
+
+/// The variables, in one list: (variable, what it carries).
+pub const VARIABLES: &[(&str, &str)] = &[
+    (Settings::RUN_ID, "run id"),
+    (Settings::PROCESS, "process name"),
+    (Settings::MODE, "lockstep | realtime"),
+    (Settings::RATE_HZ, "realtime rate, Hz"),
+    (Settings::SEED, "seed"),
+    (Settings::TRIALS, "trials"),
+    (Settings::RUN_DIR, "run directory"),
+    (Settings::SUBSCRIBERS, "topic=count,..."),
+    (Settings::FLOW_CONTROL, "recorder flow-control topic"),
+];
+
+impl Settings {
+    /// Variable of [`Settings::run_id`].
+    pub const RUN_ID: &'static str = "RIVALS_RUN_ID";
+    /// Variable of [`Settings::process`].
+    pub const PROCESS: &'static str = "RIVALS_PROCESS_NAME";
+    /// Variable of the mode name.
+    pub const MODE: &'static str = "RIVALS_MODE";
+    /// Variable of the realtime rate.
+    pub const RATE_HZ: &'static str = "RIVALS_RATE_HZ";
+    /// Variable of [`Settings::seed`].
+    pub const SEED: &'static str = "RIVALS_SEED";
+    /// Variable of [`Settings::trials`].
+    pub const TRIALS: &'static str = "RIVALS_TRIALS";
+    /// Variable of [`Settings::run_dir`].
+    pub const RUN_DIR: &'static str = "RIVALS_RUN_DIR";
+    /// Variable of [`Settings::subscribers`].
+    pub const SUBSCRIBERS: &'static str = "RIVALS_SUBSCRIBERS";
+    /// Variable of [`Settings::flow_control`].
+    pub const FLOW_CONTROL: &'static str = "RIVALS_FLOW_CONTROL";
+
+    /// Reads the settings from this process's environment.
+    pub fn from_env() -> Result<Settings, SettingsError> {
+        Settings::from_vars(|name| std::env::var(name).ok())
+    }
+
+    /// Reads the settings through `get` (tests pass a map).
+    pub fn from_vars(get: impl Fn(&str) -> Option<String>) -> Result<Settings, SettingsError> {
+        fn parse<T: std::str::FromStr>(var: &'static str, value: Option<String>, default: T, what: &str) -> Result<T, SettingsError> {
+            match value {
+                None => Ok(default),
+                Some(v) => v.trim().parse().map_err(|_| SettingsError::Invalid { var, value: v, reason: format!("expected {what}") }),
+            }
+        }
+        let d = Settings::default();
+        let run_id = get(Self::RUN_ID).ok_or(SettingsError::Missing { var: Self::RUN_ID })?;
+        let rate = parse(Self::RATE_HZ, get(Self::RATE_HZ), DEFAULT_RATE_HZ, "a number")?;
+        let mode_name = get(Self::MODE).unwrap_or_else(|| "lockstep".into());
+        let mode = ClockMode::parse(&mode_name, rate).map_err(|reason| SettingsError::Invalid { var: Self::MODE, value: mode_name.clone(), reason })?;
+        let subscribers = match get(Self::SUBSCRIBERS) {
+            None => BTreeMap::new(),
+            Some(v) => parse_subscribers(&v).map_err(|reason| SettingsError::Invalid { var: Self::SUBSCRIBERS, value: v.clone(), reason })?,
+        };
+        let flow_control = match get(Self::FLOW_CONTROL).filter(|v| !v.is_empty()) {
+            None => None,
+            Some(v) if rivals_contract::topics::find(&v).is_some() => Some(v),
+            Some(v) => return Err(SettingsError::Invalid { var: Self::FLOW_CONTROL, value: v, reason: "not a topic of the contract".into() }),
+        };
+        Ok(Settings {
+            run_id,
+            process: get(Self::PROCESS).unwrap_or_default(),
+            mode,
+            seed: parse(Self::SEED, get(Self::SEED), d.seed, "an unsigned integer")?,
+            trials: parse(Self::TRIALS, get(Self::TRIALS), d.trials, "an unsigned integer")?,
+            run_dir: get(Self::RUN_DIR).filter(|v| !v.is_empty()).map(PathBuf::from),
+            subscribers,
+            flow_control,
+        })
+    }
+
+    /// The environment a process of this run gets.
+    pub fn to_env(&self) -> Vec<(&'static str, String)> {
+        let mut env = vec![
+            (Self::RUN_ID, self.run_id.clone()),
+            (Self::PROCESS, self.process.clone()),
+            (Self::MODE, self.mode.name().to_string()),
+            (Self::RATE_HZ, self.mode.rate_hz().to_string()),
+            (Self::SEED, self.seed.to_string()),
+            (Self::TRIALS, self.trials.to_string()),
+            (Self::SUBSCRIBERS, format_subscribers(&self.subscribers)),
+            (Self::FLOW_CONTROL, self.flow_control.clone().unwrap_or_default()),
+        ];
+        if let Some(d) = &self.run_dir {
+            env.push((Self::RUN_DIR, d.display().to_string()));
+        }
+        env
+    }
+
+    /// Subscribers the graph has on `topic` (0 when the launcher did not say).
+    pub fn expected_subscribers(&self, topic: &str) -> usize {
+        self.subscribers.get(topic).copied().unwrap_or(0)
+    }
+}
+
+/// Parses `topic=count,topic=count`; every entry must be well formed.
+pub fn parse_subscribers(spec: &str) -> Result<BTreeMap<String, usize>, String> {
+    let mut map = BTreeMap::new();
+    for entry in spec.split(',').map(str::trim).filter(|e| !e.is_empty()) {
+        let (k, v) = entry.split_once('=').ok_or_else(|| format!("entry {entry:?} is not topic=count"))?;
+        let n = v.trim().parse().map_err(|_| format!("entry {entry:?}: {v:?} is not a count"))?;
+        if k.trim().is_empty() {
+            return Err(format!("entry {entry:?} has no topic"));
+        }
+        map.insert(k.trim().to_string(), n);
+    }
+    Ok(map)
+}
+
+/// Formats [`Settings::subscribers`] for its variable.
+pub fn format_subscribers(map: &BTreeMap<String, usize>) -> String {
+    map.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashMap;
+
+    fn read(vars: &[(&str, &str)]) -> Result<Settings, SettingsError> {
+        let m: HashMap<String, String> = vars.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        Settings::from_vars(|k| m.get(k).cloned())
+    }
+
+    #[test]
+    fn settings_round_trip_through_the_environment() {
+        let mut s = Settings { run_id: "abc".into(), process: "sim".into(), mode: ClockMode::Realtime { rate_hz: 60.0 }, seed: 9, trials: 3, ..Settings::default() };
+        s.subscribers.insert("camera/passer/front".into(), 2);
+        s.flow_control = Some("log/ack".into());
+        s.run_dir = Some("/tmp/x".into());
+        let env: Vec<(String, String)> = s.to_env().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+        let m: HashMap<String, String> = env.into_iter().collect();
+        assert_eq!(Settings::from_vars(|k| m.get(k).cloned()).unwrap(), s);
+    }
+
+    #[test]
+    fn a_bad_value_is_named() {
+        let e = read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_SEED", "x1")]).unwrap_err().to_string();
+        assert!(e.contains("RIVALS_SEED") && e.contains("x1"), "{e}");
+        let e = read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_SUBSCRIBERS", "camera/passer/front=2,garbage")]).unwrap_err().to_string();
+        assert!(e.contains("RIVALS_SUBSCRIBERS") && e.contains("garbage"), "{e}");
+        let e = read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_MODE", "fast")]).unwrap_err().to_string();
+        assert!(e.contains("unknown mode"), "{e}");
+        assert!(matches!(read(&[]), Err(SettingsError::Missing { var: "RIVALS_RUN_ID" })));
+        assert!(read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_FLOW_CONTROL", "log/nack")]).is_err());
+    }
+
+    #[test]
+    fn modes_parse_and_reject() {
+        assert_eq!(ClockMode::parse("lockstep", 30.0), Ok(ClockMode::Lockstep));
+        assert_eq!(ClockMode::parse("realtime", 30.0).unwrap().period(), Some(Duration::from_secs_f64(1.0 / 30.0)));
+        assert!(ClockMode::parse("realtime", 0.0).is_err());
+    }
+}

@@ -1,0 +1,18 @@
+//! The nodes of a Rivals run, as library types on [`rivals_node`]: each process of the
+//! runtime is one of these built from its arguments and handed to the runner, and the
+//! in-process [`pipeline`] wires the same types over memory. Nothing here knows of IPC.
+
+pub mod agent;
+pub mod logger;
+pub mod perception;
+pub mod pipeline;
+mod records;
+pub mod replay;
+pub mod sim;
+
+pub use agent::{AgentNode, AgentOptions};
+pub use logger::{LoggerNode, LoggerOptions};
+pub use perception::PerceptionNode;
+pub use pipeline::{Pipeline, Trial};
+pub use replay::{ReplayNode, ReplayOptions};
+pub use sim::{SimNode, SimOptions};

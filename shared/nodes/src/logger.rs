@@ -1,0 +1,205 @@
+//! The recorder as a node: every sample of the selected services into one MCAP file
+//! (`rivals-recording` conventions): the exact header and payload bytes, receive and publish
+//! times, one channel per service, a layout schema per type.
+//!
+//! A step only copies bytes; the writer thread compresses and writes. Sequence numbers are
+//! checked per service: a gap is written into the file and reported at the end. Started by a
+//! lockstep launch file it acknowledges on `log/ack` the newest frame every per-frame service
+//! delivered, and the source paces itself on that, so nothing is lost. Attached to a running
+//! run it records best effort and reports every gap.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use rivals_contract::{Ack, TopicInfo, TrialEvent, TrialEventKind, monotonic_ns, topics};
+use rivals_node::{AnyInput, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Role, Settings};
+use rivals_recording::{Sample as Record, Writer};
+
+/// How a recorder is built.
+#[derive(Debug, Clone, Default)]
+pub struct LoggerOptions {
+    /// Output file (default: `<run dir>/recording.mcap`).
+    pub out: Option<PathBuf>,
+    /// Services to record (default: every run service).
+    pub topics: Vec<String>,
+    /// Write uncompressed chunks.
+    pub no_compression: bool,
+    /// Attached to a run that did not plan for a recorder: no flow control.
+    pub attach: bool,
+}
+
+/// The services a recorder records by default: every one of the contract but its own acks.
+pub fn run_topics() -> Vec<&'static TopicInfo> {
+    topics::ALL_TOPICS.iter().filter(|t| t.name != topics::LOG_ACK.name).collect()
+}
+
+/// The services `names` selects (all run services when empty); an unknown name is an error.
+pub fn select(names: &[String]) -> Result<Vec<&'static TopicInfo>, NodeError> {
+    if names.is_empty() {
+        return Ok(run_topics());
+    }
+    names
+        .iter()
+        .map(|n| {
+            topics::find(n).ok_or_else(|| NodeError::logic(format!("--topics: unknown service {n:?} (known: {})", run_topics().iter().map(|t| t.name).collect::<Vec<_>>().join(", "))))
+        })
+        .collect()
+}
+
+/// One recorded service.
+struct Tap {
+    input: AnyInput,
+    info: &'static TopicInfo,
+    channel: u16,
+    last_seq: Option<u64>,
+    last_frame: Option<u64>,
+    missing: u64,
+}
+
+/// The recorder node.
+pub struct LoggerNode {
+    ports: Ports,
+    options: LoggerOptions,
+    selected: Vec<&'static TopicInfo>,
+    taps: Vec<Tap>,
+    events: Option<Input<TrialEvent>>,
+    acks: Option<Output<Ack>>,
+    writer: Option<Writer>,
+    out: PathBuf,
+    run_id: String,
+    total: u64,
+    acked: Option<u64>,
+    run_ended: bool,
+}
+
+/// The topics whose arrival wakes the recorder: the last samples of a frame (commands, else
+/// percepts, else whatever is recorded) and the trial events; every wake drains every queue.
+/// Fewer wakes leave the cores to the pipeline.
+fn wakes(selected: &[&TopicInfo], name: &str) -> bool {
+    let first = ["command/", "percept/", "world/ground_truth", "camera/"].into_iter().find(|p| selected.iter().any(|t| t.name.starts_with(p)));
+    name == topics::TRIAL_EVENTS.name || first.is_none_or(|p| name.starts_with(p))
+}
+
+impl LoggerNode {
+    /// A recorder of `options.topics`.
+    pub fn new(options: LoggerOptions) -> Result<LoggerNode, NodeError> {
+        let selected = select(&options.topics)?;
+        let mut ports = Ports::new();
+        let mut taps = Vec::new();
+        for info in &selected {
+            let role = if wakes(&selected, info.name) { Role::Wake } else { Role::Passive };
+            taps.push(Tap { input: ports.input_named(info.name, role)?, info, channel: 0, last_seq: None, last_frame: None, missing: 0 });
+        }
+        // The run's end is announced on the trial events: watch them even if they are not recorded.
+        let events = if selected.iter().any(|t| t.name == topics::TRIAL_EVENTS.name) { None } else { Some(ports.input(&topics::TRIAL_EVENTS)) };
+        let acks = if options.attach { None } else { Some(ports.output(&topics::LOG_ACK)) };
+        Ok(LoggerNode { ports, options, selected, taps, events, acks, writer: None, out: PathBuf::new(), run_id: String::new(), total: 0, acked: None, run_ended: false })
+    }
+
+    fn drain<I: Io>(&mut self, io: &mut I) -> Result<(), NodeError> {
+        let writer = self.writer.as_ref().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
+        let mut failure = None;
+        for tap in &mut self.taps {
+            let is_events = tap.info.name == topics::TRIAL_EVENTS.name;
+            loop {
+                let mut ended = false;
+                let got = io.recv_bytes(tap.input, &mut |h, payload| {
+                    let recv_ns = monotonic_ns();
+                    if is_events && payload.len() == core::mem::size_of::<TrialEvent>() {
+                        ended = bytemuck::pod_read_unaligned::<TrialEvent>(payload).kind == TrialEventKind::RunEnd as u8;
+                    }
+                    let mut data = Vec::with_capacity(core::mem::size_of_val(h) + payload.len());
+                    data.extend_from_slice(bytemuck::bytes_of(h));
+                    data.extend_from_slice(payload);
+                    if let Some(last) = tap.last_seq {
+                        if h.seq > last + 1 {
+                            tap.missing += h.seq - last - 1;
+                            if let Err(e) = writer.gap(recv_ns, tap.info.name, last + 1, h.seq - last - 1) {
+                                failure.get_or_insert(e);
+                            }
+                        }
+                    }
+                    tap.last_seq = Some(h.seq);
+                    tap.last_frame = Some(h.frame);
+                    if let Err(e) = writer.write(Record { channel: tap.channel, recv_ns, publish_ns: h.publish_ns, seq: h.seq, data }) {
+                        failure.get_or_insert(e);
+                    }
+                })?;
+                if !got {
+                    break;
+                }
+                self.total += 1;
+                self.run_ended |= ended;
+            }
+        }
+        if let Some(events) = self.events {
+            while let Some(e) = io.recv(events)? {
+                self.run_ended |= rivals_node::Delivered::payload(&e).kind == TrialEventKind::RunEnd as u8;
+            }
+        }
+        failure.map_or(Ok(()), |e| Err(NodeError::logic(e)))
+    }
+}
+
+impl Node for LoggerNode {
+    fn name(&self) -> &str {
+        "logger"
+    }
+
+    fn ports(&self) -> &Ports {
+        &self.ports
+    }
+
+    fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
+        self.out = match (&self.options.out, &settings.run_dir) {
+            (Some(p), _) => p.clone(),
+            (None, Some(d)) => d.join("recording.mcap"),
+            (None, None) => PathBuf::from("recording.mcap"),
+        };
+        let (writer, channels) = Writer::create(&self.out, &self.selected, !self.options.no_compression).map_err(NodeError::logic)?;
+        for (tap, ch) in self.taps.iter_mut().zip(channels) {
+            tap.channel = ch;
+        }
+        self.writer = Some(writer);
+        self.run_id = settings.run_id.clone();
+        Ok(())
+    }
+
+    fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
+        self.drain(io)?;
+        if let Some(acks) = self.acks {
+            // The newest frame every per-frame service has delivered (events are stamped with the
+            // next frame, so they do not count).
+            let newest = self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name).filter_map(|t| t.last_frame).min();
+            if let Some(frame) = newest.filter(|f| self.acked != Some(*f)) {
+                io.send(acks, frame, None, Ack { frame, samples: self.total })?;
+                self.acked = Some(frame);
+            }
+        }
+        Ok(if self.run_ended { Flow::Finished } else { Flow::Continue })
+    }
+
+    fn stop<I: Io>(&mut self, io: &mut I, _ended: Ended) -> Result<String, NodeError> {
+        // Whatever is still queued was published before the end: take it too.
+        self.drain(io)?;
+        let mut summary = BTreeMap::new();
+        summary.insert("run_id".to_string(), self.run_id.clone());
+        summary.insert("ended".to_string(), if self.run_ended { "run end" } else { "stopped" }.to_string());
+        summary.insert("flow_control".to_string(), self.acks.is_some().to_string());
+        let mut missing = 0;
+        for t in &self.taps {
+            summary.insert(format!("received.{}", t.info.name), io.received(t.input).to_string());
+            summary.insert(format!("missing.{}", t.info.name), t.missing.to_string());
+            missing += t.missing;
+        }
+        let writer = self.writer.take().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
+        let stats = writer.finish(summary).map_err(NodeError::logic)?;
+        Ok(format!(
+            "logger: {} samples ({:.1} MB before compression) in {}, {missing} lost{}",
+            self.total,
+            stats.bytes as f64 / 1e6,
+            self.out.display(),
+            if missing > 0 { " (gaps are recorded in the file)" } else { "" }
+        ))
+    }
+}

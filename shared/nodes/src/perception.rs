@@ -1,0 +1,141 @@
+//! Perception as a node: each agent's front and omni camera frames of one frame become one
+//! percept (continuous features, visibility flags, state indices of the paper's spaces).
+//! Camera frames know nothing of trials: the trial and the frame in it come from the trial
+//! events, applied up to the frame being perceived.
+
+use std::collections::VecDeque;
+
+use rivals_contract::{Agent, CameraFrame, CameraKind, Percept, TrialEvent, TrialEventKind, topics};
+use rivals_node::{Delivered, Ended, Flow, Input, Io, Node, NodeError, Output, Ports};
+use rivals_vision::{Features, SceneConfig, robot, to_percept};
+
+/// One agent's camera inputs and percept output.
+#[derive(Clone, Copy)]
+struct Pipe {
+    agent: Agent,
+    front: Input<CameraFrame>,
+    omni: Input<CameraFrame>,
+    out: Output<Percept>,
+}
+
+/// The trial a frame belongs to, from the trial events.
+#[derive(Debug, Default, Clone, Copy)]
+struct TrialClock {
+    trial: u32,
+    start_frame: u64,
+}
+
+/// The perception node.
+pub struct PerceptionNode {
+    ports: Ports,
+    cfg: SceneConfig,
+    pipes: Vec<Pipe>,
+    events: Input<TrialEvent>,
+    pending_events: VecDeque<(u64, TrialEvent)>,
+    clock: TrialClock,
+    published: u64,
+    run_over: bool,
+}
+
+impl PerceptionNode {
+    /// Perception with the camera models of `cfg` (they must match the sim's or the real cameras').
+    pub fn new(cfg: SceneConfig) -> PerceptionNode {
+        let mut ports = Ports::new();
+        let mut pipes = Vec::new();
+        for agent in Agent::ALL {
+            let front = ports.input(&topics::camera(*agent, CameraKind::Front));
+            let omni = ports.input(&topics::camera(*agent, CameraKind::Omni));
+            let out = ports.output(&topics::percept(*agent));
+            pipes.push(Pipe { agent: *agent, front, omni, out });
+        }
+        let events = ports.input(&topics::TRIAL_EVENTS);
+        PerceptionNode { ports, cfg, pipes, events, pending_events: VecDeque::new(), clock: TrialClock::default(), published: 0, run_over: false }
+    }
+}
+
+fn check_size(frame: &CameraFrame, w: u16, h: u16, topic: &str) -> Result<(), NodeError> {
+    if frame.width != w || frame.height != h {
+        return Err(NodeError::port(topic, format!("frame is {}x{}, the scene's camera model says {w}x{h}", frame.width, frame.height)));
+    }
+    Ok(())
+}
+
+impl PerceptionNode {
+    /// Queues every trial event that arrived.
+    fn drain_events<I: Io>(&mut self, io: &mut I) -> Result<(), NodeError> {
+        while let Some(e) = io.recv(self.events)? {
+            let (frame, event) = (e.header().frame, *e.payload());
+            self.run_over |= event.kind == TrialEventKind::RunEnd as u8;
+            self.pending_events.push_back((frame, event));
+        }
+        Ok(())
+    }
+
+    /// Applies the trial events stamped up to `frame`.
+    fn advance_clock(&mut self, frame: u64) {
+        while let Some((f, e)) = self.pending_events.front().copied() {
+            if f > frame {
+                break;
+            }
+            self.pending_events.pop_front();
+            if e.kind == TrialEventKind::Start as u8 {
+                self.clock = TrialClock { trial: e.trial, start_frame: f };
+            }
+        }
+    }
+
+    /// Takes what arrived for pipe `i`; publishes a percept for every front + omni pair of one
+    /// frame (a frame whose twin never came is skipped).
+    fn pump<I: Io>(&mut self, io: &mut I, i: usize) -> Result<(), NodeError> {
+        let Pipe { agent, front, omni, out } = self.pipes[i];
+        loop {
+            let (Some(hf), Some(ho)) = (io.peek(front.any())?, io.peek(omni.any())?) else { return Ok(()) };
+            if hf.frame < ho.frame {
+                io.discard(front.any())?;
+                continue;
+            }
+            if ho.frame < hf.frame {
+                io.discard(omni.any())?;
+                continue;
+            }
+            let (Some(f), Some(o)) = (io.recv(front)?, io.recv(omni)?) else { return Ok(()) };
+            let cams = &self.cfg.cameras;
+            check_size(f.payload(), cams.front.width, cams.front.height, "front camera")?;
+            check_size(o.payload(), cams.omni.size, cams.omni.size, "omni camera")?;
+            let features = Features::from_images(robot(agent), cams, f.payload().image(), o.payload().image());
+            let frame = hf.frame;
+            drop((f, o));
+            // The frame's trial events were published before its camera frames, so they are
+            // queued by now (perhaps not at the start of this step): take them first.
+            self.drain_events(io)?;
+            self.advance_clock(frame);
+            let trial_frame = if self.clock.trial == 0 { 0 } else { (frame - self.clock.start_frame) as u32 };
+            let percept = to_percept(agent, self.clock.trial, trial_frame, &features);
+            io.send(out, frame, Some(hf.origin_ns), percept)?;
+            self.published += 1;
+        }
+    }
+}
+
+impl Node for PerceptionNode {
+    fn name(&self) -> &str {
+        "perception"
+    }
+
+    fn ports(&self) -> &Ports {
+        &self.ports
+    }
+
+    fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
+        self.drain_events(io)?;
+        for i in 0..self.pipes.len() {
+            self.pump(io, i)?;
+        }
+        Ok(if self.run_over { Flow::Finished } else { Flow::Continue })
+    }
+
+    fn stop<I: Io>(&mut self, io: &mut I, _ended: Ended) -> Result<String, NodeError> {
+        let lost: u64 = self.pipes.iter().map(|p| io.gaps(p.front.any()) + io.gaps(p.omni.any())).sum();
+        Ok(format!("perception: {} percepts published, {lost} camera frames lost", self.published))
+    }
+}

@@ -1,0 +1,224 @@
+//! The world simulator as a source node: each step takes both agents' commands of the frame it
+//! published last, steps the world, announces trial ends and starts, and publishes the next
+//! frame: each agent's front and omni camera frames (rendered straight into the loaned
+//! samples) and the ground truth.
+
+use std::time::Instant;
+
+use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Command, GroundTruth, Outcome, TrialEvent, TrialEventKind, monotonic_ns, topics};
+use rivals_node::{Delivered, Ended, Flow, Input, Io, Kind, Node, NodeError, Output, Ports, Settings};
+use rivals_vision::{SceneConfig, render_front, render_omni, robot, scene};
+use rivals_world::World;
+
+/// What the simulator is told besides the run's settings.
+#[derive(Debug, Clone, Default)]
+pub struct SimOptions {
+    /// Trials (default: the run's).
+    pub trials: Option<u32>,
+    /// Seed (default: the run's).
+    pub seed: Option<u64>,
+    /// Stop after this many frames, cutting the trial in progress (0 = no limit).
+    pub frames: u64,
+}
+
+/// The simulator node.
+pub struct SimNode {
+    ports: Ports,
+    cameras: Vec<(Agent, CameraKind, Output<CameraFrame>)>,
+    truth: Output<GroundTruth>,
+    events: Output<TrialEvent>,
+    commands: [Input<Command>; 2],
+    cfg: SceneConfig,
+    options: SimOptions,
+    world: Option<World>,
+    trials: u32,
+    /// The frame published last.
+    published: Option<u64>,
+    in_trial: bool,
+    run_ended: bool,
+    last_cmd: [[f64; 3]; 2],
+    tally: [u32; 4],
+    last_outcome: Option<(Outcome, u32)>,
+    started: Option<Instant>,
+}
+
+fn velocity(c: &Command) -> [f64; 3] {
+    [c.vx as f64, c.vy as f64, c.w as f64]
+}
+
+fn wire_outcome(o: rivals_world::Outcome) -> (Outcome, u8) {
+    match o {
+        rivals_world::Outcome::PasserSuccess { receiver } => (Outcome::PasserSuccess, receiver),
+        rivals_world::Outcome::InterceptorSuccess => (Outcome::InterceptorSuccess, 255),
+        rivals_world::Outcome::Draw => (Outcome::Draw, 255),
+    }
+}
+
+impl SimNode {
+    /// A simulator of the scene `cfg`.
+    pub fn new(cfg: SceneConfig, options: SimOptions) -> SimNode {
+        let mut ports = Ports::new();
+        let mut cameras = Vec::new();
+        for a in Agent::ALL {
+            for c in CameraKind::ALL {
+                cameras.push((*a, *c, ports.output(&topics::camera(*a, *c))));
+            }
+        }
+        let truth = ports.output(&topics::GROUND_TRUTH);
+        let events = ports.output(&topics::TRIAL_EVENTS);
+        let commands = [ports.barrier(&topics::COMMAND_PASSER), ports.barrier(&topics::COMMAND_INTERCEPTOR)];
+        SimNode {
+            ports,
+            cameras,
+            truth,
+            events,
+            commands,
+            cfg,
+            options,
+            world: None,
+            trials: 0,
+            published: None,
+            in_trial: false,
+            run_ended: false,
+            last_cmd: [[0.0; 3]; 2],
+            tally: [0; 4],
+            last_outcome: None,
+            started: None,
+        }
+    }
+
+    /// Trials finished so far.
+    pub fn trials_done(&self) -> u32 {
+        self.tally.iter().sum()
+    }
+
+    /// Outcome and length in frames of the last finished trial.
+    pub fn last_outcome(&self) -> Option<(Outcome, u32)> {
+        self.last_outcome
+    }
+
+    /// Frames published so far.
+    pub fn frames(&self) -> u64 {
+        self.published.map_or(0, |f| f + 1)
+    }
+
+    fn world(&mut self) -> Result<&mut World, NodeError> {
+        self.world.as_mut().ok_or_else(|| NodeError::logic("the simulator was not started"))
+    }
+
+    fn event<I: Io>(&mut self, io: &mut I, frame: u64, kind: TrialEventKind, outcome: Outcome, frames: u32, receiver: u8) -> Result<(), NodeError> {
+        let trial = self.world()?.trial();
+        let e = TrialEvent { kind: kind.into(), outcome: outcome.into(), receiver, reserved: 0, trial, frames, total_trials: self.trials };
+        io.send(self.events, frame, None, e)
+    }
+
+    fn publish_frame<I: Io>(&mut self, io: &mut I, frame: u64) -> Result<(), NodeError> {
+        let world = self.world.as_ref().ok_or_else(|| NodeError::logic("the simulator was not started"))?;
+        for (agent, kind, out) in &self.cameras {
+            let seen = scene(world, robot(*agent));
+            let (cams, agent, kind) = (&self.cfg.cameras, *agent, *kind);
+            let (width, height) = match kind {
+                CameraKind::Front => (cams.front.width, cams.front.height),
+                CameraKind::Omni => (cams.omni.size, cams.omni.size),
+            };
+            io.send_with(*out, frame, None, |slot| {
+                let image = slot.set_meta(CameraFrameMeta { agent, camera: kind, width, height, capture_ns: monotonic_ns() }).map_err(NodeError::logic)?;
+                match kind {
+                    CameraKind::Front => render_front(&cams.front, &seen, image),
+                    CameraKind::Omni => render_omni(&cams.omni, &seen, image),
+                }
+                Ok(())
+            })?;
+        }
+        let p = world.poses();
+        let pose = |i: usize| [p[i].p.x as f32, p[i].p.y as f32, p[i].theta as f32];
+        let (b, v) = (world.ball(), world.ball_velocity());
+        let truth = GroundTruth { trial: world.trial(), trial_frame: world.frame(), ball: [b.x as f32, b.y as f32, v.x as f32, v.y as f32], robots: [pose(0), pose(1), pose(2), pose(3)] };
+        io.send(self.truth, frame, None, truth)
+    }
+
+    fn end_run<I: Io>(&mut self, io: &mut I, frame: u64) -> Result<Flow, NodeError> {
+        if !self.run_ended {
+            self.event(io, frame, TrialEventKind::RunEnd, Outcome::None, 0, 255)?;
+            self.run_ended = true;
+        }
+        Ok(Flow::Finished)
+    }
+}
+
+impl Node for SimNode {
+    fn name(&self) -> &str {
+        "sim"
+    }
+
+    fn ports(&self) -> &Ports {
+        &self.ports
+    }
+
+    fn kind(&self) -> Kind {
+        Kind::Source
+    }
+
+    fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
+        self.trials = self.options.trials.unwrap_or(settings.trials);
+        let seed = self.options.seed.unwrap_or(settings.seed);
+        self.world = Some(World::new(self.cfg.world.clone(), seed).map_err(NodeError::logic)?);
+        self.started = Some(Instant::now());
+        Ok(())
+    }
+
+    fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
+        let mut frame = 0;
+        if let Some(last) = self.published {
+            // The commands of the frame published last (a late one of an older frame is stale).
+            for i in 0..2 {
+                while let Some(c) = io.recv(self.commands[i])? {
+                    if c.header().frame == last {
+                        self.last_cmd[i] = velocity(c.payload());
+                    }
+                }
+            }
+            let [passer, interceptor] = self.last_cmd;
+            let result = self.world()?.step(passer, interceptor);
+            frame = last + 1;
+            if let Some(o) = result.outcome {
+                let (outcome, receiver) = wire_outcome(o);
+                self.tally[outcome as usize] += 1;
+                let frames = self.world()?.frame();
+                self.last_outcome = Some((outcome, frames));
+                self.event(io, frame, TrialEventKind::End, outcome, frames, receiver)?;
+                self.in_trial = false;
+            } else if self.options.frames > 0 && frame >= self.options.frames {
+                return self.end_run(io, frame);
+            }
+        }
+        if !self.in_trial {
+            if self.trials_done() >= self.trials || (self.options.frames > 0 && frame >= self.options.frames) {
+                return self.end_run(io, frame);
+            }
+            self.world()?.start_trial();
+            self.event(io, frame, TrialEventKind::Start, Outcome::None, 0, 255)?;
+            self.in_trial = true;
+        }
+        self.publish_frame(io, frame)?;
+        self.published = Some(frame);
+        Ok(Flow::Continue)
+    }
+
+    fn stop<I: Io>(&mut self, io: &mut I, _ended: Ended) -> Result<String, NodeError> {
+        let frame = self.frames();
+        if self.world.is_some() {
+            self.end_run(io, frame)?;
+        }
+        let secs = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
+        let t = &self.tally;
+        Ok(format!(
+            "sim: {} trials, {frame} frames in {secs:.2} s ({:.0} frames/s); passer {} interceptor {} draw {}",
+            self.world.as_ref().map_or(0, |w| w.trial()),
+            frame as f64 / secs.max(1e-9),
+            t[Outcome::PasserSuccess as usize],
+            t[Outcome::InterceptorSuccess as usize],
+            t[Outcome::Draw as usize]
+        ))
+    }
+}
