@@ -12,19 +12,9 @@ use rivals_nodes::Pipeline;
 use rivals_policy::{ActionSet, Brain, Learner, Policy, agent_seed};
 use rivals_vision::SceneConfig;
 
+/// The policy named `s` (`rivals-agent --policy` names; `alternate` with period 10), else `still`.
 fn policy(s: &str) -> Policy {
-    match s {
-        "learn" => Policy::Learn,
-        "approach" => Policy::Approach,
-        "pass-left" => Policy::PassLeft,
-        "pass-right" => Policy::PassRight,
-        "pass-random" => Policy::PassRandom,
-        "block-left" => Policy::BlockLeft,
-        "block-right" => Policy::BlockRight,
-        "random" => Policy::Random,
-        "schedule" => Policy::Schedule,
-        _ => Policy::Still,
-    }
+    Policy::from_name(s, 10).unwrap_or(Policy::Still)
 }
 
 fn brain(agent: Agent, p: Policy, seed: u64, modules: usize) -> Brain {
