@@ -21,7 +21,6 @@
 //! ```
 
 use std::collections::{BTreeMap, HashMap};
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -29,7 +28,8 @@ use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
 /// An error in a launch file (or its overrides), located by file, line and column.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}{}: {message}", file.display(), location.map_or(String::new(), |(l, c)| format!(":{l}:{c}")))]
 pub struct LaunchError {
     /// The launch file.
     pub file: PathBuf,
@@ -38,17 +38,6 @@ pub struct LaunchError {
     /// What is wrong, naming the key.
     pub message: String,
 }
-
-impl fmt::Display for LaunchError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.location {
-            Some((line, col)) => write!(f, "{}:{line}:{col}: {}", self.file.display(), self.message),
-            None => write!(f, "{}: {}", self.file.display(), self.message),
-        }
-    }
-}
-
-impl std::error::Error for LaunchError {}
 
 /// Restart policy of a process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
@@ -145,6 +134,36 @@ pub struct ProcessSpec {
     pub subscribes: Option<Vec<Spanned<String>>>,
 }
 
+impl ProcessSpec {
+    /// An entry with every optional key at its default (as if only `name` and `exe` were written).
+    pub fn new(name: &str, exe: &str) -> ProcessSpec {
+        ProcessSpec {
+            name: Spanned::new(0..0, name.to_string()),
+            exe: Spanned::new(0..0, exe.to_string()),
+            args: Vec::new(),
+            env: BTreeMap::new(),
+            restart: Restart::Never,
+            max_restarts: 0,
+            backoff_ms: default_backoff(),
+            ends_run: false,
+            publishes: None,
+            subscribes: None,
+        }
+    }
+
+    /// With these arguments.
+    pub fn args<S: AsRef<str>>(mut self, args: &[S]) -> ProcessSpec {
+        self.args = args.iter().map(|a| a.as_ref().to_string()).collect();
+        self
+    }
+
+    /// Its clean exit ends the run.
+    pub fn ends_run(mut self) -> ProcessSpec {
+        self.ends_run = true;
+        self
+    }
+}
+
 /// A parsed launch file.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -155,6 +174,13 @@ pub struct LaunchFile {
     /// Processes, in start order.
     #[serde(default)]
     pub process: Vec<ProcessSpec>,
+}
+
+impl LaunchFile {
+    /// The file as TOML text, readable by [`load`].
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a launch file serialises to TOML")
+    }
 }
 
 /// A validated process, ready to start.
@@ -179,8 +205,8 @@ pub struct Plan {
     pub run: RunSettings,
     /// Processes in start order.
     pub processes: Vec<ResolvedProcess>,
-    /// The launch file after overrides, as TOML (for the manifest).
-    pub resolved_toml: String,
+    /// The launch file after overrides (for the manifest).
+    pub resolved: LaunchFile,
 }
 
 impl Plan {
@@ -246,7 +272,7 @@ pub fn load(file: &Path, overrides: &[String]) -> Result<Plan, LaunchError> {
 
 /// Applies `key=value` to the document. Keys are dotted paths; `process.<name>.<key>` addresses
 /// the process entry with that name. The value is parsed as TOML, else taken as a string.
-pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), String> {
+pub(crate) fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), String> {
     let (key, raw) = spec.split_once('=').ok_or("expected key=value")?;
     let key = key.trim();
     if key.is_empty() {
@@ -288,7 +314,6 @@ pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), String>
 }
 
 fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden: bool) -> Result<Plan, LaunchError> {
-    let resolved_toml = toml::to_string(&parsed).expect("a launch file serialises");
     if let Err(m) = rivals_bus::ClockMode::parse(&parsed.run.mode, parsed.run.rate_hz) {
         let span = locate_key(src.text, "mode");
         return Err(src.error_at(span, format!("run.mode / run.rate_hz: {m}")));
@@ -373,7 +398,7 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
         }
     }
 
-    Ok(Plan { file: src.file.to_path_buf(), run: parsed.run, processes, resolved_toml })
+    Ok(Plan { file: src.file.to_path_buf(), run: parsed.run.clone(), processes, resolved: parsed })
 }
 
 fn locate_key(text: &str, key: &str) -> Option<std::ops::Range<usize>> {
@@ -419,7 +444,7 @@ pub fn resolve_exe(base: &Path, exe: &str) -> Option<PathBuf> {
 /// Asks a rivals process which topics it publishes and subscribes to, given its arguments:
 /// `exe args... --ports` prints its port declaration as JSON ([`rivals_node::PortsDecl`]).
 /// A failure shows the process's own error message verbatim.
-pub fn query_ports(exe: &Path, args: &[String]) -> Result<rivals_node::PortsDecl, String> {
+pub(crate) fn query_ports(exe: &Path, args: &[String]) -> Result<rivals_node::PortsDecl, String> {
     let out = Command::new(exe)
         .args(args)
         .arg("--ports")
@@ -457,7 +482,7 @@ mod tests {
         assert_eq!(t["run"]["seed"].as_integer(), Some(7));
         assert_eq!(t["run"]["mode"].as_str(), Some("realtime"));
         assert_eq!(t["process"][1]["args"][0].as_str(), Some("--fast"));
-        assert!(apply_override(&mut t, "process.zz.args=[]").unwrap_err().contains("no process named"));
+        assert!(apply_override(&mut t, "process.zz.args=[]").unwrap_err().to_string().contains("no process named"));
         assert!(apply_override(&mut t, "novalue").is_err());
     }
 }

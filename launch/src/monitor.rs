@@ -47,10 +47,24 @@ impl TrialLog {
     }
 }
 
+/// The monitor could not watch the run.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum MonitorError {
+    /// Joining the run's bus or receiving its trial events failed.
+    #[error("trial monitor: {0}")]
+    Bus(#[from] rivals_bus::BusError),
+    /// A trial event carries a value this version does not know.
+    #[error("trial monitor: malformed trial event: {0}")]
+    Malformed(String),
+    /// The monitor thread could not start or panicked.
+    #[error("trial monitor: {0}")]
+    Thread(String),
+}
+
 /// A running monitor.
 pub struct Monitor {
     stop: Sender<()>,
-    handle: JoinHandle<Result<TrialLog, String>>,
+    handle: JoinHandle<Result<TrialLog, MonitorError>>,
 }
 
 fn rates_message(log: &TrialLog) -> String {
@@ -62,32 +76,35 @@ impl Monitor {
     /// Subscribes to the run's trial events and returns once the subscription exists (so no
     /// event of the run is missed). `show` draws the bar on a terminal, or prints a line every
     /// tenth of the run otherwise.
-    pub fn start(ctx: &RunContext, total_trials: u32, show: bool) -> Result<Monitor, String> {
+    pub fn start(ctx: &RunContext, total_trials: u32, show: bool) -> Result<Monitor, MonitorError> {
         let (stop, stop_rx) = bounded::<()>(1);
-        let (ready_tx, ready_rx) = bounded::<Result<(), String>>(1);
+        let (ready_tx, ready_rx) = bounded::<Result<(), MonitorError>>(1);
         let ctx = ctx.clone();
         let handle = std::thread::Builder::new()
             .name("monitor".into())
             .spawn(move || watch(&ctx, total_trials, show, &ready_tx, &stop_rx))
-            .map_err(|e| format!("cannot start the monitor thread: {e}"))?;
+            .map_err(|e| MonitorError::Thread(format!("cannot start the monitor thread: {e}")))?;
         match ready_rx.recv() {
             Ok(Ok(())) => Ok(Monitor { stop, handle }),
             Ok(Err(e)) => Err(e),
-            Err(_) => Err(handle.join().map_or_else(|_| "the monitor thread panicked".into(), |r| r.err().unwrap_or_default())),
+            Err(_) => Err(match handle.join() {
+                Ok(Err(e)) => e,
+                _ => MonitorError::Thread("the monitor thread ended before it was ready".into()),
+            }),
         }
     }
 
     /// Stops watching and returns what was seen.
-    pub fn finish(self) -> Result<TrialLog, String> {
+    pub fn finish(self) -> Result<TrialLog, MonitorError> {
         let _ = self.stop.send(());
-        self.handle.join().map_err(|_| "the monitor thread panicked".to_string())?
+        self.handle.join().map_err(|_| MonitorError::Thread("the monitor thread panicked".into()))?
     }
 }
 
-fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<(), String>>, stop: &Receiver<()>) -> Result<TrialLog, String> {
-    let setup = || -> Result<_, String> {
-        let bus = Bus::join(ctx, "rivals-monitor").map_err(|e| e.to_string())?;
-        let events = bus.subscriber(&topics::TRIAL_EVENTS).map_err(|e| e.to_string())?;
+fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<(), MonitorError>>, stop: &Receiver<()>) -> Result<TrialLog, MonitorError> {
+    let setup = || -> Result<_, MonitorError> {
+        let bus = Bus::join(ctx, "rivals-monitor")?;
+        let events = bus.subscriber(&topics::TRIAL_EVENTS)?;
         Ok((bus, events))
     };
     let (_bus, events) = match setup() {
@@ -115,23 +132,24 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
             // Wake on the publisher's notification: receiving right away also connects this
             // subscriber to the publisher while it is alive (iceoryx2 connects lazily, and a
             // short run's publisher may be gone before a slow poll would first look).
-            events.wait_timeout(Duration::from_millis(50)).map_err(|e| e.to_string())?;
+            events.wait_timeout(Duration::from_millis(50))?;
         }
-        while let Some(sample) = events.try_recv().map_err(|e| e.to_string())? {
+        while let Some(sample) = events.try_recv()? {
             let e = *sample.payload();
             if e.total_trials > 0 && bar.length() != Some(e.total_trials as u64) {
                 bar.set_length(e.total_trials as u64);
                 total = e.total_trials;
             }
-            if e.kind == TrialEventKind::End as u8 {
-                let outcome = Outcome::try_from(e.outcome).unwrap_or(Outcome::None);
+            let kind = e.kind().map_err(|w| MonitorError::Malformed(format!("trial {}: {w}", e.trial)))?;
+            if kind == TrialEventKind::End {
+                let outcome = e.outcome().map_err(|w| MonitorError::Malformed(format!("trial {}: {w}", e.trial)))?;
                 log.trials.push(TrialResult { trial: e.trial, outcome, frames: e.frames });
                 bar.set_position(log.trials.len() as u64);
                 bar.set_message(rates_message(&log));
                 if show && !terminal && (log.trials.len() as u32) % (total / 10).max(1) == 0 {
                     eprintln!("[rivals] {}/{} trials, {}", log.trials.len(), total, rates_message(&log));
                 }
-            } else if e.kind == TrialEventKind::RunEnd as u8 {
+            } else if kind == TrialEventKind::RunEnd {
                 log.run_ended = true;
             }
         }

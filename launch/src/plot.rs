@@ -9,6 +9,16 @@ use plotters::prelude::*;
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
+/// A plot could not be drawn.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: cannot draw the plot: {message}", path.display())]
+pub struct PlotError {
+    /// The PNG file.
+    pub path: std::path::PathBuf,
+    /// What plotters said.
+    pub message: String,
+}
+
 /// One curve, with an optional band (low, high) around it.
 pub struct Series {
     /// Legend label.
@@ -43,11 +53,11 @@ pub struct Chart<'a> {
 const COLOURS: [RGBColor; 6] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14), RGBColor(127, 127, 127)];
 
 /// Draws `series` into a 1000 x 560 PNG at `path`.
-pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), String> {
+pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), PlotError> {
     REGISTER.call_once(|| {
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
     });
-    let err = |e: &dyn std::fmt::Display| format!("{}: cannot draw the plot: {e}", path.display());
+    let err = |e: &dyn std::fmt::Display| PlotError { path: path.to_path_buf(), message: e.to_string() };
     let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
     let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
     let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };

@@ -1,59 +1,162 @@
 //! What a run leaves in its directory for people: `trials.csv` (every trial),
-//! `learning_curve.csv` and `learning_curve.png` (success rates over the last 50 trials), and the
-//! `[results]` table of `summary.toml`.
+//! `learning_curve.csv` and `learning_curve.png` (success rates over the last
+//! [`WINDOW`] trials), and the `[results]` table of `summary.toml`. The rows and the table are
+//! serde types; the experiments read them with the same declarations.
 
-use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use rivals_contract::Outcome;
+use serde::{Deserialize, Serialize};
 
 use crate::monitor::{TrialLog, WINDOW};
-use crate::plot::{Chart, Series, line_chart};
+use crate::plot::{Chart, PlotError, Series, line_chart};
 
-fn outcome_name(o: Outcome) -> &'static str {
-    match o {
-        Outcome::PasserSuccess => "passer",
-        Outcome::InterceptorSuccess => "interceptor",
-        Outcome::Draw => "draw",
-        Outcome::None => "none",
+/// Writing or reading a run's results failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ResultsError {
+    /// A CSV file could not be written or read, or a row does not fit its type.
+    #[error("{}: {source}", path.display())]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// The cause, with the line where there is one.
+        source: csv::Error,
+    },
+    /// The learning curve could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+/// One row of `trials.csv`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TrialRow {
+    /// Trial number (1-based).
+    pub trial: u32,
+    /// `passer`, `interceptor` or `draw` ([`rivals_contract::Outcome::name`]).
+    pub outcome: String,
+    /// Frames the trial lasted.
+    pub frames: u32,
+}
+
+/// One row of `learning_curve.csv`: rates over the last [`WINDOW`] trials after `trial`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurveRow {
+    /// Trial number (1-based).
+    pub trial: u32,
+    /// Passer success rate.
+    pub passer: f64,
+    /// Interceptor success rate.
+    pub interceptor: f64,
+    /// Draw rate.
+    pub draw: f64,
+}
+
+/// Outcome rates over a window of trials.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Rates {
+    /// Passer successes / trials.
+    pub passer: f64,
+    /// Interceptor successes / trials.
+    pub interceptor: f64,
+    /// Draws / trials.
+    pub draw: f64,
+}
+
+/// The `[results]` table of `summary.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResults {
+    /// Trials finished.
+    pub trials: usize,
+    /// Trials the passer won.
+    pub passer_successes: usize,
+    /// Trials the interceptor won.
+    pub interceptor_successes: usize,
+    /// Draws.
+    pub draws: usize,
+    /// Trial events the monitor lost (0 unless it fell behind).
+    pub lost_trial_events: u64,
+    /// Trials in the last window: [`WINDOW`], or fewer if the run had fewer.
+    pub last_window: usize,
+    /// Rates over the last `last_window` trials.
+    pub last: Rates,
+}
+
+/// Writes a CSV file of serde rows.
+pub fn write_csv<R: Serialize>(path: &Path, rows: impl IntoIterator<Item = R>) -> Result<(), ResultsError> {
+    let err = |source| ResultsError::Csv { path: path.to_path_buf(), source };
+    let mut w = csv::Writer::from_path(path).map_err(err)?;
+    for r in rows {
+        w.serialize(r).map_err(err)?;
     }
+    w.flush().map_err(|e| err(e.into()))
+}
+
+/// Reads a CSV file of serde rows; a row that does not fit names its line.
+pub fn read_csv<R: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<R>, ResultsError> {
+    let err = |source| ResultsError::Csv { path: path.to_path_buf(), source };
+    csv::Reader::from_path(path).map_err(err)?.deserialize().map(|r| r.map_err(err)).collect()
+}
+
+/// The trials of a run directory, from its `trials.csv`.
+pub fn read_trials(run_dir: &Path) -> Result<Vec<TrialRow>, ResultsError> {
+    read_csv(&run_dir.join("trials.csv"))
+}
+
+fn rates((passer, interceptor, draw): (f64, f64, f64)) -> Rates {
+    Rates { passer, interceptor, draw }
 }
 
 /// Writes the CSV files and the plot into `dir`; returns the `[results]` table.
-pub fn write(dir: &Path, log: &TrialLog) -> Result<toml::Table, String> {
-    let io = |p: &Path, e: std::io::Error| format!("{}: {e}", p.display());
-    let mut trials = String::from("trial,outcome,frames\n");
-    let mut curve = String::from("trial,passer,interceptor,draw\n");
-    let (mut p, mut i, mut d) = (Vec::new(), Vec::new(), Vec::new());
-    for (k, t) in log.trials.iter().enumerate() {
-        let _ = writeln!(trials, "{},{},{}", t.trial, outcome_name(t.outcome), t.frames);
-        let (rp, ri, rd) = log.window_rates(k + 1);
-        let _ = writeln!(curve, "{},{rp:.4},{ri:.4},{rd:.4}", t.trial);
-        let x = t.trial as f64;
-        p.push((x, rp));
-        i.push((x, ri));
-        d.push((x, rd));
+pub fn write(dir: &Path, log: &TrialLog, title: &str) -> Result<RunResults, ResultsError> {
+    let trials = log.trials.iter().map(|t| TrialRow { trial: t.trial, outcome: t.outcome.name().to_string(), frames: t.frames });
+    write_csv(&dir.join("trials.csv"), trials)?;
+    let curve: Vec<CurveRow> = (0..log.trials.len())
+        .map(|k| {
+            let r = rates(log.window_rates(k + 1));
+            CurveRow { trial: log.trials[k].trial, passer: r.passer, interceptor: r.interceptor, draw: r.draw }
+        })
+        .collect();
+    write_csv(&dir.join("learning_curve.csv"), &curve)?;
+    if !curve.is_empty() {
+        let series = |label: &str, y: fn(&CurveRow) -> f64| Series::line(label, curve.iter().map(|c| (c.trial as f64, y(c))).collect());
+        let caption = format!("{title}: success rates over the last {WINDOW} trials");
+        let chart = Chart { title: &caption, x_label: "trial", y_label: "rate", y_range: Some((0.0, 1.0)), markers: Vec::new() };
+        line_chart(&dir.join("learning_curve.png"), &chart, &[series("passer", |c| c.passer), series("interceptor", |c| c.interceptor), series("draw", |c| c.draw)])?;
     }
-    let path = dir.join("trials.csv");
-    std::fs::write(&path, trials).map_err(|e| io(&path, e))?;
-    let path = dir.join("learning_curve.csv");
-    std::fs::write(&path, curve).map_err(|e| io(&path, e))?;
-    if !log.trials.is_empty() {
-        let title = format!("Success rates over the last {WINDOW} trials");
-        let chart = Chart { title: &title, x_label: "trial", y_label: "rate", y_range: Some((0.0, 1.0)), markers: Vec::new() };
-        line_chart(&dir.join("learning_curve.png"), &chart, &[Series::line("passer", p), Series::line("interceptor", i), Series::line("draw", d)])?;
-    }
-    let mut t = toml::Table::new();
     let n = log.trials.len();
-    let count = |o: Outcome| log.trials.iter().filter(|t| t.outcome == o).count() as i64;
-    t.insert("trials".into(), (n as i64).into());
-    t.insert("passer_successes".into(), count(Outcome::PasserSuccess).into());
-    t.insert("interceptor_successes".into(), count(Outcome::InterceptorSuccess).into());
-    t.insert("draws".into(), count(Outcome::Draw).into());
-    let (rp, ri, rd) = log.window_rates(n);
-    t.insert(format!("last{WINDOW}_passer"), rp.into());
-    t.insert(format!("last{WINDOW}_interceptor"), ri.into());
-    t.insert(format!("last{WINDOW}_draw"), rd.into());
-    t.insert("lost_trial_events".into(), (log.lost_events as i64).into());
-    Ok(t)
+    let count = |o| log.trials.iter().filter(|t| t.outcome == o).count();
+    use rivals_contract::Outcome;
+    Ok(RunResults {
+        trials: n,
+        passer_successes: count(Outcome::PasserSuccess),
+        interceptor_successes: count(Outcome::InterceptorSuccess),
+        draws: count(Outcome::Draw),
+        lost_trial_events: log.lost_events,
+        last_window: n.min(WINDOW),
+        last: rates(log.window_rates(n)),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::monitor::TrialResult;
+    use rivals_contract::Outcome;
+
+    #[test]
+    fn trials_read_back_as_written_and_a_bad_row_names_its_line() {
+        let dir = std::env::temp_dir().join(format!("rivals-results-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let outcomes = [Outcome::PasserSuccess, Outcome::Draw, Outcome::InterceptorSuccess];
+        let log = TrialLog { trials: outcomes.iter().enumerate().map(|(i, &o)| TrialResult { trial: i as u32 + 1, outcome: o, frames: 10 * i as u32 }).collect(), ..Default::default() };
+        let results = write(&dir, &log, "test").unwrap();
+        assert_eq!((results.trials, results.passer_successes, results.draws, results.last_window), (3, 1, 1, 3));
+        let rows = read_trials(&dir).unwrap();
+        assert_eq!(rows.iter().map(|r| r.outcome.as_str()).collect::<Vec<_>>(), ["passer", "draw", "interceptor"]);
+        let curve: Vec<CurveRow> = read_csv(&dir.join("learning_curve.csv")).unwrap();
+        assert_eq!(curve[1].passer, 0.5);
+        std::fs::write(dir.join("trials.csv"), "trial,outcome,frames\n1,passer,10\nx,draw,3\n").unwrap();
+        let err = read_trials(&dir).unwrap_err().to_string();
+        assert!(err.contains("trials.csv") && err.contains("line: 3"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -1,10 +1,35 @@
-//! The run directory `runs/<run-id>/`: manifest, per-process logs, summary.
+//! The run directory `runs/<run-id>/`: manifest, per-process logs, summary. The manifest and
+//! the summary are serde types, written and read through the same declaration.
 
+use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::time::{SystemTime, UNIX_EPOCH};
 
-use crate::launch_file::Plan;
+use serde::{Deserialize, Serialize};
+
+use crate::launch_file::{LaunchFile, Plan};
+use crate::results::RunResults;
+
+/// Reading or writing a file of the run directory failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunDirError {
+    /// The file system refused.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not the TOML this version writes.
+    #[error("{}: {message}", path.display())]
+    Malformed {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said, with the line.
+        message: String,
+    },
+}
 
 /// A created run directory.
 #[derive(Debug, Clone)]
@@ -13,11 +38,119 @@ pub struct RunDir {
     pub path: PathBuf,
 }
 
+/// Versions a run was made with.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Versions {
+    /// This crate's version.
+    pub rivals: String,
+    /// The pinned iceoryx2.
+    pub iceoryx2: String,
+    /// [`rivals_contract::LAYOUT_VERSION`].
+    pub sample_layout: u32,
+}
+
+/// One process of the manifest: what was started and its resolved graph.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ManifestProcess {
+    /// Absolute executable path.
+    pub exe: String,
+    /// Topics it publishes.
+    pub publishes: Vec<String>,
+    /// Topics it subscribes to.
+    pub subscribes: Vec<String>,
+}
+
+/// `manifest.toml`: everything needed to make the run again.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Manifest {
+    /// The run id.
+    pub run_id: String,
+    /// The launch file as given.
+    pub launch_file: String,
+    /// The `--set` overrides in order.
+    pub overrides: Vec<String>,
+    /// The run's seed.
+    pub seed: u64,
+    /// `lockstep` or `realtime`.
+    pub mode: String,
+    /// Start time, seconds since the Unix epoch.
+    pub started_unix_s: i64,
+    /// `git rev-parse HEAD` of the launch file's tree (`-dirty` with changes), or `unknown`.
+    pub git_revision: String,
+    /// Versions of the runtime.
+    pub versions: Versions,
+    /// The processes by name.
+    pub processes: BTreeMap<String, ManifestProcess>,
+    /// The launch file after overrides.
+    pub launch: LaunchFile,
+}
+
+/// The end state of one process in the summary.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ProcessSummary {
+    /// Restarts made.
+    pub restarts: u32,
+    /// How it ended.
+    pub status: String,
+}
+
+/// `summary.toml`: how the run ended and what it measured.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// The run id.
+    pub run_id: String,
+    /// `succeeded`, `failed: <why>` or `interrupted by signal <n>`.
+    pub outcome: String,
+    /// The processes by name.
+    pub processes: BTreeMap<String, ProcessSummary>,
+    /// The trial results, if the run had trials.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub results: Option<RunResults>,
+}
+
+impl RunSummary {
+    /// The text of a successful run's outcome.
+    pub const SUCCEEDED: &str = "succeeded";
+
+    /// True if the run succeeded.
+    pub fn succeeded(&self) -> bool {
+        self.outcome == Self::SUCCEEDED
+    }
+
+    /// Reads `dir/summary.toml`.
+    pub fn read(dir: &Path) -> Result<RunSummary, RunDirError> {
+        read_toml(&dir.join(RunDir::SUMMARY))
+    }
+}
+
+impl Manifest {
+    /// Reads `dir/manifest.toml`.
+    pub fn read(dir: &Path) -> Result<Manifest, RunDirError> {
+        read_toml(&dir.join(RunDir::MANIFEST))
+    }
+}
+
+fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, RunDirError> {
+    let text = fs::read_to_string(path).map_err(|source| RunDirError::Io { path: path.to_path_buf(), source })?;
+    toml::from_str(&text).map_err(|e| RunDirError::Malformed { path: path.to_path_buf(), message: e.to_string() })
+}
+
+fn write_toml<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirError> {
+    let text = toml::to_string(value).map_err(|e| RunDirError::Malformed { path: path.to_path_buf(), message: e.to_string() })?;
+    fs::write(path, text).map_err(|source| RunDirError::Io { path: path.to_path_buf(), source })
+}
+
 impl RunDir {
+    /// File name of the manifest.
+    pub const MANIFEST: &str = "manifest.toml";
+    /// File name of the summary.
+    pub const SUMMARY: &str = "summary.toml";
+
     /// Creates `<runs>/<run_id>/logs/`.
-    pub fn create(runs: &Path, run_id: &str) -> std::io::Result<RunDir> {
+    pub fn create(runs: &Path, run_id: &str) -> Result<RunDir, RunDirError> {
         let path = runs.join(run_id);
-        fs::create_dir_all(path.join("logs"))?;
+        let logs = path.join("logs");
+        fs::create_dir_all(&logs).map_err(|source| RunDirError::Io { path: logs, source })?;
         Ok(RunDir { path })
     }
 
@@ -28,42 +161,37 @@ impl RunDir {
 
     /// Writes `manifest.toml`: run id, seed, git revision, versions, command line and the
     /// resolved launch file.
-    pub fn write_manifest(&self, run_id: &str, plan: &Plan, overrides: &[String]) -> std::io::Result<()> {
-        let mut m = toml::Table::new();
-        m.insert("run_id".into(), run_id.into());
-        m.insert("launch_file".into(), plan.file.display().to_string().into());
-        m.insert("overrides".into(), toml::Value::Array(overrides.iter().map(|o| o.as_str().into()).collect()));
-        m.insert("seed".into(), (plan.run.seed as i64).into());
-        m.insert("mode".into(), plan.run.mode.as_str().into());
-        m.insert("started_unix_s".into(), (unix_now() as i64).into());
-        m.insert("git_revision".into(), git_revision(plan.file.parent().unwrap_or(Path::new("."))).into());
-        let mut versions = toml::Table::new();
-        versions.insert("rivals".into(), env!("CARGO_PKG_VERSION").into());
-        versions.insert("iceoryx2".into(), "0.10.0".into());
-        versions.insert("sample_layout".into(), (rivals_contract::LAYOUT_VERSION as i64).into());
-        m.insert("versions".into(), toml::Value::Table(versions));
-        let mut procs = toml::Table::new();
-        for p in &plan.processes {
-            let mut t = toml::Table::new();
-            t.insert("exe".into(), p.exe.display().to_string().into());
-            t.insert("publishes".into(), toml::Value::Array(p.publishes.iter().map(|s| s.as_str().into()).collect()));
-            t.insert("subscribes".into(), toml::Value::Array(p.subscribes.iter().map(|s| s.as_str().into()).collect()));
-            procs.insert(p.spec.name.get_ref().clone(), toml::Value::Table(t));
-        }
-        m.insert("processes".into(), toml::Value::Table(procs));
-        let launch: toml::Table = toml::from_str(&plan.resolved_toml).unwrap_or_default();
-        m.insert("launch".into(), toml::Value::Table(launch));
-        fs::write(self.path.join("manifest.toml"), toml::to_string(&m).expect("manifest serialises"))
+    pub fn write_manifest(&self, run_id: &str, plan: &Plan, overrides: &[String]) -> Result<(), RunDirError> {
+        let manifest = Manifest {
+            run_id: run_id.to_string(),
+            launch_file: plan.file.display().to_string(),
+            overrides: overrides.to_vec(),
+            seed: plan.run.seed,
+            mode: plan.run.mode.clone(),
+            started_unix_s: jiff::Timestamp::now().as_second(),
+            git_revision: git_revision(plan.file.parent().unwrap_or(Path::new("."))),
+            versions: Versions {
+                rivals: env!("CARGO_PKG_VERSION").to_string(),
+                iceoryx2: "0.10.0".to_string(),
+                sample_layout: rivals_contract::LAYOUT_VERSION,
+            },
+            processes: plan
+                .processes
+                .iter()
+                .map(|p| {
+                    let entry = ManifestProcess { exe: p.exe.display().to_string(), publishes: p.publishes.clone(), subscribes: p.subscribes.clone() };
+                    (p.spec.name.get_ref().clone(), entry)
+                })
+                .collect(),
+            launch: plan.resolved.clone(),
+        };
+        write_toml(&self.path.join(Self::MANIFEST), &manifest)
     }
 
-    /// Writes `summary.toml` with the outcome of every process.
-    pub fn write_summary(&self, summary: &toml::Table) -> std::io::Result<()> {
-        fs::write(self.path.join("summary.toml"), toml::to_string(summary).expect("summary serialises"))
+    /// Writes `summary.toml`.
+    pub fn write_summary(&self, summary: &RunSummary) -> Result<(), RunDirError> {
+        write_toml(&self.path.join(Self::SUMMARY), summary)
     }
-}
-
-fn unix_now() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
 }
 
 /// `git rev-parse HEAD` of the directory (with `-dirty` if the tree has changes), or `unknown`.
@@ -88,26 +216,9 @@ pub fn git_revision(dir: &Path) -> String {
 
 /// A new run id: `YYYYMMDD-HHMMSS-xxxx` (UTC time, then 4 hex digits from pid and clock).
 pub fn new_run_id() -> String {
-    let now = SystemTime::now().duration_since(UNIX_EPOCH).unwrap_or_default();
-    let secs = now.as_secs();
-    let (y, mo, d) = civil_from_days((secs / 86_400) as i64);
-    let s = secs % 86_400;
-    let salt = (now.subsec_nanos() ^ std::process::id().rotate_left(16)) & 0xffff;
-    format!("{y:04}{mo:02}{d:02}-{:02}{:02}{:02}-{salt:04x}", s / 3600, s / 60 % 60, s % 60)
-}
-
-/// Days since 1970-01-01 to (year, month, day), after Howard Hinnant's algorithm.
-fn civil_from_days(z: i64) -> (i64, u32, u32) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
-    (y, m, d)
+    let now = jiff::Timestamp::now();
+    let salt = (now.subsec_nanosecond() as u32 ^ std::process::id().rotate_left(16)) & 0xffff;
+    format!("{}-{salt:04x}", now.strftime("%Y%m%d-%H%M%S"))
 }
 
 #[cfg(test)]
@@ -115,14 +226,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn civil_dates() {
-        assert_eq!(civil_from_days(0), (1970, 1, 1));
-        assert_eq!(civil_from_days(20_801), (2026, 12, 14));
+    fn run_ids_are_valid_run_contexts_and_start_with_the_utc_date() {
+        let id = new_run_id();
+        assert!(rivals_bus::RunContext::new(&id).is_ok(), "{id}");
+        assert_eq!(id.len(), 20, "{id}");
+        let stamp = jiff::civil::DateTime::strptime("%Y%m%d-%H%M%S", &id[..15]).expect("a date and time");
+        assert!(stamp.year() >= 2025, "{id}");
     }
 
     #[test]
-    fn run_ids_are_valid_run_contexts() {
-        let id = new_run_id();
-        assert!(rivals_bus::RunContext::new(&id).is_ok(), "{id}");
+    fn a_summary_reads_back_what_was_written() {
+        let dir = std::env::temp_dir().join(format!("rivals-summary-{}", std::process::id()));
+        let run = RunDir::create(&dir, "s1").unwrap();
+        let mut processes = BTreeMap::new();
+        processes.insert("sim".to_string(), ProcessSummary { restarts: 1, status: "exited with code 0".into() });
+        let summary = RunSummary { run_id: "s1".into(), outcome: RunSummary::SUCCEEDED.into(), processes, results: None };
+        run.write_summary(&summary).unwrap();
+        let back = RunSummary::read(&run.path).unwrap();
+        assert!(back.succeeded());
+        assert_eq!(back.processes, summary.processes);
+        std::fs::write(run.path.join(RunDir::SUMMARY), "outcome = 3\n").unwrap();
+        let err = RunSummary::read(&run.path).unwrap_err().to_string();
+        assert!(err.contains("summary.toml") && err.contains("line 1"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -14,7 +14,7 @@ use signal_hook::consts::{SIGCHLD, SIGINT, SIGTERM};
 use signal_hook::iterator::Signals;
 
 use crate::launch_file::{Plan, ResolvedProcess, Restart};
-use crate::run_dir::RunDir;
+use crate::run_dir::{ProcessSummary, RunDir, RunSummary};
 use rivals_bus::RunContext;
 
 /// How a run ended.
@@ -73,7 +73,7 @@ fn describe(status: ExitStatus) -> String {
 /// Runs a validated plan to the end.
 /// `observers` are topics the launcher itself subscribes to (the monitor): lockstep publishers
 /// wait for them too.
-pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: &[&str]) -> std::io::Result<(RunOutcome, toml::Table)> {
+pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: &[&str]) -> std::io::Result<(RunOutcome, RunSummary)> {
     // Register before the first spawn so no SIGCHLD is missed.
     let mut signals = Signals::new([SIGINT, SIGTERM, SIGCHLD])?;
     let handle = signals.handle();
@@ -190,32 +190,26 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     handle.close();
     let _ = signal_thread.join();
 
-    let mut summary = toml::Table::new();
-    summary.insert("run_id".into(), ctx.run_id().into());
-    summary.insert(
-        "outcome".into(),
-        match &outcome {
-            RunOutcome::Succeeded => "succeeded".to_string(),
-            RunOutcome::Failed(m) => format!("failed: {m}"),
-            RunOutcome::Interrupted(s) => format!("interrupted by signal {s}"),
-        }
-        .into(),
-    );
-    let mut procs = toml::Table::new();
-    for s in &slots {
-        let mut t = toml::Table::new();
-        t.insert("restarts".into(), (s.restarts as i64).into());
-        t.insert(
-            "status".into(),
-            match &s.state {
+    let processes = slots
+        .iter()
+        .map(|s| {
+            let status = match &s.state {
                 State::Done(m) | State::Failed(m) => m.clone(),
                 other => format!("{other:?}"),
-            }
-            .into(),
-        );
-        procs.insert(s.proc.spec.name.get_ref().clone(), toml::Value::Table(t));
-    }
-    summary.insert("processes".into(), toml::Value::Table(procs));
+            };
+            (s.proc.spec.name.get_ref().clone(), ProcessSummary { restarts: s.restarts, status })
+        })
+        .collect();
+    let summary = RunSummary {
+        run_id: ctx.run_id().to_string(),
+        outcome: match &outcome {
+            RunOutcome::Succeeded => RunSummary::SUCCEEDED.to_string(),
+            RunOutcome::Failed(m) => format!("failed: {m}"),
+            RunOutcome::Interrupted(s) => format!("interrupted by signal {s}"),
+        },
+        processes,
+        results: None,
+    };
     Ok((outcome, summary))
 }
 

@@ -1,7 +1,8 @@
 //! The bus error: what failed, on which topic.
 
 /// A bus operation failed. The message names the topic (or port) it concerns.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{subject}: {message}")]
 pub struct BusError {
     /// Topic, node or port the error concerns.
     pub subject: String,
@@ -22,11 +23,3 @@ impl BusError {
         BusError { subject: subject.into(), message: "stop requested".into(), stopped: true }
     }
 }
-
-impl std::fmt::Display for BusError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.subject, self.message)
-    }
-}
-
-impl std::error::Error for BusError {}

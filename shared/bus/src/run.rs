@@ -16,34 +16,18 @@ pub const DEFAULT_IPC_BASE: &str = "/tmp/rivals";
 pub const OWNER_FILE: &str = "owner.pid";
 
 /// Errors about a run's identity.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// The run id has characters other than `[a-z0-9-]` or is empty / longer than 32.
+    #[error("invalid run id {0:?}: use 1 to 32 characters of a-z, 0-9 and '-'")]
     InvalidRunId(String),
     /// `RIVALS_RUN_ID` is not set.
+    #[error("{} is not set: start this process through `rivals launch`, or pass --run-id", rivals_node::Settings::RUN_ID)]
     MissingRunId,
     /// A file system operation failed.
+    #[error("{path}: {source}", path = .0.display(), source = .1)]
     Io(PathBuf, io::Error),
 }
-
-impl std::fmt::Display for RunError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            RunError::InvalidRunId(id) => write!(
-                f,
-                "invalid run id {id:?}: use 1 to 32 characters of a-z, 0-9 and '-'"
-            ),
-            RunError::MissingRunId => write!(
-                f,
-                "{} is not set: start this process through `rivals launch`, or pass --run-id",
-                rivals_node::Settings::RUN_ID
-            ),
-            RunError::Io(p, e) => write!(f, "{}: {e}", p.display()),
-        }
-    }
-}
-
-impl std::error::Error for RunError {}
 
 /// The identity of one run: everything that keeps it apart from every other run.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -164,18 +164,33 @@ pub fn schema_json(type_name: &str, size: usize) -> Option<String> {
 
 /// Checks that `fields` cover every byte of a `size`-byte struct exactly once, in order (a
 /// tail covers the rest). `Err` names the first byte range that is missing or doubly covered.
-pub fn check_coverage(type_name: &str, size: usize, fields: &[Field]) -> Result<(), String> {
+pub fn check_coverage(type_name: &str, size: usize, fields: &[Field]) -> Result<(), CoverageError> {
     let mut at = 0;
     for f in fields {
         if f.offset != at {
-            return Err(format!("{type_name}: bytes {at}..{} are not described (next field {} at {})", f.offset.max(at), f.name, f.offset));
+            let next = Some((f.name.clone(), f.offset));
+            return Err(CoverageError { type_name: type_name.to_string(), from: at, to: f.offset.max(at), next });
         }
         at = if f.is_tail() { size } else { f.offset + f.len() };
     }
     if at != size {
-        return Err(format!("{type_name}: bytes {at}..{size} are not described"));
+        return Err(CoverageError { type_name: type_name.to_string(), from: at, to: size, next: None });
     }
     Ok(())
+}
+
+/// A layout that leaves bytes of its struct undescribed (or describes some twice).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{type_name}: bytes {from}..{to} are not described{}", next.as_ref().map_or(String::new(), |(n, o)| format!(" (next field {n} at {o})")))]
+pub struct CoverageError {
+    /// The sample type.
+    pub type_name: String,
+    /// First byte not described.
+    pub from: usize,
+    /// End of the gap.
+    pub to: usize,
+    /// The field after the gap, with its offset.
+    pub next: Option<(String, usize)>,
 }
 
 /// The header's layout, checked like the samples'.
@@ -205,7 +220,7 @@ mod tests {
         let mut f = <Command as Layout>::fields();
         let size = core::mem::size_of::<Command>();
         let removed = f.remove(3);
-        assert!(check_coverage("c", size, &f).unwrap_err().contains("not described"), "{removed:?}");
+        assert!(check_coverage("c", size, &f).unwrap_err().to_string().contains("not described"), "{removed:?}");
         let mut g = <Command as Layout>::fields();
         g.push(Field { name: "extra".into(), offset: size, scalar: Scalar::U32, count: 1 });
         assert!(check_coverage("c", size, &g).is_err());

@@ -457,7 +457,7 @@ impl Sample for CameraFrame {
 impl Sample for TrialEvent {
     const TYPE_NAME: &'static str = "rivals/TrialEvent/v1";
     fn ends_run(&self) -> bool {
-        self.kind == TrialEventKind::RunEnd as u8
+        self.kind() == Ok(TrialEventKind::RunEnd)
     }
 }
 

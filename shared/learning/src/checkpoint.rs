@@ -16,13 +16,16 @@ pub const FORMAT_VERSION: u32 = 2;
 const HEADER_LEN: usize = 8 + 4 + 8 + 4;
 
 /// Why a checkpoint could not be saved or loaded. Every variant names the file.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// Reading or writing failed.
+    #[error("{0}: {1}")]
     Io(String, std::io::Error),
     /// Not a checkpoint (wrong magic).
+    #[error("{0}: not a rivals learning checkpoint (bad magic)")]
     NotACheckpoint(String),
     /// Written by another format version.
+    #[error("{file}: checkpoint format version {found}, this build reads version {FORMAT_VERSION}")]
     WrongVersion {
         /// File.
         file: String,
@@ -30,6 +33,7 @@ pub enum CheckpointError {
         found: u32,
     },
     /// Shorter than its header says.
+    #[error("{file}: truncated checkpoint: {found} of {expected} bytes")]
     Truncated {
         /// File.
         file: String,
@@ -39,26 +43,9 @@ pub enum CheckpointError {
         found: u64,
     },
     /// Checksum mismatch or undecodable payload.
+    #[error("{0}: corrupt checkpoint: {1}")]
     Corrupt(String, String),
 }
-
-impl std::fmt::Display for CheckpointError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            CheckpointError::Io(file, e) => write!(f, "{file}: {e}"),
-            CheckpointError::NotACheckpoint(file) => write!(f, "{file}: not a rivals learning checkpoint (bad magic)"),
-            CheckpointError::WrongVersion { file, found } => {
-                write!(f, "{file}: checkpoint format version {found}, this build reads version {FORMAT_VERSION}")
-            }
-            CheckpointError::Truncated { file, expected, found } => {
-                write!(f, "{file}: truncated checkpoint: {found} of {expected} bytes")
-            }
-            CheckpointError::Corrupt(file, why) => write!(f, "{file}: corrupt checkpoint: {why}"),
-        }
-    }
-}
-
-impl std::error::Error for CheckpointError {}
 
 /// Serialises a system into checkpoint bytes.
 pub fn to_bytes(system: &LearningSystem) -> Vec<u8> {
@@ -98,7 +85,7 @@ pub fn from_bytes(bytes: &[u8], file: &str) -> Result<LearningSystem, Checkpoint
     }
     let mut system: LearningSystem =
         postcard::from_bytes(payload).map_err(|e| CheckpointError::Corrupt(file.into(), format!("cannot decode: {e}")))?;
-    system.rebuild().map_err(|e| CheckpointError::Corrupt(file.into(), e))?;
+    system.rebuild().map_err(|e| CheckpointError::Corrupt(file.into(), e.to_string()))?;
     Ok(system)
 }
 

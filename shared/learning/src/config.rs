@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::LearningError;
+
 /// How a module's forward model scores transitions it has not seen (the paper leaves this open;
 /// it decides which module wins early).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -123,8 +125,8 @@ impl LearningConfig {
     }
 
     /// Checks every value; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let check = |ok: bool, field: &str, rule: &str| if ok { Ok(()) } else { Err(format!("learning.{field}: {rule}")) };
+    pub fn validate(&self) -> Result<(), LearningError> {
+        let check = |ok: bool, field: &'static str, rule: &'static str| if ok { Ok(()) } else { Err(LearningError::Config { field, rule }) };
         check(self.gamma > 0.0 && self.gamma < 1.0, "gamma", "must be in (0, 1)")?;
         check(self.lambda.is_finite() && self.lambda > 0.0, "lambda", "must be > 0")?;
         check(self.window >= 1 && self.window <= 1000, "window", "must be in 1..=1000")?;
@@ -159,10 +161,10 @@ mod tests {
         assert!(LearningConfig::default().validate().is_ok());
         assert!(LearningConfig::monolithic().validate().is_ok());
         let bad = LearningConfig { gamma: 1.5, ..Default::default() };
-        assert!(bad.validate().unwrap_err().starts_with("learning.gamma"));
+        assert!(bad.validate().unwrap_err().to_string().starts_with("learning.gamma"));
         let bad = LearningConfig { initial_modules: 3, max_modules: 2, ..Default::default() };
-        assert!(bad.validate().unwrap_err().contains("initial_modules"));
+        assert!(bad.validate().unwrap_err().to_string().contains("initial_modules"));
         let bad = LearningConfig { exploration: Exploration::Softmax { temperature: 0.0 }, ..Default::default() };
-        assert!(bad.validate().unwrap_err().contains("temperature"));
+        assert!(bad.validate().unwrap_err().to_string().contains("temperature"));
     }
 }

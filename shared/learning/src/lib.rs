@@ -16,6 +16,7 @@
 //! ```
 
 pub mod checkpoint;
+pub mod error;
 mod config;
 mod explore;
 mod gate;
@@ -24,6 +25,7 @@ mod planner;
 mod system;
 
 pub use checkpoint::CheckpointError;
+pub use error::LearningError;
 pub use config::{Exploration, LearningConfig, Prior};
 pub use explore::{greedy, select_action};
 pub use gate::{Assignable, DelayBuffer, ExecutionGate, Pending, argmax_masked};

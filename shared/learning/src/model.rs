@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::LearningError;
 use crate::config::Prior;
 
 /// Successor index meaning "the trial ended" (no future value).
@@ -89,22 +90,22 @@ impl ForwardModel {
     }
 
     /// Checks the internal consistency of a deserialised model.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), LearningError> {
         let n_keys = self.n_states as u64 * self.n_actions as u64;
         if self.predecessors.len() != self.n_states as usize {
-            return Err("predecessor table does not match the state count".into());
+            return Err(LearningError::Inconsistent("predecessor table does not match the state count".into()));
         }
         for p in &self.pairs {
             let outcomes: u64 = p.outcomes.iter().map(|o| o.count as u64).sum();
             if p.key as u64 >= n_keys || outcomes != p.total as u64 {
-                return Err(format!("inconsistent pair {}", p.key));
+                return Err(LearningError::Inconsistent(format!("pair {}", p.key)));
             }
             if p.outcomes.iter().any(|o| o.next != TERMINAL && o.next >= self.n_states) {
-                return Err(format!("pair {} has a successor out of range", p.key));
+                return Err(LearningError::Inconsistent(format!("pair {} has a successor out of range", p.key)));
             }
         }
         if self.predecessors.iter().flatten().any(|k| *k as u64 >= n_keys) {
-            return Err("predecessor key out of range".into());
+            return Err(LearningError::Inconsistent("predecessor key out of range".into()));
         }
         Ok(())
     }
@@ -153,15 +154,15 @@ impl ForwardModel {
     }
 
     /// Checks that an experience fits the model's spaces.
-    pub fn check(&self, e: &Experience) -> Result<(), String> {
+    pub fn check(&self, e: &Experience) -> Result<(), LearningError> {
         if e.state >= self.n_states || e.next.is_some_and(|n| n >= self.n_states) {
-            return Err(format!("state out of range 0..{}: {e:?}", self.n_states));
+            return Err(LearningError::OutOfRange(format!("state out of range 0..{}: {e:?}", self.n_states)));
         }
         if e.action >= self.n_actions {
-            return Err(format!("action out of range 0..{}: {e:?}", self.n_actions));
+            return Err(LearningError::OutOfRange(format!("action out of range 0..{}: {e:?}", self.n_actions)));
         }
         if e.tau == 0 {
-            return Err(format!("tau must be >= 1: {e:?}"));
+            return Err(LearningError::OutOfRange(format!("tau must be >= 1: {e:?}")));
         }
         Ok(())
     }

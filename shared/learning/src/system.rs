@@ -5,6 +5,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::LearningError;
 use crate::config::LearningConfig;
 use crate::explore::select_action;
 use crate::gate::{Assignable, DelayBuffer, ExecutionGate, Pending, argmax_masked};
@@ -55,10 +56,10 @@ pub struct LearningSystem {
 
 impl LearningSystem {
     /// A system with `config.initial_modules` empty modules over `n_states x n_actions`.
-    pub fn new(config: LearningConfig, n_states: u32, n_actions: u32, seed: u64) -> Result<Self, String> {
+    pub fn new(config: LearningConfig, n_states: u32, n_actions: u32, seed: u64) -> Result<Self, LearningError> {
         config.validate()?;
         if n_states == 0 || n_actions == 0 || (n_states as u64) * (n_actions as u64) >= u32::MAX as u64 {
-            return Err(format!("state-action space {n_states} x {n_actions} is empty or too large"));
+            return Err(LearningError::Space { n_states, n_actions });
         }
         let modules = (0..config.initial_modules).map(|_| Module::new(n_states, n_actions, config.q_init)).collect();
         Ok(LearningSystem {
@@ -103,12 +104,12 @@ impl LearningSystem {
 
     /// Restricts the modules that may act (for the paper's Table I). Module indices beyond the
     /// current count are kept for modules created later. At least one must be usable.
-    pub fn set_usable_modules(&mut self, modules: &[usize]) -> Result<(), String> {
+    pub fn set_usable_modules(&mut self, modules: &[usize]) -> Result<(), LearningError> {
         if modules.is_empty() {
-            return Err("at least one module must be usable".into());
+            return Err(LearningError::Unavailable("at least one module must be usable".into()));
         }
         if let Some(m) = modules.iter().find(|m| **m >= self.config.max_modules) {
-            return Err(format!("module {m} does not exist (max_modules = {})", self.config.max_modules));
+            return Err(LearningError::OutOfRange(format!("module {m} does not exist (max_modules = {})", self.config.max_modules)));
         }
         self.usable = (0..self.config.max_modules).map(|i| modules.contains(&i)).collect();
         Ok(())
@@ -127,7 +128,7 @@ impl LearningSystem {
     /// Records the transition that just happened: scores it with every module (`p_i(t)`), feeds
     /// the execution gate, and (unless frozen) queues it in the delay buffer; experiences whose
     /// update window completed are learnt by the module that explains them best.
-    pub fn observe(&mut self, e: Experience) -> Result<(), String> {
+    pub fn observe(&mut self, e: Experience) -> Result<(), LearningError> {
         self.modules[0].model.check(&e)?;
         let p: Vec<f64> = self.modules.iter().map(|m| m.model.prediction(e.state, e.action, e.next, &self.config.prior)).collect();
         self.gate.record(&p);
@@ -166,14 +167,14 @@ impl LearningSystem {
 
     /// Chooses the action for `state`: the gate selects a module (held H steps), whose policy
     /// picks the action (exploring unless frozen).
-    pub fn act(&mut self, state: u32) -> Result<Decision, String> {
+    pub fn act(&mut self, state: u32) -> Result<Decision, LearningError> {
         if state >= self.n_states {
-            return Err(format!("state {state} out of range 0..{}", self.n_states));
+            return Err(LearningError::OutOfRange(format!("state {state} out of range 0..{}", self.n_states)));
         }
         let n = self.modules.len();
         let usable: Vec<bool> = (0..n).map(|i| self.usable[i]).collect();
         if !usable.iter().any(|u| *u) {
-            return Err("none of the usable modules exists yet".into());
+            return Err(LearningError::Unavailable("none of the usable modules exists yet".into()));
         }
         // A module acts only once it has learnt `min_acting_experiences` experiences (unless no
         // usable module has): an empty model predicts every novel transition as well as a
@@ -202,17 +203,17 @@ impl LearningSystem {
     }
 
     /// Checks a deserialised system and rebuilds its lookup tables.
-    pub(crate) fn rebuild(&mut self) -> Result<(), String> {
+    pub(crate) fn rebuild(&mut self) -> Result<(), LearningError> {
         self.config.validate()?;
         if self.modules.is_empty() || self.modules.len() > self.config.max_modules || self.assignments.len() != self.modules.len() {
-            return Err("module count out of range".into());
+            return Err(LearningError::Inconsistent("module count out of range".into()));
         }
         if self.usable.len() != self.config.max_modules {
-            return Err("usable-module mask does not match max_modules".into());
+            return Err(LearningError::Inconsistent("usable-module mask does not match max_modules".into()));
         }
         for m in &mut self.modules {
             if m.model.n_states() != self.n_states || m.model.n_actions() != self.n_actions || !m.planner.fits(self.n_states, self.n_actions) {
-                return Err("module dimensions do not match the system".into());
+                return Err(LearningError::Inconsistent("module dimensions do not match the system".into()));
             }
             m.model.validate()?;
             m.model.rebuild_indices();

@@ -23,7 +23,7 @@ pub mod stats;
 pub use error::NodeError;
 pub use io::{Delivered, Io, Transport, Wired};
 pub use ports::{AnyInput, AnyOutput, Input, Output, PortDecl, PortsDecl, Ports, Role};
-pub use settings::{ClockMode, Settings, SettingsError};
+pub use settings::{ClockMode, ClockModeError, Settings, SettingsError};
 
 /// How a runtime paces a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -32,14 +32,25 @@ pub enum ClockMode {
     },
 }
 
+/// A clock mode that does not exist, or a realtime rate out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ClockModeError {
+    /// Neither `lockstep` nor `realtime`.
+    #[error("unknown mode {0:?}: expected \"lockstep\" or \"realtime\"")]
+    UnknownMode(String),
+    /// A realtime rate outside (0, 10000] Hz.
+    #[error("rate_hz must be in (0, 10000], got {0}")]
+    Rate(f64),
+}
+
 impl ClockMode {
     /// Parses a mode name and rate (`lockstep`, or `realtime` at `rate_hz`).
-    pub fn parse(mode: &str, rate_hz: f64) -> Result<ClockMode, String> {
+    pub fn parse(mode: &str, rate_hz: f64) -> Result<ClockMode, ClockModeError> {
         match mode {
             "lockstep" => Ok(ClockMode::Lockstep),
             "realtime" if rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 10_000.0 => Ok(ClockMode::Realtime { rate_hz }),
-            "realtime" => Err(format!("rate_hz must be in (0, 10000], got {rate_hz}")),
-            other => Err(format!("unknown mode {other:?}: expected \"lockstep\" or \"realtime\"")),
+            "realtime" => Err(ClockModeError::Rate(rate_hz)),
+            other => Err(ClockModeError::UnknownMode(other.to_string())),
         }
     }
 
@@ -181,7 +192,7 @@ impl Settings {
         let run_id = get(Self::RUN_ID).ok_or(SettingsError::Missing { var: Self::RUN_ID })?;
         let rate = parse(Self::RATE_HZ, get(Self::RATE_HZ), DEFAULT_RATE_HZ, "a number")?;
         let mode_name = get(Self::MODE).unwrap_or_else(|| "lockstep".into());
-        let mode = ClockMode::parse(&mode_name, rate).map_err(|reason| SettingsError::Invalid { var: Self::MODE, value: mode_name.clone(), reason })?;
+        let mode = ClockMode::parse(&mode_name, rate).map_err(|e| SettingsError::Invalid { var: Self::MODE, value: mode_name.clone(), reason: e.to_string() })?;
         let subscribers = match get(Self::SUBSCRIBERS) {
             None => BTreeMap::new(),
             Some(v) => parse_subscribers(&v).map_err(|reason| SettingsError::Invalid { var: Self::SUBSCRIBERS, value: v.clone(), reason })?,

@@ -11,7 +11,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use rivals_contract::{Ack, TopicInfo, TrialEvent, TrialEventKind, monotonic_ns, topics};
+use rivals_contract::{Ack, Sample as _, TopicInfo, TrialEvent, monotonic_ns, topics};
 use rivals_node::{AnyInput, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Role, Settings};
 use rivals_recording::{Sample as Record, Writer};
 
@@ -106,7 +106,7 @@ impl LoggerNode {
                 let got = io.recv_bytes(tap.input, &mut |h, payload| {
                     let recv_ns = monotonic_ns();
                     if is_events && payload.len() == core::mem::size_of::<TrialEvent>() {
-                        ended = bytemuck::pod_read_unaligned::<TrialEvent>(payload).kind == TrialEventKind::RunEnd as u8;
+                        ended = bytemuck::pod_read_unaligned::<TrialEvent>(payload).ends_run();
                     }
                     let mut data = Vec::with_capacity(core::mem::size_of_val(h) + payload.len());
                     data.extend_from_slice(bytemuck::bytes_of(h));
@@ -134,7 +134,7 @@ impl LoggerNode {
         }
         if let Some(events) = self.events {
             while let Some(e) = io.recv(events)? {
-                self.run_ended |= rivals_node::Delivered::payload(&e).kind == TrialEventKind::RunEnd as u8;
+                self.run_ended |= rivals_node::Delivered::payload(&e).ends_run();
             }
         }
         failure.map_or(Ok(()), |e| Err(NodeError::logic(e)))

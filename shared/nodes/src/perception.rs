@@ -65,7 +65,7 @@ impl PerceptionNode {
     fn drain_events<I: Io>(&mut self, io: &mut I) -> Result<(), NodeError> {
         while let Some(e) = io.recv(self.events)? {
             let (frame, event) = (e.header().frame, *e.payload());
-            self.run_over |= event.kind == TrialEventKind::RunEnd as u8;
+            self.run_over |= event.kind().map_err(|e| NodeError::Logic(format!("{}: {e}", topics::TRIAL_EVENTS.name)))? == TrialEventKind::RunEnd;
             self.pending_events.push_back((frame, event));
         }
         Ok(())
@@ -78,7 +78,7 @@ impl PerceptionNode {
                 break;
             }
             self.pending_events.pop_front();
-            if e.kind == TrialEventKind::Start as u8 {
+            if e.kind() == Ok(TrialEventKind::Start) {
                 self.clock = TrialClock { trial: e.trial, start_frame: f };
             }
         }

@@ -7,6 +7,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use rivals_contract::{Agent, Command, Outcome, Percept};
+use rivals_node::NodeError;
 use rivals_policy::{Learner, TrialRecord};
 
 /// Writers of the two CSV files.
@@ -16,31 +17,26 @@ pub struct Records {
     last_decisions: u64,
 }
 
-fn create(path: PathBuf) -> Result<(PathBuf, BufWriter<File>, bool), String> {
-    let f = File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+fn create(path: PathBuf) -> Result<(PathBuf, BufWriter<File>, bool), NodeError> {
+    let f = File::create(&path).map_err(|e| NodeError::file(path.clone(), e))?;
     Ok((path, BufWriter::new(f), false))
 }
 
 fn outcome_name(o: u8) -> &'static str {
-    match Outcome::try_from(o).ok() {
-        Some(Outcome::PasserSuccess) => "passer",
-        Some(Outcome::InterceptorSuccess) => "interceptor",
-        Some(Outcome::Draw) => "draw",
-        _ => "none",
-    }
+    Outcome::try_from(o).map_or("none", Outcome::name)
 }
 
 impl Records {
     /// Creates `dir/<agent>.trials.csv` (and the decisions file if `trace`).
-    pub fn create(dir: &Path, agent: Agent, trace: bool) -> Result<Records, String> {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    pub fn create(dir: &Path, agent: Agent, trace: bool) -> Result<Records, NodeError> {
+        std::fs::create_dir_all(dir).map_err(|e| NodeError::file(dir, e))?;
         let trials = create(dir.join(format!("{}.trials.csv", agent.name())))?;
         let decisions = if trace { Some(create(dir.join(format!("{}.decisions.csv", agent.name())))?) } else { None };
         Ok(Records { trials, decisions, last_decisions: 0 })
     }
 
     /// One finished trial.
-    pub fn trial(&mut self, r: &TrialRecord) -> Result<(), String> {
+    pub fn trial(&mut self, r: &TrialRecord) -> Result<(), NodeError> {
         let (path, w, header) = &mut self.trials;
         let mut line = String::new();
         if !*header {
@@ -61,11 +57,11 @@ impl Records {
             line.push_str(&format!(",{n}"));
         }
         line.push('\n');
-        w.write_all(line.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))
+        w.write_all(line.as_bytes()).map_err(|e| NodeError::file(path.clone(), e))
     }
 
     /// The command of one frame; written if it started a new decision.
-    pub fn decision(&mut self, frame: u64, p: &Percept, cmd: &Command, learner: &Learner) -> Result<(), String> {
+    pub fn decision(&mut self, frame: u64, p: &Percept, cmd: &Command, learner: &Learner) -> Result<(), NodeError> {
         let Some((path, w, header)) = &mut self.decisions else { return Ok(()) };
         if learner.decisions() == self.last_decisions {
             return Ok(());
@@ -86,13 +82,13 @@ impl Records {
             line.push_str(&format!(",{g}"));
         }
         line.push('\n');
-        w.write_all(line.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))
+        w.write_all(line.as_bytes()).map_err(|e| NodeError::file(path.clone(), e))
     }
 
     /// Flushes both files.
-    pub fn flush(&mut self) -> Result<(), String> {
+    pub fn flush(&mut self) -> Result<(), NodeError> {
         for (path, w, _) in std::iter::once(&mut self.trials).chain(self.decisions.as_mut()) {
-            w.flush().map_err(|e| format!("{}: {e}", path.display()))?;
+            w.flush().map_err(|e| NodeError::file(path.clone(), e))?;
         }
         Ok(())
     }

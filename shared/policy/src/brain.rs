@@ -4,6 +4,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rivals_contract::{Agent, Command, MAX_MODULES, NONE_U16, Percept};
 
+use crate::PolicyError;
 use crate::control;
 use crate::learner::{Learner, terminal_reward};
 
@@ -89,12 +90,12 @@ impl ActionSet {
     }
 
     /// `(states, actions)` of `agent`'s learner with this action set.
-    pub fn space(self, agent: Agent) -> Result<(u32, u32), String> {
+    pub fn space(self, agent: Agent) -> Result<(u32, u32), PolicyError> {
         match (agent, self) {
             (Agent::Passer, ActionSet::Macro) => Ok((3773, 3)),
             (Agent::Passer, ActionSet::Primitive) => Ok((61952, 27)),
             (Agent::Interceptor, ActionSet::Macro) => Ok((2695, 2)),
-            (Agent::Interceptor, ActionSet::Primitive) => Err("the interceptor has no primitive action space".into()),
+            (Agent::Interceptor, ActionSet::Primitive) => Err(PolicyError::NoActionSpace { agent, actions: "primitive" }),
         }
     }
 }
@@ -156,16 +157,16 @@ fn percept_bytes(p: &Percept) -> Vec<u8> {
 impl Brain {
     /// A brain for `agent`. `learner` is required for [`Policy::Learn`] and ignored otherwise;
     /// `seed` is the agent's own seed ([`agent_seed`]).
-    pub fn new(agent: Agent, policy: Policy, learner: Option<Learner>, seed: u64) -> Result<Self, String> {
+    pub fn new(agent: Agent, policy: Policy, learner: Option<Learner>, seed: u64) -> Result<Self, PolicyError> {
         match (agent, policy) {
-            (Agent::Passer, p) if p.is_blocking() => return Err(format!("policy {p:?} is an interceptor behaviour")),
+            (Agent::Passer, p) if p.is_blocking() => return Err(PolicyError::WrongAgent { policy: format!("{p:?}"), owner: "an interceptor" }),
             (Agent::Interceptor, Policy::Approach | Policy::PassLeft | Policy::PassRight | Policy::PassRandom) => {
-                return Err(format!("policy {policy:?} is a passer behaviour"));
+                return Err(PolicyError::WrongAgent { policy: format!("{policy:?}"), owner: "a passer" });
             }
             (Agent::Interceptor, Policy::Learn) if learner.as_ref().is_some_and(|l| !l.macro_actions()) => {
-                return Err("the interceptor has no primitive action space".into());
+                return Err(PolicyError::NoActionSpace { agent, actions: "primitive" });
             }
-            (_, Policy::Learn) if learner.is_none() => return Err("policy learn needs a learning system".into()),
+            (_, Policy::Learn) if learner.is_none() => return Err(PolicyError::NoLearner),
             _ => {}
         }
         let learner = if policy == Policy::Learn { learner } else { None };
@@ -220,7 +221,7 @@ impl Brain {
 
     /// The trial ends with `outcome` (wire value): the learner gets its terminal reward.
     /// Returns the trial's record.
-    pub fn end_trial(&mut self, outcome: u8) -> Result<TrialRecord, String> {
+    pub fn end_trial(&mut self, outcome: u8) -> Result<TrialRecord, PolicyError> {
         if let Some(l) = self.learner.as_mut() {
             l.end_trial(terminal_reward(self.agent, outcome))?;
         }
@@ -236,7 +237,7 @@ impl Brain {
     }
 
     /// Answers one percept with this frame's command.
-    pub fn command(&mut self, p: &Percept) -> Result<Command, String> {
+    pub fn command(&mut self, p: &Percept) -> Result<Command, PolicyError> {
         fnv(&mut self.digest, &percept_bytes(p));
         self.current.frames += 1;
         let mut cmd = Command { agent: self.agent as u8, module: NONE_U16, action: NONE_U16, ..Command::default() };
@@ -244,7 +245,7 @@ impl Brain {
         let v = match (&mut self.learner, self.policy) {
             (Some(l), _) => {
                 let (a, new) = l.step(p)?;
-                let d = l.last_decision().ok_or("the learner made no decision")?;
+                let d = l.last_decision().ok_or(PolicyError::NoDecision)?;
                 if new {
                     self.current.decisions += 1;
                 }

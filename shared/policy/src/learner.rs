@@ -3,14 +3,15 @@
 //! action lasts one frame.
 
 use rivals_contract::{Agent, Outcome, Percept};
-use rivals_learning::{Decision, Experience, LearningConfig, LearningSystem};
+use rivals_learning::{Decision, Experience, LearningConfig, LearningError, LearningSystem};
 
+use crate::PolicyError;
 use crate::brain::ActionSet;
 
 /// The default learner of `agent`: a fresh learning system over the agent's space for
 /// `actions`, starting with one module and growing up to `max_modules` (1 = monolithic).
 /// The agent process and the in-process pipeline both build learners with this.
-pub fn fresh_learner(agent: Agent, actions: ActionSet, max_modules: usize, max_macro_frames: u32, seed: u64) -> Result<Learner, String> {
+pub fn fresh_learner(agent: Agent, actions: ActionSet, max_modules: usize, max_macro_frames: u32, seed: u64) -> Result<Learner, PolicyError> {
     let (n_states, n_actions) = actions.space(agent)?;
     let config = LearningConfig { initial_modules: 1, max_modules, ..LearningConfig::default() };
     let system = LearningSystem::new(config, n_states, n_actions, seed)?;
@@ -92,7 +93,7 @@ impl Learner {
 
     /// One frame: closes the running step if it is over (an experience), and returns the
     /// action to run now and whether it was newly chosen.
-    pub fn step(&mut self, p: &Percept) -> Result<(u32, bool), String> {
+    pub fn step(&mut self, p: &Percept) -> Result<(u32, bool), LearningError> {
         let s = self.state_of(p);
         if let Some(r) = &mut self.running {
             r.frames += 1;
@@ -113,7 +114,7 @@ impl Learner {
     }
 
     /// Ends the trial: the running step ends in the terminal state with `reward`.
-    pub fn end_trial(&mut self, reward: f64) -> Result<(), String> {
+    pub fn end_trial(&mut self, reward: f64) -> Result<(), LearningError> {
         if let Some(r) = self.running.take() {
             let e = Experience { state: r.state, action: r.action, reward: r.reward + reward, next: None, tau: r.frames + 1 };
             self.system.observe(e)?;

@@ -9,7 +9,9 @@
 
 pub mod brain;
 pub mod control;
+pub mod error;
 pub mod learner;
 
 pub use brain::{ActionSet, Brain, Policy, TrialRecord, agent_seed};
+pub use error::PolicyError;
 pub use learner::{Learner, fresh_learner, terminal_reward};

@@ -4,6 +4,8 @@
 use rivals_contract::layout::Scalar;
 use serde_json::Value;
 
+use crate::RecordingError;
+
 /// One field of a schema.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SchemaField {
@@ -53,7 +55,11 @@ fn scalar(name: &str) -> Option<Scalar> {
     })
 }
 
-fn fields_of(v: &Value, what: &str) -> Result<Vec<SchemaField>, String> {
+fn fields_of(v: &Value, what: &str) -> Result<Vec<SchemaField>, RecordingError> {
+    fields_in(v, what).map_err(RecordingError::Schema)
+}
+
+fn fields_in(v: &Value, what: &str) -> Result<Vec<SchemaField>, String> {
     let list = v.get(what).and_then(Value::as_array).ok_or_else(|| format!("schema has no {what:?} list"))?;
     list.iter()
         .map(|f| {
@@ -68,19 +74,20 @@ fn fields_of(v: &Value, what: &str) -> Result<Vec<SchemaField>, String> {
 
 impl Schema {
     /// Parses the JSON schema a recording carries.
-    pub fn parse(data: &[u8]) -> Result<Schema, String> {
-        let v: Value = serde_json::from_slice(data).map_err(|e| format!("schema is not JSON: {e}"))?;
+    pub fn parse(data: &[u8]) -> Result<Schema, RecordingError> {
+        let v: Value = serde_json::from_slice(data).map_err(|e| RecordingError::Schema(format!("not JSON: {e}")))?;
+        let missing = |key: &str| RecordingError::Schema(format!("no {key:?}"));
         Ok(Schema {
-            type_name: v.get("type").and_then(Value::as_str).ok_or("schema has no type")?.to_string(),
-            header_size: v.get("header_size").and_then(Value::as_u64).ok_or("schema has no header_size")? as usize,
+            type_name: v.get("type").and_then(Value::as_str).ok_or_else(|| missing("type"))?.to_string(),
+            header_size: v.get("header_size").and_then(Value::as_u64).ok_or_else(|| missing("header_size"))? as usize,
             header: fields_of(&v, "header")?,
             fields: fields_of(&v, "fields")?,
         })
     }
 
     /// Decodes one message (header bytes + payload bytes).
-    pub fn decode(&self, data: &[u8]) -> Result<Decoded, String> {
-        let read = |fields: &[SchemaField], bytes: &[u8], tail: &mut Option<usize>| -> Result<Vec<(String, Vec<f64>)>, String> {
+    pub fn decode(&self, data: &[u8]) -> Result<Decoded, RecordingError> {
+        let read = |fields: &[SchemaField], bytes: &[u8], tail: &mut Option<usize>| -> Result<Vec<(String, Vec<f64>)>, RecordingError> {
             let mut out = Vec::new();
             for f in fields {
                 if f.count == 0 {
@@ -88,14 +95,14 @@ impl Schema {
                     continue;
                 }
                 let values = (0..f.count)
-                    .map(|i| f.scalar.read(bytes, f.offset + i * f.scalar.size()).ok_or_else(|| format!("message of {} bytes is too short for field {}", bytes.len(), f.name)))
+                    .map(|i| f.scalar.read(bytes, f.offset + i * f.scalar.size()).ok_or_else(|| RecordingError::Message(format!("{} bytes are too short for field {}", bytes.len(), f.name))))
                     .collect::<Result<Vec<_>, _>>()?;
                 out.push((f.name.clone(), values));
             }
             Ok(out)
         };
         if data.len() < self.header_size {
-            return Err(format!("message of {} bytes is shorter than the {}-byte header", data.len(), self.header_size));
+            return Err(RecordingError::Message(format!("{} bytes are shorter than the {}-byte header", data.len(), self.header_size)));
         }
         let mut tail = None;
         let header = read(&self.header, &data[..self.header_size], &mut tail)?;

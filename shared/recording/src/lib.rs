@@ -16,10 +16,12 @@
 //!   last complete chunk.
 
 pub mod decode;
+pub mod error;
 pub mod reader;
 pub mod writer;
 
 pub use decode::{Decoded, Schema};
+pub use error::RecordingError;
 pub use reader::{ChannelInfo, Recording};
 pub use writer::{Sample, Writer, WriterStats};
 

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use mcap::read::{LinearReader, Options};
 use mcap::records::Record;
 
+use crate::RecordingError;
 use crate::decode::Schema;
 use crate::{GAP_TOPIC, SUMMARY_NAME};
 
@@ -72,10 +73,10 @@ fn seq_of(data: &[u8]) -> Option<u64> {
 
 impl Recording {
     /// Opens `path`: checks it is an MCAP file and reads its summary record.
-    pub fn open(path: &Path) -> Result<Recording, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn open(path: &Path) -> Result<Recording, RecordingError> {
+        let bytes = std::fs::read(path).map_err(|source| RecordingError::Io { path: path.to_path_buf(), source })?;
         if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
-            return Err(format!("{}: not an MCAP file (no MCAP magic at the start)", path.display()));
+            return Err(RecordingError::NotMcap(path.to_path_buf()));
         }
         let mut summary = None;
         let mut damage = None;

@@ -12,6 +12,7 @@ use mcap::records::{MessageHeader, Metadata};
 use rivals_contract::TopicInfo;
 use rivals_contract::layout::schema_json;
 
+use crate::RecordingError;
 use crate::{GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_ENCODING, SUMMARY_NAME};
 
 /// One received sample, ready to be written.
@@ -47,29 +48,33 @@ pub struct WriterStats {
 /// A recording being written.
 pub struct Writer {
     tx: Sender<Msg>,
-    thread: Option<JoinHandle<Result<WriterStats, String>>>,
+    thread: Option<JoinHandle<Result<WriterStats, RecordingError>>>,
     path: PathBuf,
 }
 
-fn mcap_err(path: &Path, e: impl std::fmt::Display) -> String {
-    format!("{}: {e}", path.display())
+fn mcap_err(path: &Path, source: mcap::McapError) -> RecordingError {
+    RecordingError::Mcap { path: path.to_path_buf(), source }
+}
+
+fn stopped(path: &Path, what: &str) -> RecordingError {
+    RecordingError::Writer { path: path.to_path_buf(), what: what.to_string() }
 }
 
 impl Writer {
     /// Creates `path` with a schema and a channel per topic (plus the gap channel); returns the
     /// writer and the channel id of each topic, in `topics` order.
-    pub fn create(path: &Path, topics: &[&TopicInfo], compress: bool) -> Result<(Writer, Vec<u16>), String> {
+    pub fn create(path: &Path, topics: &[&TopicInfo], compress: bool) -> Result<(Writer, Vec<u16>), RecordingError> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| mcap_err(dir, e))?;
+            std::fs::create_dir_all(dir).map_err(|source| RecordingError::Io { path: dir.to_path_buf(), source })?;
         }
-        let file = File::create(path).map_err(|e| mcap_err(path, e))?;
+        let file = File::create(path).map_err(|source| RecordingError::Io { path: path.to_path_buf(), source })?;
         let compression = if compress { Some(mcap::Compression::Zstd) } else { None };
         // Small chunks: a killed recorder loses at most one chunk.
         let options = mcap::WriteOptions::new().compression(compression).chunk_size(Some(1 << 20)).compression_level(1).profile("rivals").library(concat!("rivals-recording ", env!("CARGO_PKG_VERSION")));
         let mut w = options.create(BufWriter::new(file)).map_err(|e| mcap_err(path, e))?;
         let mut ids = Vec::new();
         for t in topics {
-            let schema = schema_json(t.type_name, t.size).ok_or_else(|| format!("{}: no layout for {}", t.name, t.type_name))?;
+            let schema = schema_json(t.type_name, t.size).ok_or_else(|| RecordingError::NoLayout { topic: t.name.to_string(), type_name: t.type_name.to_string() })?;
             let sid = w.add_schema(t.type_name, SCHEMA_ENCODING, schema.as_bytes()).map_err(|e| mcap_err(path, e))?;
             let mut meta = BTreeMap::new();
             meta.insert("type_name".to_string(), t.type_name.to_string());
@@ -112,30 +117,30 @@ impl Writer {
                 w.flush().map_err(|e| mcap_err(&out, e))?;
                 Ok(stats)
             })
-            .map_err(|e| format!("cannot start the writer thread: {e}"))?;
+            .map_err(|e| stopped(path, &format!("could not start: {e}")))?;
         Ok((Writer { tx, thread: Some(thread), path: path.to_path_buf() }, ids))
     }
 
     /// Queues a sample (never blocks).
-    pub fn write(&self, s: Sample) -> Result<(), String> {
-        self.tx.send(Msg::Sample(s)).map_err(|_| format!("{}: the writer thread stopped", self.path.display()))
+    pub fn write(&self, s: Sample) -> Result<(), RecordingError> {
+        self.tx.send(Msg::Sample(s)).map_err(|_| stopped(&self.path, "stopped"))
     }
 
     /// Records a sequence gap on `topic`.
-    pub fn gap(&self, at_ns: u64, topic: &str, first_missing_seq: u64, missing: u64) -> Result<(), String> {
+    pub fn gap(&self, at_ns: u64, topic: &str, first_missing_seq: u64, missing: u64) -> Result<(), RecordingError> {
         let json = format!("{{\"topic\":\"{topic}\",\"first_missing_seq\":{first_missing_seq},\"missing\":{missing}}}");
-        self.tx.send(Msg::Gap { at_ns, json }).map_err(|_| format!("{}: the writer thread stopped", self.path.display()))
+        self.tx.send(Msg::Gap { at_ns, json }).map_err(|_| stopped(&self.path, "stopped"))
     }
 
     /// Writes the summary record and the MCAP footer; waits for the thread.
-    pub fn finish(mut self, summary: BTreeMap<String, String>) -> Result<WriterStats, String> {
+    pub fn finish(mut self, summary: BTreeMap<String, String>) -> Result<WriterStats, RecordingError> {
         let _ = self.tx.send(Msg::Finish(summary));
         self.join()
     }
 
-    fn join(&mut self) -> Result<WriterStats, String> {
+    fn join(&mut self) -> Result<WriterStats, RecordingError> {
         match self.thread.take() {
-            Some(t) => t.join().map_err(|_| format!("{}: the writer thread panicked", self.path.display()))?,
+            Some(t) => t.join().map_err(|_| stopped(&self.path, "panicked"))?,
             None => Ok(WriterStats::default()),
         }
     }

@@ -10,7 +10,7 @@ pub mod percept;
 pub mod segment;
 pub mod states;
 
-pub use config::SceneConfig;
+pub use config::{SceneConfig, SceneError};
 pub use percept::to_percept;
 pub use camera::{Class, FrontCamera, OmniCamera, render_front, render_omni, scene};
 pub use features::{Cameras, Features, opponent};

@@ -79,10 +79,24 @@ impl Default for WorldConfig {
     }
 }
 
+/// A world constant is out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("world.{field}: {message}")]
+pub struct ConfigError {
+    /// The field (or fields) of [`WorldConfig`].
+    pub field: &'static str,
+    /// What is wrong with its value.
+    pub message: String,
+}
+
+fn bad(field: &'static str, message: impl Into<String>) -> ConfigError {
+    ConfigError { field, message: message.into() }
+}
+
 impl WorldConfig {
     /// Checks every value; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let pos = |v: f64, f: &str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("world.{f}: must be > 0, got {v}")) };
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let pos = |v: f64, f: &'static str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(bad(f, format!("must be > 0, got {v}"))) };
         pos(self.field_width, "field_width")?;
         pos(self.field_length, "field_length")?;
         pos(self.dt, "dt")?;
@@ -95,19 +109,19 @@ impl WorldConfig {
         pos(self.kick_half_angle, "kick_half_angle")?;
         pos(self.receiver_catch_radius, "receiver_catch_radius")?;
         if !(self.ball_friction >= 0.0) {
-            return Err("world.ball_friction: must be >= 0".into());
+            return Err(bad("ball_friction", "must be >= 0"));
         }
         if self.timeout_frames == 0 {
-            return Err("world.timeout_frames: must be >= 1".into());
+            return Err(bad("timeout_frames", "must be >= 1"));
         }
         if !(self.position_jitter >= 0.0 && self.heading_jitter >= 0.0) {
-            return Err("world.position_jitter / heading_jitter: must be >= 0".into());
+            return Err(bad("position_jitter / heading_jitter", "must be >= 0"));
         }
-        let inside = |p: [f64; 2], f: &str| {
+        let inside = |p: [f64; 2], f: &'static str| {
             if p[0].abs() <= self.field_width / 2.0 && p[1].abs() <= self.field_length / 2.0 {
                 Ok(())
             } else {
-                Err(format!("world.{f}: ({}, {}) is outside the field", p[0], p[1]))
+                Err(bad(f, format!("({}, {}) is outside the field", p[0], p[1])))
             }
         };
         inside([self.passer_start[0], self.passer_start[1]], "passer_start")?;

@@ -14,6 +14,6 @@ mod config;
 mod geometry;
 mod sim;
 
-pub use config::WorldConfig;
+pub use config::{ConfigError, WorldConfig};
 pub use geometry::{Pose, Vec2, wrap_angle};
 pub use sim::{Outcome, Robot, StepResult, World, primitive_action, PRIMITIVE_ACTIONS};

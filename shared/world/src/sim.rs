@@ -4,7 +4,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::WorldConfig;
+use crate::config::{ConfigError, WorldConfig};
 use crate::geometry::{Pose, Vec2, wrap_angle};
 
 /// The robots, in wire order.
@@ -68,7 +68,7 @@ pub struct World {
 
 impl World {
     /// A world seeded with `seed`; call [`World::start_trial`] before stepping.
-    pub fn new(config: WorldConfig, seed: u64) -> Result<World, String> {
+    pub fn new(config: WorldConfig, seed: u64) -> Result<World, ConfigError> {
         config.validate()?;
         let mut w = World {
             config,
@@ -406,8 +406,8 @@ mod tests {
     #[test]
     fn bad_config_is_rejected_with_the_field() {
         let e = World::new(WorldConfig { dt: 0.0, ..WorldConfig::default() }, 1).unwrap_err();
-        assert!(e.contains("world.dt"));
+        assert_eq!((e.field, e.to_string().starts_with("world.dt:")), ("dt", true));
         let e = World::new(WorldConfig { ball_start: [9.0, 0.0], ..WorldConfig::default() }, 1).unwrap_err();
-        assert!(e.contains("world.ball_start"));
+        assert_eq!(e.field, "ball_start", "{e}");
     }
 }

@@ -5,10 +5,21 @@ use std::fmt::Write as _;
 
 use super::data::{module_experiences, outcomes, wilson};
 use super::jobs::{AgentSpec, Job};
-use super::{Context, Section, check, fig13};
+use super::{Context, ExperimentError, Section, check, fig13};
 
 /// Module sets of the table: label and `--use-modules` value.
 const SETS: [(&str, &str); 3] = [("LM0", "0"), ("LM1", "1"), ("LM0+LM1", "0,1")];
+
+/// One row of `table1.csv`.
+#[derive(serde::Serialize)]
+struct CellRow<'a> {
+    passer_modules: &'a str,
+    interceptor_modules: &'a str,
+    trials: usize,
+    passer: usize,
+    interceptor: usize,
+    draw: usize,
+}
 
 /// Pooled counts of one cell.
 #[derive(Default, Clone, Copy)]
@@ -33,7 +44,7 @@ impl Cell {
 }
 
 /// Trains (or reuses Fig. 13's runs), evaluates every combination; returns the section.
-pub fn run(cx: &Context) -> Result<Section, String> {
+pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let trained = fig13::train(cx)?;
     let mut jobs = Vec::new();
     let mut cells = Vec::new();
@@ -74,7 +85,7 @@ pub fn run(cx: &Context) -> Result<Section, String> {
         }
         c.runs += 1;
     }
-    let mut csv = String::from("passer_modules,interceptor_modules,trials,passer,interceptor,draw\n");
+    let mut rows = Vec::new();
     let mut md = String::new();
     let _ = writeln!(md, "After the {} trials of Fig. 13's simultaneous learning, both agents are frozen (`--eval`: no learning, no exploration) and restricted to a module set (`--use-modules`); {} evaluation trials per seed and cell, pooled over {} seed(s). Each cell: passer / interceptor / draw rate with its Wilson 95% interval.\n", cx.trials, cx.eval_trials, cx.seeds);
     let _ = writeln!(md, "| passer \\ interceptor | {} | {} | {} |\n|---|---|---|---|", SETS[0].0, SETS[1].0, SETS[2].0);
@@ -82,7 +93,7 @@ pub fn run(cx: &Context) -> Result<Section, String> {
         let _ = write!(md, "| **{pl}** |");
         for (ii, (il, _)) in SETS.iter().enumerate() {
             let c = table[pi][ii];
-            let _ = writeln!(csv, "{pl},{il},{},{},{},{}", c.n(), c.passer, c.interceptor, c.draw);
+            rows.push(CellRow { passer_modules: pl, interceptor_modules: il, trials: c.n(), passer: c.passer, interceptor: c.interceptor, draw: c.draw });
             if c.n() == 0 {
                 let _ = write!(md, " n/a |");
             } else {
@@ -91,8 +102,7 @@ pub fn run(cx: &Context) -> Result<Section, String> {
         }
         md.push('\n');
     }
-    let path = cx.out().join("table1.csv");
-    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+    rivals::results::write_csv(&cx.out().join("table1.csv"), rows)?;
     for m in &missing {
         let _ = writeln!(md, "\nCells needing a module that was never created are left out ({m}).");
     }

@@ -6,22 +6,78 @@
 //! already succeeded in `DIR` with the same launch file is reused, so an interrupted experiment
 //! continues where it stopped, and `all` trains once for Fig. 9 and Table I.
 
-mod data;
+pub mod data;
 mod fig13;
 mod fig8;
 mod fig9;
-mod jobs;
+pub mod jobs;
 mod table1;
 
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rivals::plot::{PlotError, Series};
+use rivals::results::ResultsError;
 
 use jobs::Workspace;
+
+/// Why an experiment stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// The arguments are out of range.
+    #[error("{0}")]
+    Usage(String),
+    /// A file or directory could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A CSV file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// The cause, with its line.
+        source: csv::Error,
+    },
+    /// A run left data this version cannot read.
+    #[error("{}:{line}: {message}", path.display())]
+    Data {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line (0: the whole file).
+        line: usize,
+        /// What is missing or wrong.
+        message: String,
+    },
+    /// A run's results could not be read.
+    #[error(transparent)]
+    Results(#[from] ResultsError),
+    /// A plot could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    /// The `rivals` launcher is not installed next to this program.
+    #[error("the rivals launcher was not found next to rivals-experiment or on $PATH; build it with `cargo build --release`")]
+    NoLauncher,
+    /// A run of the experiment failed.
+    #[error("run {run_id} failed ({status}): {stderr} (logs: {})", logs.display())]
+    RunFailed {
+        /// The run.
+        run_id: String,
+        /// Its exit status.
+        status: String,
+        /// What the launcher printed.
+        stderr: String,
+        /// Its log directory.
+        logs: PathBuf,
+    },
+}
 
 /// Which experiment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -39,7 +95,8 @@ pub enum Which {
 }
 
 /// Arguments of `rivals experiment`.
-#[derive(clap::Args, Debug)]
+#[derive(clap::Parser, Debug)]
+#[command(name = "rivals experiment", version, about = "Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report.")]
 pub struct ExperimentArgs {
     /// The experiment.
     #[arg(value_enum)]
@@ -92,26 +149,22 @@ fn check(md: &mut String, holds: bool, claim: &str) {
 }
 
 /// Writes curves of (mean, min, max) per trial as CSV: `trial,<name>_mean,<name>_min,<name>_max,...`.
-fn write_spread_csv(path: &Path, names: &[String], curves: &[Vec<(f64, f64, f64)>]) -> Result<(), String> {
+fn write_spread_csv(path: &Path, names: &[String], curves: &[Vec<(f64, f64, f64)>]) -> Result<(), ExperimentError> {
+    let err = |source| ExperimentError::Csv { path: path.to_path_buf(), source };
+    let mut w = csv::Writer::from_path(path).map_err(err)?;
+    let header = std::iter::once("trial".to_string()).chain(names.iter().flat_map(|k| [format!("{k}_mean"), format!("{k}_min"), format!("{k}_max")]));
+    w.write_record(header).map_err(err)?;
     let n = curves.iter().map(Vec::len).min().unwrap_or(0);
-    let mut csv = String::from("trial");
-    for k in names {
-        let _ = write!(csv, ",{k}_mean,{k}_min,{k}_max");
-    }
-    csv.push('\n');
     for t in 0..n {
-        let _ = write!(csv, "{}", t + 1);
-        for c in curves {
-            let _ = write!(csv, ",{:.4},{:.4},{:.4}", c[t].0, c[t].1, c[t].2);
-        }
-        csv.push('\n');
+        let fields = curves.iter().flat_map(|c| [c[t].0, c[t].1, c[t].2]).map(|v| format!("{v:.4}"));
+        w.write_record(std::iter::once((t + 1).to_string()).chain(fields)).map_err(err)?;
     }
-    std::fs::write(path, csv).map_err(|e| format!("{}: {e}", path.display()))
+    w.flush().map_err(|e| err(e.into()))
 }
 
 /// A plotted mean curve over trials, with its min..max band when there are several seeds.
-fn spread_series(label: String, curve: &[(f64, f64, f64)], band: bool) -> crate::plot::Series {
-    crate::plot::Series {
+fn spread_series(label: String, curve: &[(f64, f64, f64)], band: bool) -> Series {
+    Series {
         label,
         points: curve.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.0)).collect(),
         band: if band { curve.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.1, v.2)).collect() } else { Vec::new() },
@@ -127,16 +180,12 @@ fn tag_of(out: &Path) -> String {
     format!("{:06x}", h & 0xff_ffff)
 }
 
-/// Runs `rivals experiment`.
-pub fn main(args: ExperimentArgs) -> ExitCode {
+/// Runs the experiments and writes `report.md` into the output directory; returns its path.
+pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
     if args.seeds == 0 || args.trials == 0 || args.eval_trials == 0 {
-        eprintln!("error: --seeds, --trials and --eval-trials must be at least 1");
-        return ExitCode::from(2);
+        return Err(ExperimentError::Usage("--seeds, --trials and --eval-trials must be at least 1".into()));
     }
-    if let Err(e) = std::fs::create_dir_all(&args.out) {
-        eprintln!("error: --out {}: {e}", args.out.display());
-        return ExitCode::from(2);
-    }
+    std::fs::create_dir_all(&args.out).map_err(|source| ExperimentError::Io { path: args.out.clone(), source })?;
     let parallel = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).max(1);
     let bar = ProgressBar::with_draw_target(Some(0), if std::io::stderr().is_terminal() { ProgressDrawTarget::stderr_with_hz(4) } else { ProgressDrawTarget::hidden() });
     bar.set_style(ProgressStyle::with_template("[rivals] {bar:30.cyan/blue} {pos}/{len} runs  {msg}  ({elapsed})").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
@@ -175,8 +224,7 @@ pub fn main(args: ExperimentArgs) -> ExitCode {
             }
             Err(e) => {
                 cx.bar.finish_and_clear();
-                eprintln!("error: {e}");
-                return ExitCode::FAILURE;
+                return Err(e);
             }
         }
     }
@@ -196,10 +244,6 @@ pub fn main(args: ExperimentArgs) -> ExitCode {
         let _ = writeln!(report, "## {}\n\n{}", s.title, s.markdown);
     }
     let path = args.out.join("report.md");
-    if let Err(e) = std::fs::write(&path, report) {
-        eprintln!("error: {}: {e}", path.display());
-        return ExitCode::FAILURE;
-    }
-    eprintln!("[rivals] report: {}", path.display());
-    ExitCode::SUCCESS
+    std::fs::write(&path, report).map_err(|source| ExperimentError::Io { path: path.clone(), source })?;
+    Ok(path)
 }

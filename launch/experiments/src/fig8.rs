@@ -6,7 +6,9 @@ use std::fmt::Write as _;
 use super::data::{mean_over, outcomes, spread, window_rate};
 use super::jobs::{AgentSpec, Job};
 use super::{Context, Section, check, spread_series, write_spread_csv};
-use crate::plot::{Chart, Series, line_chart};
+use rivals::plot::{Chart, Series, line_chart};
+
+use crate::ExperimentError;
 
 /// The four conditions: label, file name, passer modules, interceptor policy.
 const CONDITIONS: [(&str, &str, &str, &str); 4] = [
@@ -36,7 +38,7 @@ pub fn all_jobs(cx: &Context) -> Vec<Job> {
 }
 
 /// Runs (or reuses) the runs and writes `fig8.csv`, `fig8.png`; returns the report section.
-pub fn run(cx: &Context) -> Result<Section, String> {
+pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let all = all_jobs(cx);
     let dirs = cx.ws.run(&format!("fig8: {} runs", all.len()), &all, &cx.bar)?;
     let per = cx.seeds as usize;

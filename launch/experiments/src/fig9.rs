@@ -4,10 +4,12 @@
 
 use std::fmt::Write as _;
 
-use super::data::Csv;
+use super::data::Table;
 use super::jobs::{AgentSpec, Job};
 use super::{Context, Section, check, fig8};
-use crate::plot::{Chart, Series, line_chart};
+use rivals::plot::{Chart, Series, line_chart};
+
+use crate::ExperimentError;
 
 /// Trials per side of the evaluation.
 const PERIOD: u32 = 5;
@@ -17,8 +19,8 @@ const TRIALS: u32 = 20;
 const FPS: f64 = 30.0;
 
 /// Trains (or reuses Fig. 8's run), evaluates with the alternating interceptor; returns the section.
-pub fn run(cx: &Context) -> Result<Section, String> {
-    let train = fig8::jobs(cx, 0).into_iter().next().ok_or("fig9 needs at least one seed")?;
+pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
+    let train = fig8::jobs(cx, 0).into_iter().next().ok_or_else(|| ExperimentError::Usage("fig9 needs at least one seed".into()))?;
     let trained = cx.ws.run("fig9: training", std::slice::from_ref(&train), &cx.bar)?.remove(0);
     let ckpt = trained.join("checkpoints").join("passer.ckpt").display().to_string();
     let eval = Job {
@@ -29,10 +31,10 @@ pub fn run(cx: &Context) -> Result<Section, String> {
         interceptor: AgentSpec::new(&["--policy", "alternate", "--period", &PERIOD.to_string()]),
     };
     let dir = cx.ws.run("fig9: evaluation", std::slice::from_ref(&eval), &cx.bar)?.remove(0);
-    let decisions = Csv::read(&dir.join("agents").join("passer.decisions.csv"))?;
-    let sides = Csv::read(&dir.join("agents").join("interceptor.trials.csv"))?;
-    let passer_trials = Csv::read(&dir.join("agents").join("passer.trials.csv"))?;
-    let side_of = |trial: f64| -> Result<String, String> {
+    let decisions = Table::read(&dir.join("agents").join("passer.decisions.csv"))?;
+    let sides = Table::read(&dir.join("agents").join("interceptor.trials.csv"))?;
+    let passer_trials = Table::read(&dir.join("agents").join("passer.trials.csv"))?;
+    let side_of = |trial: f64| -> Result<String, ExperimentError> {
         for r in 0..sides.len() {
             if sides.number(r, "trial")? == trial {
                 return Ok(sides.text(r, "blocked")?.to_string());
@@ -40,17 +42,17 @@ pub fn run(cx: &Context) -> Result<Section, String> {
         }
         Ok(String::new())
     };
-    let n_modules = (0..8).take_while(|i| decisions.text(0, &format!("log_reliability{i}")).is_ok()).count();
+    let n_modules = (0..8).take_while(|i| decisions.has(&format!("log_reliability{i}"))).count();
     let mut lines: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n_modules];
     let mut acting: Vec<(f64, usize, f64)> = Vec::new(); // (time, module, trial)
     let mut markers = Vec::new();
     let mut last_side = String::new();
     let mut t0 = None;
-    let mut csv = String::from("time_s,trial,blocked,module");
-    for i in 0..n_modules {
-        let _ = write!(csv, ",log_reliability{i}");
-    }
-    csv.push('\n');
+    let path = cx.out().join("fig9.csv");
+    let csv_error = |source| ExperimentError::Csv { path: path.clone(), source };
+    let mut csv = csv::Writer::from_path(&path).map_err(csv_error)?;
+    let header = ["time_s", "trial", "blocked", "module"].map(String::from).into_iter().chain((0..n_modules).map(|i| format!("log_reliability{i}")));
+    csv.write_record(header).map_err(csv_error)?;
     for r in 0..decisions.len() {
         let frame = decisions.number(r, "frame")?;
         let trial = decisions.number(r, "trial")?;
@@ -62,16 +64,15 @@ pub fn run(cx: &Context) -> Result<Section, String> {
         last_side = side.clone();
         let module = decisions.number(r, "module")? as usize;
         acting.push((t, module, trial));
-        let _ = write!(csv, "{t:.3},{trial},{side},{module}");
+        let mut record = vec![format!("{t:.3}"), trial.to_string(), side.clone(), module.to_string()];
         for (i, line) in lines.iter_mut().enumerate() {
             let g = decisions.number(r, &format!("log_reliability{i}"))?;
             line.push((t, g));
-            let _ = write!(csv, ",{g:.3}");
+            record.push(format!("{g:.3}"));
         }
-        csv.push('\n');
+        csv.write_record(&record).map_err(csv_error)?;
     }
-    let path = cx.out().join("fig9.csv");
-    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+    csv.flush().map_err(|e| csv_error(e.into()))?;
     let series: Vec<Series> = lines.into_iter().enumerate().map(|(i, l)| Series::line(format!("LM{i}: log g_exec"), l)).collect();
     line_chart(&cx.out().join("fig9.png"), &Chart { title: "Fig. 9: reliabilities of the passer's modules (dashed: the interceptor changes side)", x_label: "time [s]", y_label: "log g_exec", y_range: None, markers: markers.clone() }, &series)?;
 

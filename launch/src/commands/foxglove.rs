@@ -2,6 +2,7 @@
 //! Foxglove: telemetry as JSON messages with JSON Schemas (plottable fields), camera frames
 //! as `foxglove.RawImage` (rgb8), on the same topics and log times.
 
+use anyhow::Context as _;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -37,22 +38,22 @@ fn flat(d: &Decoded) -> Value {
 }
 
 /// Writes the Foxglove recording; returns the number of messages.
-pub fn export(file: &Path, out: &Path) -> Result<u64, String> {
+pub fn export(file: &Path, out: &Path) -> anyhow::Result<u64> {
     let mut rec = Recording::open(file)?;
-    let err = |e: mcap::McapError| format!("{}: {e}", out.display());
-    let f = File::create(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let err = |e: mcap::McapError| anyhow::Error::new(e).context(out.display().to_string());
+    let f = File::create(out).with_context(|| out.display().to_string())?;
     let mut w = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).create(BufWriter::new(f)).map_err(err)?;
     let mut channels: BTreeMap<String, u16> = BTreeMap::new();
-    let mut failure: Option<String> = None;
+    let mut failure: Option<anyhow::Error> = None;
     let mut written = 0u64;
     rec.scan(|m| {
         if failure.is_some() {
             return;
         }
         let Some(schema) = &m.channel.schema else { return };
-        let r = (|| -> Result<(), String> {
+        let r = (|| -> anyhow::Result<()> {
             let d = schema.decode(m.data)?;
-            let image = schema.type_name == "rivals/CameraFrame/v1";
+            let image = schema.type_name == <rivals_contract::CameraFrame as rivals_contract::Sample>::TYPE_NAME;
             let id = match channels.get(&m.channel.topic) {
                 Some(id) => *id,
                 None => {

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use super::data::{mean_over, outcomes, spread, window_rate};
 use super::jobs::{AgentSpec, Job};
 use super::{Context, Section, check, spread_series, write_spread_csv};
-use crate::plot::{Chart, Series, line_chart};
+use rivals::plot::{Chart, Series, line_chart};
+
+use crate::ExperimentError;
 
 /// The training runs (also the starting point of Table I).
 pub fn jobs(cx: &Context) -> Vec<Job> {
@@ -23,13 +25,13 @@ pub fn jobs(cx: &Context) -> Vec<Job> {
 }
 
 /// Runs (or reuses) the training runs; returns their directories.
-pub fn train(cx: &Context) -> Result<Vec<PathBuf>, String> {
+pub fn train(cx: &Context) -> Result<Vec<PathBuf>, ExperimentError> {
     let jobs = jobs(cx);
     cx.ws.run(&format!("fig13: {} runs", jobs.len()), &jobs, &cx.bar)
 }
 
 /// Writes `fig13.csv`, `fig13.png`; returns the report section.
-pub fn run(cx: &Context) -> Result<Section, String> {
+pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let dirs = train(cx)?;
     let kinds = ["passer", "interceptor", "draw"];
     let mut curves = Vec::new();

@@ -1,6 +1,7 @@
 //! `rivals log info|echo|export|plot FILE`: what a recording holds, decoded with the schemas it
 //! carries. A truncated or corrupt file is read up to the damage, which is reported.
 
+use anyhow::{Context as _, bail};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -8,7 +9,7 @@ use std::process::ExitCode;
 
 use rivals_recording::{ChannelInfo, GAP_TOPIC, Recording};
 
-use crate::plot::{Chart, Series, line_chart};
+use rivals::plot::{Chart, Series, line_chart};
 
 /// `rivals log` subcommands.
 #[derive(clap::Subcommand, Debug)]
@@ -57,8 +58,8 @@ pub enum LogCmd {
     },
 }
 
-fn open(file: &Path) -> Result<Recording, String> {
-    Recording::open(file)
+fn open(file: &Path) -> anyhow::Result<Recording> {
+    Ok(Recording::open(file)?)
 }
 
 fn damage_note(r: &Recording) -> String {
@@ -86,7 +87,7 @@ pub fn main(cmd: LogCmd) -> ExitCode {
     }
 }
 
-fn info(file: &Path, json: bool) -> Result<ExitCode, String> {
+fn info(file: &Path, json: bool) -> anyhow::Result<ExitCode> {
     let mut r = open(file)?;
     let channels = r.scan(|_| {});
     let mut gaps: Vec<String> = Vec::new();
@@ -129,7 +130,7 @@ fn find_channel<'a>(channels: &'a BTreeMap<u16, ChannelInfo>, topic: &str) -> Op
     channels.values().find(|c| c.topic == topic)
 }
 
-fn echo(file: &Path, topic: &str, limit: Option<usize>) -> Result<ExitCode, String> {
+fn echo(file: &Path, topic: &str, limit: Option<usize>) -> anyhow::Result<ExitCode> {
     let mut r = open(file)?;
     let mut shown = 0usize;
     let mut failure = None;
@@ -147,11 +148,11 @@ fn echo(file: &Path, topic: &str, limit: Option<usize>) -> Result<ExitCode, Stri
         shown += 1;
     });
     if let Some(e) = failure {
-        return Err(e);
+        bail!(e);
     }
     if find_channel(&channels, topic).is_none() {
         let known: Vec<_> = channels.values().map(|c| c.topic.as_str()).collect();
-        return Err(format!("{}: no messages on {topic:?} (topics: {})", file.display(), known.join(", ")));
+        bail!("{}: no messages on {topic:?} (topics: {})", file.display(), known.join(", "));
     }
     if !r.complete() {
         eprintln!("note: {}", damage_note(&r));
@@ -159,9 +160,9 @@ fn echo(file: &Path, topic: &str, limit: Option<usize>) -> Result<ExitCode, Stri
     Ok(ExitCode::SUCCESS)
 }
 
-fn export(file: &Path, format: &str, out: &Path, only: Option<&str>) -> Result<ExitCode, String> {
+fn export(file: &Path, format: &str, out: &Path, only: Option<&str>) -> anyhow::Result<ExitCode> {
     if format == "foxglove" {
-        let n = crate::foxglove::export(file, out)?;
+        let n = super::foxglove::export(file, out)?;
         println!("wrote {n} messages to {} (open it in Foxglove)", out.display());
         return Ok(ExitCode::SUCCESS);
     }
@@ -192,17 +193,17 @@ fn export(file: &Path, format: &str, out: &Path, only: Option<&str>) -> Result<E
         }
     });
     if let Some(e) = failure {
-        return Err(e);
+        bail!(e);
     }
     if format == "csv" {
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
         for (topic, text) in &files {
             let path = out.join(format!("{}.csv", topic.replace('/', "_")));
-            std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+            std::fs::write(&path, text).with_context(|| path.display().to_string())?;
         }
         println!("wrote {} CSV files to {}", files.len(), out.display());
     } else {
-        std::fs::write(out, &json).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::write(out, &json).with_context(|| out.display().to_string())?;
         println!("wrote {} JSON lines to {}", json.lines().count(), out.display());
     }
     if !r.complete() {
@@ -219,8 +220,8 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-fn plot(file: &Path, out: &Path) -> Result<ExitCode, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
+    std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
     let mut r = open(file)?;
     let mut outcomes: Vec<(f64, u8)> = Vec::new();
     let mut reliability: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
@@ -278,7 +279,7 @@ fn plot(file: &Path, out: &Path) -> Result<ExitCode, String> {
             let _ = writeln!(text, "{hop},{p50:.1},{p99:.1},{max:.1},{}", v.len());
         }
         let path = out.join("latency.csv");
-        std::fs::write(&path, &text).map_err(|e| format!("{}: {e}", path.display()))?;
+        std::fs::write(&path, &text).with_context(|| path.display().to_string())?;
         print!("{text}");
         // Latency distributions: sorted values per hop (a CDF).
         let series: Vec<Series> = hops.iter().map(|(hop, v)| Series::line(*hop, v.iter().enumerate().map(|(i, x)| (100.0 * i as f64 / v.len().max(1) as f64, *x)).collect())).collect();

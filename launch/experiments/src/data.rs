@@ -1,30 +1,28 @@
 //! Reading what runs left behind (CSV files in the run directory) and the statistics of the
 //! reports.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-/// A CSV file as rows of named fields.
-pub struct Csv {
-    path: String,
-    header: Vec<String>,
-    rows: Vec<Vec<String>>,
+use rivals::results::read_trials;
+
+use crate::ExperimentError;
+
+/// A CSV file with a header, read with the `csv` crate, whose columns are looked up by name
+/// (the agents' records have one column per module, so their width is not fixed).
+pub struct Table {
+    path: PathBuf,
+    header: csv::StringRecord,
+    rows: Vec<csv::StringRecord>,
 }
 
-impl Csv {
+impl Table {
     /// Reads `path`; every row must have the header's number of fields.
-    pub fn read(path: &Path) -> Result<Csv, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut lines = text.lines();
-        let header: Vec<String> = lines.next().ok_or_else(|| format!("{}: empty file", path.display()))?.split(',').map(str::to_string).collect();
-        let mut rows = Vec::new();
-        for (i, line) in lines.enumerate() {
-            let row: Vec<String> = line.split(',').map(str::to_string).collect();
-            if row.len() != header.len() {
-                return Err(format!("{}:{}: {} fields, the header has {}", path.display(), i + 2, row.len(), header.len()));
-            }
-            rows.push(row);
-        }
-        Ok(Csv { path: path.display().to_string(), header, rows })
+    pub fn read(path: &Path) -> Result<Table, ExperimentError> {
+        let err = |source| ExperimentError::Csv { path: path.to_path_buf(), source };
+        let mut reader = csv::Reader::from_path(path).map_err(err)?;
+        let header = reader.headers().map_err(err)?.clone();
+        let rows = reader.records().collect::<Result<Vec<_>, _>>().map_err(err)?;
+        Ok(Table { path: path.to_path_buf(), header, rows })
     }
 
     /// Number of data rows.
@@ -32,26 +30,31 @@ impl Csv {
         self.rows.len()
     }
 
-    fn column(&self, name: &str) -> Result<usize, String> {
-        self.header.iter().position(|h| h == name).ok_or_else(|| format!("{}: no column {name:?}", self.path))
+    /// True if the file has a column `name`.
+    pub fn has(&self, name: &str) -> bool {
+        self.header.iter().any(|h| h == name)
+    }
+
+    fn data_error(&self, row: usize, message: String) -> ExperimentError {
+        ExperimentError::Data { path: self.path.clone(), line: row + 2, message }
     }
 
     /// Field `name` of row `row` as text.
-    pub fn text(&self, row: usize, name: &str) -> Result<&str, String> {
-        Ok(&self.rows[row][self.column(name)?])
+    pub fn text(&self, row: usize, name: &str) -> Result<&str, ExperimentError> {
+        let column = self.header.iter().position(|h| h == name).ok_or_else(|| self.data_error(row, format!("no column {name:?}")))?;
+        self.rows[row].get(column).ok_or_else(|| self.data_error(row, format!("no field {name:?}")))
     }
 
     /// Field `name` of row `row` as a number.
-    pub fn number(&self, row: usize, name: &str) -> Result<f64, String> {
+    pub fn number(&self, row: usize, name: &str) -> Result<f64, ExperimentError> {
         let v = self.text(row, name)?;
-        v.parse().map_err(|_| format!("{}:{}: {name} = {v:?} is not a number", self.path, row + 2))
+        v.parse().map_err(|_| self.data_error(row, format!("{name} = {v:?} is not a number")))
     }
 }
 
 /// Outcomes of a run's trials in order, from its `trials.csv`.
-pub fn outcomes(run_dir: &Path) -> Result<Vec<String>, String> {
-    let csv = Csv::read(&run_dir.join("trials.csv"))?;
-    (0..csv.len()).map(|r| csv.text(r, "outcome").map(str::to_string)).collect()
+pub fn outcomes(run_dir: &Path) -> Result<Vec<String>, ExperimentError> {
+    Ok(read_trials(run_dir)?.into_iter().map(|t| t.outcome).collect())
 }
 
 /// Rate of `what` over the last `window` trials, after every trial.
@@ -100,12 +103,14 @@ pub fn wilson(k: usize, n: usize) -> (f64, f64) {
 }
 
 /// Experiences per module the agent reported in its log (`experiences per module [a, b]`).
-pub fn module_experiences(run_dir: &Path, agent: &str) -> Result<Vec<u64>, String> {
+pub fn module_experiences(run_dir: &Path, agent: &str) -> Result<Vec<u64>, ExperimentError> {
     let path = run_dir.join("logs").join(format!("{agent}.log"));
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let line = text.lines().rev().find(|l| l.contains("experiences per module")).ok_or_else(|| format!("{}: no final summary line", path.display()))?;
+    let text = std::fs::read_to_string(&path).map_err(|source| ExperimentError::Io { path: path.clone(), source })?;
+    let found = text.lines().enumerate().filter(|(_, l)| l.contains("experiences per module")).last();
+    let (index, line) = found.ok_or_else(|| ExperimentError::Data { path: path.clone(), line: 0, message: "no final summary line".into() })?;
     let list = line.rsplit('[').next().unwrap_or("").trim_end_matches(']');
-    list.split(',').map(|v| v.trim().parse::<u64>().map_err(|_| format!("{}: cannot read {line:?}", path.display()))).collect()
+    let bad = || ExperimentError::Data { path: path.clone(), line: index + 1, message: format!("cannot read {line:?}") };
+    list.split(',').map(|v| v.trim().parse::<u64>().map_err(|_| bad())).collect()
 }
 
 #[cfg(test)]

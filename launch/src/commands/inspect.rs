@@ -2,6 +2,7 @@
 //! `rivals hz` and `rivals latency`. They join the run's bus as one more subscriber (lockstep
 //! sources do not wait for it; its queue overflows safely if it is slow).
 
+use anyhow::{Context as _, anyhow, bail};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -52,17 +53,17 @@ pub enum InspectCmd {
     },
 }
 
-fn join(run: &str) -> Result<Bus, String> {
-    let ctx = RunContext::new(run).map_err(|e| format!("--run: {e}"))?;
+fn join(run: &str) -> anyhow::Result<Bus> {
+    let ctx = RunContext::new(run).context("--run")?;
     if ctx.shm_entries().is_empty() {
-        return Err(format!("--run {run}: no running run with that id"));
+        bail!("--run {run}: no running run with that id");
     }
-    Bus::join(&ctx, &format!("inspect-{}", std::process::id())).map_err(|e| e.to_string())
+    Ok(Bus::join(&ctx, &format!("inspect-{}", std::process::id()))?)
 }
 
 /// What an inspector does with one typed subscriber.
 trait Visit {
-    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String>;
+    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()>;
 }
 
 /// Adapts a [`Visit`] to the contract's by-name dispatch.
@@ -73,16 +74,16 @@ struct ByName<'a, V: Visit> {
 }
 
 impl<V: Visit> TopicVisitor for ByName<'_, V> {
-    type Output = Result<(), String>;
+    type Output = anyhow::Result<()>;
     fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output {
         self.v.visit(self.bus, topic, self.info)
     }
 }
 
 /// Calls `v` with the typed topic of a service name.
-fn dispatch(bus: &Bus, name: &str, v: &mut impl Visit) -> Result<(), String> {
-    let info = topics::find(name).ok_or_else(|| format!("unknown service {name:?} (known: {})", topics::ALL_TOPICS.iter().map(|t| t.name).collect::<Vec<_>>().join(", ")))?;
-    topics::visit(name, ByName { bus, info, v }).unwrap_or_else(|| Err(format!("unknown service {name:?}")))
+fn dispatch(bus: &Bus, name: &str, v: &mut impl Visit) -> anyhow::Result<()> {
+    let info = topics::find(name).ok_or_else(|| anyhow!("unknown service {name:?} (known: {})", topics::ALL_TOPICS.iter().map(|t| t.name).collect::<Vec<_>>().join(", ")))?;
+    topics::visit(name, ByName { bus, info, v }).unwrap_or_else(|| Err(anyhow!("unknown service {name:?}")))
 }
 
 fn bytes_of<T>(v: &T) -> &[u8] {
@@ -91,16 +92,16 @@ fn bytes_of<T>(v: &T) -> &[u8] {
 }
 
 /// Receives on `sub` for `secs` (or until `stop` says so), calling `f` per sample.
-fn receive<T: Sample>(sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header, &T) -> bool) -> Result<(), String> {
-    let ws = waitset().map_err(|e| e.to_string())?;
-    let waiter = Waiter::new(&ws, &[sub]).map_err(|e| e.to_string())?;
+fn receive<T: Sample>(sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header, &T) -> bool) -> anyhow::Result<()> {
+    let ws = waitset()?;
+    let waiter = Waiter::new(&ws, &[sub])?;
     let end = Instant::now() + Duration::from_secs_f64(secs);
     loop {
         let left = end.saturating_duration_since(Instant::now());
-        if left.is_zero() || waiter.wait(left).map_err(|e| e.to_string())? == Wake::Stop {
+        if left.is_zero() || waiter.wait(left)? == Wake::Stop {
             return Ok(());
         }
-        while let Some(s) = sub.try_recv().map_err(|e| e.to_string())? {
+        while let Some(s) = sub.try_recv()? {
             if !f(s.user_header(), s.payload()) {
                 return Ok(());
             }
@@ -110,9 +111,9 @@ fn receive<T: Sample>(sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header,
 
 struct Row(Vec<String>);
 impl Visit for Row {
-    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String> {
-        let Some((pubs, subs)) = bus.peek(topic).map_err(|e| e.to_string())? else { return Ok(()) };
-        let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
+    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()> {
+        let Some((pubs, subs)) = bus.peek(topic)? else { return Ok(()) };
+        let sub = bus.subscriber(topic)?;
         let mut n = 0u64;
         receive(&sub, 1.0, |_, _| {
             n += 1;
@@ -125,9 +126,9 @@ impl Visit for Row {
 
 struct Echo(u64);
 impl Visit for Echo {
-    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> Result<(), String> {
-        let schema = Schema::parse(schema_json(info.type_name, info.size).ok_or("no layout")?.as_bytes())?;
-        let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
+    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()> {
+        let schema = Schema::parse(schema_json(info.type_name, info.size).context("no layout")?.as_bytes())?;
+        let sub = bus.subscriber(topic)?;
         let mut left = self.0;
         receive(&sub, 3600.0, |h, p| {
             let mut data = bytes_of(h).to_vec();
@@ -144,8 +145,8 @@ impl Visit for Echo {
 
 struct Hz(u64);
 impl Visit for Hz {
-    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, _: &TopicInfo) -> Result<(), String> {
-        let sub = bus.subscriber(topic).map_err(|e| e.to_string())?;
+    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, _: &TopicInfo) -> anyhow::Result<()> {
+        let sub = bus.subscriber(topic)?;
         for _ in 0..self.0 {
             let mut n = 0u64;
             receive(&sub, 1.0, |_, _| {
@@ -185,18 +186,18 @@ pub fn main(cmd: InspectCmd) -> ExitCode {
     }
 }
 
-fn latency(bus: &Bus, seconds: u64) -> Result<(), String> {
-    let subs = [bus.subscriber(&topics::COMMAND_PASSER).map_err(|e| e.to_string())?, bus.subscriber(&topics::COMMAND_INTERCEPTOR).map_err(|e| e.to_string())?];
-    let ws = waitset().map_err(|e| e.to_string())?;
-    let waiter = Waiter::new(&ws, &[&subs[0], &subs[1]]).map_err(|e| e.to_string())?;
+fn latency(bus: &Bus, seconds: u64) -> anyhow::Result<()> {
+    let subs = [bus.subscriber(&topics::COMMAND_PASSER)?, bus.subscriber(&topics::COMMAND_INTERCEPTOR)?];
+    let ws = waitset()?;
+    let waiter = Waiter::new(&ws, &[&subs[0], &subs[1]])?;
     let end = Instant::now() + Duration::from_secs(seconds);
     let (mut e2e, mut delivery) = (Vec::new(), Vec::new());
     while !end.saturating_duration_since(Instant::now()).is_zero() {
-        if waiter.wait(end.saturating_duration_since(Instant::now())).map_err(|e| e.to_string())? == Wake::Stop {
+        if waiter.wait(end.saturating_duration_since(Instant::now()))? == Wake::Stop {
             break;
         }
         for s in &subs {
-            while let Some(c) = s.try_recv().map_err(|e| e.to_string())? {
+            while let Some(c) = s.try_recv()? {
                 let h = c.user_header();
                 e2e.push(h.publish_ns.saturating_sub(h.origin_ns));
                 delivery.push(monotonic_ns().saturating_sub(h.publish_ns));
@@ -204,7 +205,7 @@ fn latency(bus: &Bus, seconds: u64) -> Result<(), String> {
         }
     }
     if e2e.is_empty() {
-        return Err("no command arrived".into());
+        bail!("no command arrived");
     }
     for (label, v) in [("camera frame published -> command published", &mut e2e), ("command published -> received here", &mut delivery)] {
         v.sort_unstable();

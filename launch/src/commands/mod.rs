@@ -1,0 +1,244 @@
+//! The command line of `rivals`: one variant per subcommand, each a few lines over the library
+//! or over a tool module of this binary.
+
+mod foxglove;
+mod inspect;
+mod log_tools;
+
+use std::os::unix::process::CommandExt as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context as _, bail};
+use clap::{Parser, Subcommand};
+use rivals::launch_file::{LaunchFile, ProcessSpec};
+use rivals::session::{self, LaunchOptions};
+use rivals::supervisor::RunOutcome;
+
+/// Rivals: simultaneous multi-agent learning on a zero-copy shared-memory runtime.
+#[derive(Parser, Debug)]
+#[command(name = "rivals", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Validate a launch file, then start its processes and supervise the run.
+    Launch(LaunchArgs),
+    /// Validate a launch file and print the process graph; start nothing.
+    Check(CheckArgs),
+    /// Remove shared memory and files left by runs whose launcher is gone.
+    Clean,
+    /// Inspect a recording (MCAP): info, echo, export, plot.
+    #[command(subcommand)]
+    Log(log_tools::LogCmd),
+    /// Replay a recording into a fresh run of the consumers of a launch file.
+    Replay(ReplayArgs),
+    /// Live introspection of a running run: topics, echo, hz, latency.
+    #[command(flatten)]
+    Inspect(inspect::InspectCmd),
+    /// Record a running run: attach the recorder to its services until the run ends.
+    Record(RecordArgs),
+    /// Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report
+    /// (`rivals-experiment`; `rivals experiment --help` lists its options).
+    #[command(disable_help_flag = true)]
+    Experiment {
+        /// Arguments of `rivals-experiment`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+}
+
+#[derive(clap::Args, Debug)]
+struct CheckArgs {
+    /// The launch file (TOML).
+    file: PathBuf,
+    /// Override a setting: `run.seed=3`, `process.sim.args=["--x"]` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+#[derive(clap::Args, Debug)]
+struct LaunchArgs {
+    #[command(flatten)]
+    check: CheckArgs,
+    /// Directory that receives `<run-id>/` (manifest, logs, results).
+    #[arg(long, default_value = "runs", env = "RIVALS_RUNS_DIR")]
+    runs_dir: PathBuf,
+    /// Run id (default: UTC time + random suffix). `[a-z0-9-]{1,32}`.
+    #[arg(long)]
+    run_id: Option<String>,
+    /// Do not echo process output to the terminal (it is still in the run's logs).
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct RecordArgs {
+    /// The run id (see `runs/`).
+    #[arg(long)]
+    run: String,
+    /// Output file (default: runs/<run-id>/recording.mcap).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Directory holding the run directories.
+    #[arg(long, default_value = "runs", env = "RIVALS_RUNS_DIR")]
+    runs_dir: PathBuf,
+    /// Only these services (comma-separated).
+    #[arg(long)]
+    topics: Option<String>,
+}
+
+#[derive(clap::Args, Debug)]
+struct ReplayArgs {
+    /// The recording.
+    file: PathBuf,
+    /// Launch file with the consumers (e.g. `launch/replay-perception.toml`); the replayer is
+    /// added to it as the process `replay`.
+    #[arg(long)]
+    into: PathBuf,
+    /// Services to replay (comma-separated; default: all in the file).
+    #[arg(long)]
+    topics: Option<String>,
+    /// Follow the recorded clock, X times faster.
+    #[arg(long, conflicts_with_all = ["as_fast_as_possible", "pace_on"])]
+    speed: Option<f64>,
+    /// Publish without pacing (consumers may drop samples).
+    #[arg(long)]
+    as_fast_as_possible: bool,
+    /// Lockstep pacing: frame k+1 goes out once these consumer outputs delivered frame k
+    /// (e.g. `percept/passer,percept/interceptor`). One of --pace-on, --speed and
+    /// --as-fast-as-possible is required.
+    #[arg(long)]
+    pace_on: Option<String>,
+    /// Directory that receives `<run-id>/`.
+    #[arg(long, default_value = "runs", env = "RIVALS_RUNS_DIR")]
+    runs_dir: PathBuf,
+    /// Run id.
+    #[arg(long)]
+    run_id: Option<String>,
+}
+
+/// Runs the parsed command line; the exit code is the command's.
+pub fn run(cli: Cli) -> ExitCode {
+    let result = match cli.command {
+        Cmd::Launch(args) => {
+            let opts = LaunchOptions { file: args.check.file, overrides: args.check.set, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet };
+            return launch(&opts);
+        }
+        Cmd::Check(args) => check(&args),
+        Cmd::Replay(args) => replay(args),
+        Cmd::Log(cmd) => return log_tools::main(cmd),
+        Cmd::Inspect(cmd) => return inspect::main(cmd),
+        Cmd::Record(args) => record(args),
+        Cmd::Experiment { args } => experiment(&args),
+        Cmd::Clean => {
+            let cleaned = rivals_bus::clean_stale_runs();
+            println!("removed the resources of {} stale run(s){}", cleaned.len(), if cleaned.is_empty() { String::new() } else { format!(": {}", cleaned.join(", ")) });
+            Ok(ExitCode::SUCCESS)
+        }
+    };
+    result.unwrap_or_else(|e| {
+        eprintln!("error: {e:#}");
+        ExitCode::from(2)
+    })
+}
+
+/// `rivals check FILE`: the graph as the launcher sees it.
+fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
+    let plan = session::check(&args.file, &args.set)?;
+    for p in &plan.processes {
+        println!("{} ({})", p.spec.name.get_ref(), p.exe.display());
+        for t in &p.publishes {
+            println!("  pub {t}");
+        }
+        for t in &p.subscribes {
+            println!("  sub {t}");
+        }
+    }
+    println!("{}: ok", args.file.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `rivals launch FILE`: one run, reported on the terminal.
+fn launch(opts: &LaunchOptions) -> ExitCode {
+    let finished = match session::launch(opts) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(e.exit_code());
+        }
+    };
+    if let Some(e) = &finished.results_error {
+        eprintln!("[rivals] {e}");
+    }
+    if let Some(line) = session::results_line(&finished).filter(|_| !opts.quiet) {
+        eprintln!("[rivals] {line}");
+    }
+    let (id, logs) = (&finished.run_id, finished.dir.path.join("logs"));
+    match &finished.outcome {
+        RunOutcome::Succeeded => eprintln!("[rivals] run {id} succeeded"),
+        RunOutcome::Failed(m) => eprintln!("[rivals] run {id} FAILED: {m} (logs: {})", logs.display()),
+        RunOutcome::Interrupted(s) => eprintln!("[rivals] run {id} interrupted by signal {s}"),
+    }
+    ExitCode::from(finished.outcome.exit_code() as u8)
+}
+
+/// `rivals replay FILE --into LAUNCH`: the launch file plus a replayer process, launched.
+fn replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
+    let text = std::fs::read_to_string(&args.into).with_context(|| format!("--into {}", args.into.display()))?;
+    let mut graph: LaunchFile = toml::from_str(&text).with_context(|| format!("--into {}", args.into.display()))?;
+    let file = std::fs::canonicalize(&args.file).unwrap_or(args.file.clone());
+    let mut replay_args = vec!["--file".to_string(), file.display().to_string()];
+    if let Some(t) = &args.topics {
+        replay_args.extend(["--topics".into(), t.clone()]);
+    }
+    match (args.speed, args.as_fast_as_possible, &args.pace_on) {
+        (Some(x), _, _) => replay_args.extend(["--speed".into(), x.to_string()]),
+        (None, true, _) => {}
+        (None, false, Some(p)) => replay_args.extend(["--pace-on".into(), p.clone()]),
+        (None, false, None) => bail!("give --pace-on TOPICS (lockstep), --speed X or --as-fast-as-possible"),
+    }
+    graph.process.push(ProcessSpec::new("replay", "rivals-replay").args(&replay_args));
+    // Next to the original, so relative executables resolve the same way.
+    let dir = args.into.parent().unwrap_or(Path::new("."));
+    let tmp = dir.join(format!(".replay-{}.toml", std::process::id()));
+    std::fs::write(&tmp, graph.to_toml()).with_context(|| tmp.display().to_string())?;
+    let opts = LaunchOptions { file: tmp.clone(), overrides: Vec::new(), runs_dir: args.runs_dir, run_id: args.run_id, quiet: false };
+    let code = launch(&opts);
+    let _ = std::fs::remove_file(&tmp);
+    Ok(code)
+}
+
+/// A program installed next to `rivals` (`cargo build` puts the workspace's binaries together).
+fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+    let me = std::env::current_exe().context("cannot find the rivals executable")?;
+    let exe = me.parent().map(|d| d.join(name)).filter(|p| p.exists());
+    exe.with_context(|| format!("{name} not found next to rivals; build it with `cargo build --release`"))
+}
+
+/// `rivals record --run ID`: starts `rivals-logger --attach` on that run's services.
+fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
+    let ctx = rivals_bus::RunContext::new(&args.run).context("--run")?;
+    if ctx.shm_entries().is_empty() {
+        bail!("--run {}: no running run with that id (no shared memory of it)", args.run);
+    }
+    let out = args.out.unwrap_or_else(|| args.runs_dir.join(&args.run).join("recording.mcap"));
+    let mut cmd = std::process::Command::new(sibling("rivals-logger")?);
+    cmd.arg("--attach").arg("--out").arg(&out).env(rivals_bus::Settings::RUN_ID, &args.run);
+    if let Some(t) = &args.topics {
+        cmd.arg("--topics").arg(t);
+    }
+    let status = cmd.status().context("cannot start rivals-logger")?;
+    Ok(if status.success() { ExitCode::SUCCESS } else { ExitCode::from(status.code().unwrap_or(1) as u8) })
+}
+
+/// `rivals experiment ...`: becomes `rivals-experiment ...` (the experiments are their own
+/// crate, which builds on this one's library).
+fn experiment(args: &[String]) -> anyhow::Result<ExitCode> {
+    let exe = sibling("rivals-experiment")?;
+    let err = std::process::Command::new(&exe).args(args).exec();
+    Err(err).with_context(|| format!("cannot start {}", exe.display()))
+}
