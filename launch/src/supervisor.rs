@@ -117,6 +117,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         run_dir: Some(dir.path.clone()),
         subscribers: counts,
         flow_control,
+        spin_us: None,
     };
     let env = ChildEnv { settings, quiet };
     let mut outcome = None;

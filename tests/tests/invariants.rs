@@ -1,6 +1,6 @@
-//! The architecture's invariants that the dependency graph shows (ARCHITECTURE.md,
-//! "Invariants"): the pure crates do not depend on iceoryx2, and node logic does not depend on
-//! the bus.
+//! The architecture's invariants that the dependency graph and the sources show
+//! (ARCHITECTURE.md, "Invariants"): the pure crates do not depend on iceoryx2, node logic does
+//! not depend on the bus, and library functions return typed errors.
 
 use std::process::Command;
 
@@ -37,4 +37,41 @@ fn node_logic_does_not_depend_on_the_bus() {
 #[test]
 fn the_bus_is_what_brings_iceoryx2() {
     assert!(dependencies("rivals-bus").iter().any(|d| d == "iceoryx2"), "the check above would pass vacuously");
+}
+
+/// Every `.rs` file below `dir`, recursively.
+fn rust_files(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+        let path = entry.expect("a directory entry").path();
+        if path.is_dir() {
+            rust_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+/// The public functions of the libraries return typed errors: no `pub fn` whose signature
+/// says `Result<_, String>`. The `rivals` binary's own modules (`launch/src/commands`,
+/// `main.rs` files) are not library API.
+#[test]
+fn library_functions_return_typed_errors() {
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let mut files = Vec::new();
+    for dir in ["shared", "launch/src", "launch/experiments/src"] {
+        rust_files(&root.join(dir), &mut files);
+    }
+    let library = |p: &std::path::Path| !p.ends_with("main.rs") && !p.components().any(|c| c.as_os_str() == "commands" || c.as_os_str() == "examples");
+    let mut offenders = Vec::new();
+    for file in files.iter().filter(|p| library(p)) {
+        let text = std::fs::read_to_string(file).expect("a source file");
+        for (i, line) in text.lines().enumerate() {
+            let public = line.trim_start().starts_with("pub fn");
+            if public && line.replace(' ', "").contains(",String>") && line.contains("Result<") {
+                offenders.push(format!("{}:{}: {}", file.strip_prefix(root).unwrap_or(file).display(), i + 1, line.trim()));
+            }
+        }
+    }
+    assert!(files.len() > 50, "only {} files found: the scan looks in the wrong place", files.len());
+    assert!(offenders.is_empty(), "public functions with String errors:\n{}", offenders.join("\n"));
 }

@@ -86,11 +86,6 @@ fn dispatch(bus: &Bus, name: &str, v: &mut impl Visit) -> anyhow::Result<()> {
     topics::visit(name, ByName { bus, info, v }).unwrap_or_else(|| Err(anyhow!("unknown service {name:?}")))
 }
 
-fn bytes_of<T>(v: &T) -> &[u8] {
-    // SAFETY: sample types are repr(C) plain data.
-    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }
-}
-
 /// Receives on `sub` for `secs` (or until `stop` says so), calling `f` per sample.
 fn receive<T: Sample>(sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header, &T) -> bool) -> anyhow::Result<()> {
     let ws = waitset()?;
@@ -131,8 +126,8 @@ impl Visit for Echo {
         let sub = bus.subscriber(topic)?;
         let mut left = self.0;
         receive(&sub, 3600.0, |h, p| {
-            let mut data = bytes_of(h).to_vec();
-            data.extend_from_slice(bytes_of(p));
+            let mut data = bytemuck::bytes_of(h).to_vec();
+            data.extend_from_slice(bytemuck::bytes_of(p));
             match schema.decode(&data) {
                 Ok(d) => println!("{}", d.to_line()),
                 Err(e) => eprintln!("cannot decode: {e}"),

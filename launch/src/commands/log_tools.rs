@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use rivals_recording::{ChannelInfo, GAP_TOPIC, Recording};
 
 use rivals::plot::{Chart, Series, line_chart};
+use rivals_node::stats::percentile;
 
 /// `rivals log` subcommands.
 #[derive(clap::Subcommand, Debug)]
@@ -212,14 +213,6 @@ fn export(file: &Path, format: &str, out: &Path, only: Option<&str>) -> anyhow::
     Ok(ExitCode::SUCCESS)
 }
 
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
-}
-
 fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
     let mut r = open(file)?;
@@ -275,7 +268,9 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
     if !hops.is_empty() {
         let mut text = String::from("hop,p50_us,p99_us,max_us,samples\n");
         for (hop, v) in hops.iter_mut() {
-            let (p50, p99, max) = (percentile(v, 0.5), percentile(v, 0.99), percentile(v, 1.0));
+            v.sort_by(f64::total_cmp);
+            let at = |q| percentile(v, q).unwrap_or(f64::NAN);
+            let (p50, p99, max) = (at(0.5), at(0.99), at(1.0));
             let _ = writeln!(text, "{hop},{p50:.1},{p99:.1},{max:.1},{}", v.len());
         }
         let path = out.join("latency.csv");

@@ -50,7 +50,7 @@ pub struct Bus {
 
 impl Bus {
     /// Joins the run `ctx` as a node named `name`. SIGINT / SIGTERM are caught by iceoryx2 and
-    /// reported by every wait as [`crate::Wake::Stop`] / by [`Bus::stop_requested`].
+    /// reported by every wait as [`crate::Wake::Stop`].
     pub fn join(ctx: &RunContext, name: &str) -> Result<Bus, BusError> {
         let config = ctx.iceoryx_config();
         let node_name = NodeName::new(name).map_err(|e| BusError::new(name, format!("invalid node name: {e:?}")))?;

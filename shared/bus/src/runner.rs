@@ -11,6 +11,7 @@ use std::cell::RefCell;
 use std::process::ExitCode;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
+use iceoryx2::prelude::{WaitSet, ipc};
 
 use rivals_contract::{Ack, Header, Sample, Topic, topics};
 use rivals_node::io::{RawInput, RawOutput, Transport, Wired};
@@ -167,7 +168,7 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
     let stall = Duration::from_secs_f64(args.stall_timeout_s);
     let (ended, extra) = match node.kind() {
         Kind::Source => run_source(node, &mut io, &transport, &bus, &settings, stall)?,
-        Kind::Reactive => (run_reactive(node, &mut io, &transport)?, String::new()),
+        Kind::Reactive => (run_reactive(node, &mut io, &transport, &settings)?, String::new()),
     };
     let summary = node.stop(&mut io, ended)?;
     println!("{summary}{extra}{}", if ended == Ended::Stopped { " (stopped)" } else { "" });
@@ -187,11 +188,20 @@ fn wait_for_subscribers(bus: &Bus, topic: &str, count: impl Fn() -> usize, want:
     Ok(())
 }
 
-fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport) -> Result<Ended, RunnerError> {
+/// A waiter on `subscribers` with the run's spin setting.
+fn waiter_for<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable], settings: &Settings) -> Result<Waiter<'a>, BusError> {
+    let w = Waiter::new(ws, subscribers)?;
+    Ok(match settings.spin_us {
+        Some(us) => w.with_spin(Duration::from_micros(us)),
+        None => w,
+    })
+}
+
+fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport, settings: &Settings) -> Result<Ended, RunnerError> {
     let waking = transport.waitables(&[Role::Wake]);
     let refs: Vec<&dyn Waitable> = waking.iter().map(|w| w.as_ref()).collect();
     let ws = waitset()?;
-    let waiter = Waiter::new(&ws, &refs)?;
+    let waiter = waiter_for(&ws, &refs, settings)?;
     loop {
         if waiter.wait(Duration::from_secs(3600))? == Wake::Stop {
             return Ok(Ended::Stopped);
@@ -215,8 +225,8 @@ fn run_source<N: Node>(
     let refs: Vec<&dyn Waitable> = barriers.iter().map(|w| w.as_ref()).collect();
     let ws = waitset()?;
     let waiter = match settings.mode.period() {
-        None => Waiter::new(&ws, &refs)?,
-        Some(p) => Waiter::new(&ws, &refs)?.with_interval(p)?,
+        None => waiter_for(&ws, &refs, settings)?,
+        Some(p) => waiter_for(&ws, &refs, settings)?.with_interval(p)?,
     };
     // A recorder in a lockstep run: pace on its acknowledgements, so the recording loses nothing.
     let acks: Option<Subscriber<Ack>> = match &settings.flow_control {
@@ -225,7 +235,7 @@ fn run_source<N: Node>(
     };
     let ack_ws = waitset()?;
     let ack_waiter = match &acks {
-        Some(a) => Some(Waiter::new(&ack_ws, &[a as &dyn Waitable])?),
+        Some(a) => Some(waiter_for(&ack_ws, &[a as &dyn Waitable], settings)?),
         None => None,
     };
     let mut acked: Option<u64> = None;

@@ -42,11 +42,6 @@ pub struct Waiter<'a> {
     spin: Duration,
 }
 
-/// The bounded poll before blocking: `RIVALS_SPIN_US` if set, else [`DEFAULT_SPIN`].
-fn spin_from_env() -> Duration {
-    std::env::var("RIVALS_SPIN_US").ok().and_then(|v| v.parse().ok()).map_or(DEFAULT_SPIN, Duration::from_micros)
-}
-
 impl<'a> Waiter<'a> {
     /// Attaches `subscribers` to `waitset`.
     pub fn new(waitset: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable]) -> Result<Self, BusError> {
@@ -58,7 +53,7 @@ impl<'a> Waiter<'a> {
                     .map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?,
             );
         }
-        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, interval: None, spin: spin_from_env() })
+        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, interval: None, spin: DEFAULT_SPIN })
     }
 
     /// Adds a periodic tick (realtime clock).

@@ -125,6 +125,8 @@ pub struct Settings {
     pub subscribers: BTreeMap<String, usize>,
     /// A recorder's flow-control topic (`log/ack`) when the graph has a recorder.
     pub flow_control: Option<String>,
+    /// How long a wait polls before it blocks, µs (`None`: the bus's default).
+    pub spin_us: Option<u64>,
 }
 
 impl Default for Settings {
@@ -138,6 +140,7 @@ impl Default for Settings {
             run_dir: None,
             subscribers: BTreeMap::new(),
             flow_control: None,
+            spin_us: None,
         }
     }
 }
@@ -153,6 +156,7 @@ pub const VARIABLES: &[(&str, &str)] = &[
     (Settings::RUN_DIR, "run directory"),
     (Settings::SUBSCRIBERS, "topic=count,..."),
     (Settings::FLOW_CONTROL, "recorder flow-control topic"),
+    (Settings::SPIN_US, "poll before blocking, us (tuning)"),
 ];
 
 impl Settings {
@@ -174,6 +178,8 @@ impl Settings {
     pub const SUBSCRIBERS: &'static str = "RIVALS_SUBSCRIBERS";
     /// Variable of [`Settings::flow_control`].
     pub const FLOW_CONTROL: &'static str = "RIVALS_FLOW_CONTROL";
+    /// Variable of [`Settings::spin_us`].
+    pub const SPIN_US: &'static str = "RIVALS_SPIN_US";
 
     /// Reads the settings from this process's environment.
     pub fn from_env() -> Result<Settings, SettingsError> {
@@ -211,6 +217,7 @@ impl Settings {
             run_dir: get(Self::RUN_DIR).filter(|v| !v.is_empty()).map(PathBuf::from),
             subscribers,
             flow_control,
+            spin_us: get(Self::SPIN_US).map(|v| parse(Self::SPIN_US, Some(v), 0, "microseconds")).transpose()?,
         })
     }
 
@@ -229,6 +236,9 @@ impl Settings {
         if let Some(d) = &self.run_dir {
             env.push((Self::RUN_DIR, d.display().to_string()));
         }
+        if let Some(us) = self.spin_us {
+            env.push((Self::SPIN_US, us.to_string()));
+        }
         env
     }
 
@@ -239,7 +249,7 @@ impl Settings {
 }
 
 /// Parses `topic=count,topic=count`; every entry must be well formed.
-pub fn parse_subscribers(spec: &str) -> Result<BTreeMap<String, usize>, String> {
+fn parse_subscribers(spec: &str) -> Result<BTreeMap<String, usize>, String> {
     let mut map = BTreeMap::new();
     for entry in spec.split(',').map(str::trim).filter(|e| !e.is_empty()) {
         let (k, v) = entry.split_once('=').ok_or_else(|| format!("entry {entry:?} is not topic=count"))?;
@@ -273,6 +283,7 @@ mod tests {
         s.subscribers.insert("camera/passer/front".into(), 2);
         s.flow_control = Some("log/ack".into());
         s.run_dir = Some("/tmp/x".into());
+        s.spin_us = Some(0);
         let env: Vec<(String, String)> = s.to_env().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         let m: HashMap<String, String> = env.into_iter().collect();
         assert_eq!(Settings::from_vars(|k| m.get(k).cloned()).unwrap(), s);
@@ -288,6 +299,8 @@ mod tests {
         assert!(e.contains("unknown mode"), "{e}");
         assert!(matches!(read(&[]), Err(SettingsError::Missing { var: "RIVALS_RUN_ID" })));
         assert!(read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_FLOW_CONTROL", "log/nack")]).is_err());
+        let e = read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_SPIN_US", "-5")]).unwrap_err().to_string();
+        assert!(e.contains("RIVALS_SPIN_US") && e.contains("-5"), "{e}");
     }
 
     #[test]

@@ -21,7 +21,7 @@ impl DeadlineStats {
 }
 
 /// The value at quantile `q` (0..=1, nearest rank) of sorted `values`.
-pub fn percentile(sorted: &[u64], q: f64) -> Option<u64> {
+pub fn percentile<T: Copy>(sorted: &[T], q: f64) -> Option<T> {
     if sorted.is_empty() {
         return None;
     }
@@ -75,7 +75,7 @@ mod tests {
         assert_eq!(percentile(&v, 0.5), Some(51));
         assert_eq!(percentile(&v, 0.99), Some(99));
         assert_eq!(percentile(&v, 1.0), Some(100));
-        assert_eq!(percentile(&[], 0.5), None);
+        assert_eq!(percentile::<u64>(&[], 0.5), None);
         let mut l = Latencies::default();
         l.record(3000);
         l.record(1000);

@@ -2,22 +2,13 @@
 //! computed from percept features only (what a real robot sees).
 
 use rivals_contract::{PerceptFeatures, VIS_BALL_OMNI, VIS_RECEIVER_LEFT_OMNI, VIS_RECEIVER_RIGHT_OMNI};
+use rivals_world::wrap_angle;
 
 /// A velocity command (m/s, m/s, rad/s in the robot frame).
 pub type Velocity = [f32; 3];
 
 const TURN_GAIN: f32 = 2.5;
 const SPEED: f32 = 0.5;
-
-fn wrap(a: f32) -> f32 {
-    let mut a = a % std::f32::consts::TAU;
-    if a > std::f32::consts::PI {
-        a -= std::f32::consts::TAU;
-    } else if a <= -std::f32::consts::PI {
-        a += std::f32::consts::TAU;
-    }
-    a
-}
 
 /// Turn towards the ball (gazing); with no ball in sight, spin to search for it.
 fn gaze(f: &PerceptFeatures, visible: u16) -> f32 {
@@ -40,7 +31,7 @@ fn receiver_offset(f: &PerceptFeatures, visible: u16, left: bool) -> Option<f32>
     } else {
         (f.receiver_right_omni_angle, VIS_RECEIVER_RIGHT_OMNI)
     };
-    (visible & flag != 0 && visible & VIS_BALL_OMNI != 0).then(|| wrap(angle - f.ball_omni_angle))
+    (visible & flag != 0 && visible & VIS_BALL_OMNI != 0).then(|| wrap_angle(angle - f.ball_omni_angle))
 }
 
 /// Passer: approach the ball head-on; the kicker fires when it enters the kick region. If a
@@ -95,7 +86,7 @@ pub fn block(f: &PerceptFeatures, visible: u16, left: bool) -> Velocity {
         return [0.0, 0.0, 1.5];
     }
     // On the line ball-receiver, the receiver is straight behind (pi away from the ball).
-    let error = wrap(std::f32::consts::PI - angle + f.ball_omni_angle);
+    let error = wrap_angle(std::f32::consts::PI - angle + f.ball_omni_angle);
     let keep = 1.2 * (f.ball_omni_dist - 0.7);
     [keep.clamp(-SPEED, SPEED), (1.5 * error).clamp(-SPEED, SPEED), gaze(f, visible)]
 }

@@ -2,7 +2,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rivals_world::{Pose, Robot, Vec2, World, WorldConfig, wrap_angle};
+use rivals_world::{Pose, Position, Robot, Vec2, World, WorldConfig, unit, wrap_angle};
 
 use crate::{Cameras, Features, render_and_perceive, state_indices};
 
@@ -30,7 +30,7 @@ pub fn random_scene(world: &mut World, rng: &mut ChaCha8Rng) {
     let c = world.config().clone();
     let (hx, hy) = (c.field_width / 2.0 - 0.2, c.field_length / 2.0 - 0.2);
     let pose = |rng: &mut ChaCha8Rng| Pose {
-        p: Vec2::new(rng.random_range(-hx..hx), rng.random_range(-hy..hy)),
+        p: Position::new(rng.random_range(-hx..hx), rng.random_range(-hy..hy)),
         theta: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
     };
     let passer = pose(rng);
@@ -38,13 +38,13 @@ pub fn random_scene(world: &mut World, rng: &mut ChaCha8Rng) {
     let ball = if rng.random_bool(0.5) {
         let d = rng.random_range(0.2..1.5);
         let a = passer.theta + rng.random_range(-0.7..0.7);
-        let p = passer.p + Vec2::from_angle(a) * d;
-        Vec2::new(p.x.clamp(-hx, hx), p.y.clamp(-hy, hy))
+        let p = passer.p + unit(a) * d;
+        Position::new(p.x.clamp(-hx, hx), p.y.clamp(-hy, hy))
     } else {
-        Vec2::new(rng.random_range(-hx..hx), rng.random_range(-hy..hy))
+        Position::new(rng.random_range(-hx..hx), rng.random_range(-hy..hy))
     };
     let r = *world.poses();
-    world.set_state([passer, interceptor, r[2], r[3]], ball, Vec2::default());
+    world.set_state([passer, interceptor, r[2], r[3]], ball, Vec2::zeros());
 }
 
 fn bearings(f: &Features) -> [Option<f64>; 4] {

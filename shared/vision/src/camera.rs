@@ -7,6 +7,7 @@
 //!   image left; a point at distance d appears at radius `R * d / (d + d0)` (compressive, so the
 //!   whole field fits).
 
+use nalgebra::{IsometryMatrix3, Matrix3, Point3, Rotation3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use rivals_world::{Pose, Robot, Vec2, World};
@@ -109,20 +110,35 @@ impl FrontCamera {
         self.width as f64 / 2.0 / (self.hfov / 2.0).tan()
     }
 
+    /// The rigid transform from the robot's frame (x forward, y left, z up; origin on the
+    /// ground below the lens) to the camera's (x right, y down, z along the optical axis).
+    pub fn extrinsics(&self) -> IsometryMatrix3<f64> {
+        let (s, c) = self.pitch.sin_cos();
+        // Rows: the camera's axes in the robot's frame (right, image-down, optical axis).
+        let rows = Matrix3::new(0.0, -1.0, 0.0, -s, 0.0, -c, c, 0.0, -s);
+        let rotation = Rotation3::from_matrix_unchecked(rows);
+        let lens = Vector3::new(0.0, 0.0, self.mount_height);
+        IsometryMatrix3::from_parts(Translation3::from(-(rotation * lens)), rotation)
+    }
+
+    /// The pinhole's projection matrix (pixels from camera coordinates, homogeneous).
+    pub fn intrinsics(&self) -> Matrix3<f64> {
+        let f = self.focal();
+        Matrix3::new(f, 0.0, self.width as f64 / 2.0, 0.0, f, self.height as f64 / 2.0, 0.0, 0.0, 1.0)
+    }
+
     /// Projects a ground point given in the robot frame (forward, left) with physical radius
     /// `size`; `None` if it is behind the camera or its centre falls outside the image.
     pub fn project(&self, local: Vec2, size: f64) -> Option<Projection> {
-        let (s, c) = self.pitch.sin_cos();
-        let z = local.x * c + self.mount_height * s;
-        let down = self.mount_height * c - local.x * s;
+        let in_camera = self.extrinsics().transform_point(&Point3::new(local.x, local.y, 0.0));
+        let z = in_camera.z;
         if z < 0.05 {
             return None;
         }
-        let f = self.focal();
-        let u = self.width as f64 / 2.0 - f * local.y / z;
-        let v = self.height as f64 / 2.0 + f * down / z;
+        let pixel = self.intrinsics() * in_camera.coords;
+        let (u, v) = (pixel.x / pixel.z, pixel.y / pixel.z);
         let inside = (0.0..self.width as f64).contains(&u) && (0.0..self.height as f64).contains(&v);
-        inside.then_some(Projection { u, v, radius: (f * size / z).max(0.8) })
+        inside.then_some(Projection { u, v, radius: (self.focal() * size / z).max(0.8) })
     }
 }
 
@@ -230,5 +246,43 @@ pub fn render_omni(cam: &OmniCamera, objects: &[Seen], image: &mut [u8]) {
     fill_field(image);
     for o in objects {
         disc(image, s, s, cam.project(o.local, o.size), o.class.colour());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The pinhole written out by hand: depth along the pitched optical axis, then similar
+    /// triangles. The nalgebra model must agree with it everywhere in view.
+    fn closed_form(cam: &FrontCamera, local: Vec2) -> Option<(f64, f64)> {
+        let (s, c) = cam.pitch.sin_cos();
+        let z = local.x * c + cam.mount_height * s;
+        let down = cam.mount_height * c - local.x * s;
+        let f = cam.focal();
+        (z >= 0.05).then(|| (cam.width as f64 / 2.0 - f * local.y / z, cam.height as f64 / 2.0 + f * down / z))
+    }
+
+    #[test]
+    fn the_front_camera_projects_like_a_pitched_pinhole() {
+        let cam = FrontCamera::default();
+        let mut seen = 0;
+        for i in 0..40 {
+            for j in -20..20 {
+                let local = Vec2::new(0.05 * i as f64, 0.05 * j as f64);
+                match (cam.project(local, 0.02), closed_form(&cam, local)) {
+                    (Some(p), Some((u, v))) => {
+                        assert!((p.u - u).abs() < 1e-9 && (p.v - v).abs() < 1e-9, "{local:?}: {p:?} vs ({u}, {v})");
+                        seen += 1;
+                    }
+                    (None, Some((u, v))) => assert!(!(0.0..64.0).contains(&u) || !(0.0..48.0).contains(&v), "{local:?} is in view at ({u}, {v})"),
+                    (Some(p), None) => panic!("{local:?} is behind the camera but projects to {p:?}"),
+                    (None, None) => {}
+                }
+            }
+        }
+        assert!(seen > 100, "only {seen} points in view");
+        let ahead = cam.project(Vec2::new(1.0, 0.0), 0.02).expect("a point ahead is in view");
+        assert!((ahead.u - 32.0).abs() < 1e-9, "straight ahead is the middle column: {ahead:?}");
     }
 }

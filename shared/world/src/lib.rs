@@ -15,5 +15,5 @@ mod geometry;
 mod sim;
 
 pub use config::{ConfigError, WorldConfig};
-pub use geometry::{Pose, Vec2, wrap_angle};
+pub use geometry::{Pose, Position, Vec2, angle_of, unit, wrap_angle};
 pub use sim::{Outcome, Robot, StepResult, World, primitive_action, PRIMITIVE_ACTIONS};

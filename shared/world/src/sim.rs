@@ -5,7 +5,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, WorldConfig};
-use crate::geometry::{Pose, Vec2, wrap_angle};
+use crate::geometry::{Pose, Position, Vec2, unit, wrap_angle};
 
 /// The robots, in wire order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,7 +59,7 @@ pub struct World {
     config: WorldConfig,
     rng: ChaCha8Rng,
     robots: [Pose; 4],
-    ball: Vec2,
+    ball: Position,
     ball_vel: Vec2,
     trial: u32,
     frame: u32,
@@ -74,8 +74,8 @@ impl World {
             config,
             rng: ChaCha8Rng::seed_from_u64(seed),
             robots: [Pose::default(); 4],
-            ball: Vec2::default(),
-            ball_vel: Vec2::default(),
+            ball: Position::origin(),
+            ball_vel: Vec2::zeros(),
             trial: 0,
             frame: 0,
             passer_kicked: false,
@@ -100,7 +100,7 @@ impl World {
     }
 
     /// Ball position.
-    pub fn ball(&self) -> Vec2 {
+    pub fn ball(&self) -> Position {
         self.ball
     }
 
@@ -120,7 +120,7 @@ impl World {
     }
 
     /// Overrides the state (tests and scene sampling).
-    pub fn set_state(&mut self, robots: [Pose; 4], ball: Vec2, ball_vel: Vec2) {
+    pub fn set_state(&mut self, robots: [Pose; 4], ball: Position, ball_vel: Vec2) {
         self.robots = robots;
         self.ball = ball;
         self.ball_vel = ball_vel;
@@ -135,7 +135,7 @@ impl World {
         let pj = c.position_jitter;
         let hj = c.heading_jitter;
         let pose = |p: [f64; 3], w: &mut World| Pose {
-            p: Vec2::new(p[0] + w.jitter(pj), p[1] + w.jitter(pj)),
+            p: Position::new(p[0] + w.jitter(pj), p[1] + w.jitter(pj)),
             theta: wrap_angle(p[2] + w.jitter(hj)),
         };
         let passer = pose(c.passer_start, self);
@@ -143,11 +143,11 @@ impl World {
         self.robots = [
             passer,
             interceptor,
-            Pose { p: Vec2::new(c.receiver_left[0], c.receiver_left[1]), theta: -std::f64::consts::FRAC_PI_2 },
-            Pose { p: Vec2::new(c.receiver_right[0], c.receiver_right[1]), theta: -std::f64::consts::FRAC_PI_2 },
+            Pose::new(c.receiver_left[0], c.receiver_left[1], -std::f64::consts::FRAC_PI_2),
+            Pose::new(c.receiver_right[0], c.receiver_right[1], -std::f64::consts::FRAC_PI_2),
         ];
-        self.ball = Vec2::new(c.ball_start[0] + self.jitter(pj), c.ball_start[1] + self.jitter(pj));
-        self.ball_vel = Vec2::default();
+        self.ball = Position::new(c.ball_start[0] + self.jitter(pj), c.ball_start[1] + self.jitter(pj));
+        self.ball_vel = Vec2::zeros();
     }
 
     /// Starts the next trial: Fig. 1's initial positions with seeded jitter.
@@ -165,7 +165,7 @@ impl World {
         let local = if speed > c.max_speed { local * (c.max_speed / speed) } else { local };
         let w = cmd[2].clamp(-c.max_turn, c.max_turn);
         let pose = &mut self.robots[i];
-        pose.p = pose.p + local.rotated(pose.theta) * c.dt;
+        pose.p += pose.to_field(local) * c.dt;
         pose.theta = wrap_angle(pose.theta + w * c.dt);
         let (hx, hy) = (c.field_width / 2.0 - c.robot_radius, c.field_length / 2.0 - c.robot_radius);
         pose.p.x = pose.p.x.clamp(-hx, hx);
@@ -202,7 +202,7 @@ impl World {
         self.ball = self.ball + self.ball_vel * c.dt;
         self.ball_vel = self.ball_vel * (-c.ball_friction * c.dt).exp();
         if self.ball_vel.norm() < c.ball_stop_speed {
-            self.ball_vel = Vec2::default();
+            self.ball_vel = Vec2::zeros();
         }
 
         for i in 0..2 {
@@ -219,15 +219,15 @@ impl World {
                 return result;
             }
             if in_kick_region {
-                self.ball_vel = Vec2::from_angle(pose.theta) * c.kick_speed;
-                self.ball = pose.p + Vec2::from_angle(pose.theta) * (body + c.kick_depth + 1e-3);
+                self.ball_vel = unit(pose.theta) * c.kick_speed;
+                self.ball = pose.p + unit(pose.theta) * (body + c.kick_depth + 1e-3);
                 self.passer_kicked = true;
                 result.passer_kicked = true;
             } else if dist < body {
                 // Pushed by the body: the ball is moved out and bounces off.
                 let n = (self.ball - pose.p) * (1.0 / dist.max(1e-9));
                 self.ball = pose.p + n * body;
-                let vn = self.ball_vel.dot(n);
+                let vn = self.ball_vel.dot(&n);
                 if vn < 0.0 {
                     self.ball_vel = self.ball_vel - n * (2.0 * vn);
                 }
@@ -253,13 +253,14 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::angle_of;
     use std::f64::consts::FRAC_PI_2;
 
     fn quiet() -> WorldConfig {
         WorldConfig { position_jitter: 0.0, heading_jitter: 0.0, ..WorldConfig::default() }
     }
 
-    fn world_with(passer: Pose, interceptor: Pose, ball: Vec2, vel: Vec2) -> World {
+    fn world_with(passer: Pose, interceptor: Pose, ball: Position, vel: Vec2) -> World {
         let mut w = World::new(quiet(), 1).unwrap();
         w.start_trial();
         let r = *w.poses();
@@ -268,7 +269,7 @@ mod tests {
     }
 
     const STILL: [f64; 3] = [0.0; 3];
-    const FAR: Pose = Pose { p: Vec2::new(1.8, -1.3), theta: 0.0 };
+    const FAR: Pose = Pose::new(1.8, -1.3, 0.0);
 
     #[test]
     fn primitive_actions_cover_the_27_combinations() {
@@ -280,26 +281,26 @@ mod tests {
 
     #[test]
     fn friction_slows_the_ball_exponentially_and_stops_it() {
-        let mut w = world_with(FAR, Pose { p: Vec2::new(-1.8, -1.3), theta: 0.0 }, Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0));
+        let mut w = world_with(FAR, Pose::new(-1.8, -1.3, 0.0), Position::new(0.0, 0.0), Vec2::new(1.0, 0.0));
         w.step(STILL, STILL);
         let expect = (-0.6f64 / 30.0).exp();
         assert!((w.ball_velocity().x - expect).abs() < 1e-12);
         for _ in 0..300 {
             w.step(STILL, STILL);
         }
-        assert_eq!(w.ball_velocity(), Vec2::default(), "the ball came to rest");
+        assert_eq!(w.ball_velocity(), Vec2::zeros(), "the ball came to rest");
     }
 
     #[test]
     fn the_kicker_fires_when_the_ball_enters_the_kick_region() {
-        let passer = Pose { p: Vec2::new(0.0, -1.0), theta: FAR_UP };
+        let passer = Pose::new(0.0, -1.0, FAR_UP);
         // Ball just inside the kick region in front of the passer.
-        let mut w = world_with(passer, FAR, Vec2::new(0.0, -1.0 + 0.12 + 0.035 + 0.03), Vec2::default());
+        let mut w = world_with(passer, FAR, Position::new(0.0, -1.0 + 0.12 + 0.035 + 0.03), Vec2::zeros());
         let r = w.step(STILL, STILL);
         assert!(r.passer_kicked);
         assert!((w.ball_velocity().y - 2.5).abs() < 1e-9 && w.ball_velocity().x.abs() < 1e-9);
         // Beside the robot (outside the half-angle): no kick.
-        let mut w = world_with(passer, FAR, Vec2::new(0.19, -1.0), Vec2::default());
+        let mut w = world_with(passer, FAR, Position::new(0.19, -1.0), Vec2::zeros());
         assert!(!w.step(STILL, STILL).passer_kicked);
     }
 
@@ -308,11 +309,11 @@ mod tests {
     #[test]
     fn a_kick_to_a_receiver_is_a_passer_success() {
         // Passer aimed at the right receiver (1.4, 1.1) from (0.4, -0.6).
-        let from = Vec2::new(0.4, -0.6);
-        let heading = (Vec2::new(1.4, 1.1) - from).angle();
+        let from = Position::new(0.4, -0.6);
+        let heading = angle_of(Position::new(1.4, 1.1) - from);
         let passer = Pose { p: from, theta: heading };
-        let ball = from + Vec2::from_angle(heading) * 0.18;
-        let mut w = world_with(passer, FAR, ball, Vec2::default());
+        let ball = from + unit(heading) * 0.18;
+        let mut w = world_with(passer, FAR, ball, Vec2::zeros());
         let mut outcome = None;
         for _ in 0..200 {
             if let Some(o) = w.step(STILL, STILL).outcome {
@@ -325,13 +326,13 @@ mod tests {
 
     #[test]
     fn the_interceptor_blocking_the_pass_way_wins() {
-        let from = Vec2::new(0.0, -0.6);
-        let heading = (Vec2::new(-1.4, 1.1) - from).angle();
+        let from = Position::new(0.0, -0.6);
+        let heading = angle_of(Position::new(-1.4, 1.1) - from);
         let passer = Pose { p: from, theta: heading };
-        let ball = from + Vec2::from_angle(heading) * 0.18;
+        let ball = from + unit(heading) * 0.18;
         // Interceptor standing on the line to the left receiver.
-        let block = Pose { p: from + Vec2::from_angle(heading) * 1.0, theta: 0.0 };
-        let mut w = world_with(passer, block, ball, Vec2::default());
+        let block = Pose { p: from + unit(heading) * 1.0, theta: 0.0 };
+        let mut w = world_with(passer, block, ball, Vec2::zeros());
         let mut outcome = None;
         for _ in 0..200 {
             if let Some(o) = w.step(STILL, STILL).outcome {
@@ -359,7 +360,7 @@ mod tests {
 
     #[test]
     fn a_ball_leaving_the_field_is_a_draw() {
-        let mut w = world_with(FAR, Pose { p: Vec2::new(-1.8, -1.3), theta: 0.0 }, Vec2::new(0.0, 1.4), Vec2::new(0.0, 2.0));
+        let mut w = world_with(FAR, Pose::new(-1.8, -1.3, 0.0), Position::new(0.0, 1.4), Vec2::new(0.0, 2.0));
         let mut outcome = None;
         for _ in 0..30 {
             if let Some(o) = w.step(STILL, STILL).outcome {
@@ -372,15 +373,15 @@ mod tests {
 
     #[test]
     fn robots_do_not_overlap_and_speeds_are_clamped() {
-        let a = Pose { p: Vec2::new(0.0, 0.0), theta: 0.0 };
-        let b = Pose { p: Vec2::new(0.5, 0.0), theta: std::f64::consts::PI };
-        let mut w = world_with(a, b, Vec2::new(-1.5, -1.2), Vec2::default());
+        let a = Pose::new(0.0, 0.0, 0.0);
+        let b = Pose::new(0.5, 0.0, std::f64::consts::PI);
+        let mut w = world_with(a, b, Position::new(-1.5, -1.2), Vec2::zeros());
         for _ in 0..60 {
             w.step([5.0, 0.0, 0.0], [5.0, 0.0, 0.0]);
             let d = (w.pose(Robot::Passer).p - w.pose(Robot::Interceptor).p).norm();
             assert!(d >= 0.24 - 1e-9, "overlap: {d}");
         }
-        let mut w = world_with(a, FAR, Vec2::new(-1.5, -1.2), Vec2::default());
+        let mut w = world_with(a, FAR, Position::new(-1.5, -1.2), Vec2::zeros());
         w.step([10.0, 0.0, 0.0], STILL);
         assert!((w.pose(Robot::Passer).p.x - 0.6 / 30.0).abs() < 1e-12, "clamped to max_speed");
     }
