@@ -66,8 +66,9 @@ fn library_functions_return_typed_errors() {
     for file in files.iter().filter(|p| library(p)) {
         let text = std::fs::read_to_string(file).expect("a source file");
         for (i, line) in text.lines().enumerate() {
-            let public = line.trim_start().starts_with("pub fn");
-            if public && line.replace(' ', "").contains(",String>") && line.contains("Result<") {
+            let returned = line.split_once("->").map(|(_, r)| r.replace(' ', "")).unwrap_or_default();
+            let string_error = returned.starts_with("Result<") && (returned.contains(",String>{") || returned.ends_with(",String>") || returned.contains(",String>where"));
+            if line.trim_start().starts_with("pub fn") && string_error {
                 offenders.push(format!("{}:{}: {}", file.strip_prefix(root).unwrap_or(file).display(), i + 1, line.trim()));
             }
         }
