@@ -69,6 +69,10 @@ pub struct RunSettings {
     /// Grace between SIGTERM and SIGKILL, per process.
     #[serde(default = "default_stop_timeout")]
     pub stop_timeout_ms: u64,
+    /// Stateful processes save their state every this many trials, so that a restarted
+    /// process rewinds the run only to the last such boundary (0: recovery off).
+    #[serde(default = "default_recovery_every")]
+    pub recovery_every: u32,
 }
 
 fn default_mode() -> String {
@@ -86,6 +90,9 @@ fn default_trials() -> u32 {
 fn default_stop_timeout() -> u64 {
     2000
 }
+fn default_recovery_every() -> u32 {
+    10
+}
 fn default_backoff() -> u64 {
     200
 }
@@ -98,6 +105,7 @@ impl Default for RunSettings {
             seed: default_seed(),
             trials: default_trials(),
             stop_timeout_ms: default_stop_timeout(),
+            recovery_every: default_recovery_every(),
         }
     }
 }

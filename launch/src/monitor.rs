@@ -61,9 +61,17 @@ pub enum MonitorError {
     Thread(String),
 }
 
+/// What the launcher tells the monitor thread.
+enum Control {
+    /// Stop watching.
+    Stop,
+    /// The run restarts after trial `.0`: forget later trials, then reply.
+    Rewind(u32, Sender<()>),
+}
+
 /// A running monitor.
 pub struct Monitor {
-    stop: Sender<()>,
+    control: Sender<Control>,
     handle: JoinHandle<Result<TrialLog, MonitorError>>,
 }
 
@@ -77,15 +85,15 @@ impl Monitor {
     /// event of the run is missed). `show` draws the bar on a terminal, or prints a line every
     /// tenth of the run otherwise.
     pub fn start(ctx: &RunContext, total_trials: u32, show: bool) -> Result<Monitor, MonitorError> {
-        let (stop, stop_rx) = bounded::<()>(1);
+        let (control, control_rx) = crossbeam_channel::unbounded::<Control>();
         let (ready_tx, ready_rx) = bounded::<Result<(), MonitorError>>(1);
         let ctx = ctx.clone();
         let handle = std::thread::Builder::new()
             .name("monitor".into())
-            .spawn(move || watch(&ctx, total_trials, show, &ready_tx, &stop_rx))
+            .spawn(move || watch(&ctx, total_trials, show, &ready_tx, &control_rx))
             .map_err(|e| MonitorError::Thread(format!("cannot start the monitor thread: {e}")))?;
         match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Monitor { stop, handle }),
+            Ok(Ok(())) => Ok(Monitor { control, handle }),
             Ok(Err(e)) => Err(e),
             Err(_) => Err(match handle.join() {
                 Ok(Err(e)) => e,
@@ -94,14 +102,23 @@ impl Monitor {
         }
     }
 
+    /// The run restarts after trial `trial` (the processes were stopped and start again from
+    /// that boundary): the monitor takes every event that arrived, then forgets the trials after
+    /// `trial`. Returns once that is done, so no event of the old run is counted after it.
+    pub fn rewind(&self, trial: u32) -> Result<(), MonitorError> {
+        let (done, wait) = bounded(1);
+        self.control.send(Control::Rewind(trial, done)).map_err(|_| MonitorError::Thread("the monitor thread is gone".into()))?;
+        wait.recv().map_err(|_| MonitorError::Thread("the monitor thread ended during a rewind".into()))
+    }
+
     /// Stops watching and returns what was seen.
     pub fn finish(self) -> Result<TrialLog, MonitorError> {
-        let _ = self.stop.send(());
+        let _ = self.control.send(Control::Stop);
         self.handle.join().map_err(|_| MonitorError::Thread("the monitor thread panicked".into()))?
     }
 }
 
-fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<(), MonitorError>>, stop: &Receiver<()>) -> Result<TrialLog, MonitorError> {
+fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<(), MonitorError>>, control: &Receiver<Control>) -> Result<TrialLog, MonitorError> {
     let setup = || -> Result<_, MonitorError> {
         let bus = Bus::join(ctx, "rivals-monitor")?;
         let events = bus.subscriber(&topics::TRIAL_EVENTS)?;
@@ -127,7 +144,12 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
     let mut total = total_trials;
     let mut log = TrialLog::default();
     loop {
-        let stopping = !matches!(stop.try_recv(), Err(TryRecvError::Empty));
+        let request = match control.try_recv() {
+            Ok(c) => Some(c),
+            Err(TryRecvError::Empty) => None,
+            Err(TryRecvError::Disconnected) => Some(Control::Stop),
+        };
+        let stopping = matches!(request, Some(Control::Stop));
         if !stopping {
             // Wake on the publisher's notification: receiving right away also connects this
             // subscriber to the publisher while it is alive (iceoryx2 connects lazily, and a
@@ -152,6 +174,12 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
             } else if kind == TrialEventKind::RunEnd {
                 log.run_ended = true;
             }
+        }
+        if let Some(Control::Rewind(trial, done)) = request {
+            log.trials.retain(|t| t.trial <= trial);
+            log.run_ended = false;
+            bar.set_position(log.trials.len() as u64);
+            let _ = done.send(());
         }
         if stopping {
             break;

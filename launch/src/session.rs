@@ -109,7 +109,11 @@ pub fn launch(opts: &LaunchOptions) -> Result<Finished, SessionError> {
         None
     };
     let observers: Vec<&str> = if monitor.is_some() { vec![events] } else { Vec::new() };
-    let supervised = supervisor::run(&plan, &ctx, &dir, opts.quiet, &observers);
+    let mut on_rewind = |trial: u32| match &monitor {
+        Some(m) => m.rewind(trial).map_err(std::io::Error::other),
+        None => Ok(()),
+    };
+    let supervised = supervisor::run(&plan, &ctx, &dir, opts.quiet, &observers, &mut on_rewind);
     let trial_log = monitor.map(Monitor::finish);
     let removed = ctx.remove_resources();
     tracing::debug!("removed {removed} shared-memory entries of run {run_id}");

@@ -72,8 +72,14 @@ fn describe(status: ExitStatus) -> String {
 
 /// Runs a validated plan to the end.
 /// `observers` are topics the launcher itself subscribes to (the monitor): lockstep publishers
-/// wait for them too.
-pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: &[&str]) -> std::io::Result<(RunOutcome, RunSummary)> {
+/// wait for them too. `on_rewind` is told the trial a lockstep run restarts after, once its
+/// processes are stopped and before they start again (the monitor forgets the later trials).
+///
+/// A process that fails and may restart (`restart = "on-failure"`) restarts alone, unless the
+/// run keeps recovery states ([`rivals_node::recovery`]): then every process is stopped and the
+/// whole run starts again from the last trial boundary they all saved, and repeats the lost
+/// trials exactly.
+pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: &[&str], on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<(RunOutcome, RunSummary)> {
     // Register before the first spawn so no SIGCHLD is missed.
     let mut signals = Signals::new([SIGINT, SIGTERM, SIGCHLD])?;
     let handle = signals.handle();
@@ -118,8 +124,12 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         subscribers: counts,
         flow_control,
         spin_us: None,
+        recovery_every: plan.run.recovery_every,
+        resume: None,
+        kill_at_frame: None,
     };
-    let env = ChildEnv { settings, quiet };
+    let mut env = ChildEnv { settings, quiet };
+    let lockstep = env.settings.mode.is_lockstep();
     let mut outcome = None;
     for slot in slots.iter_mut() {
         if let Err(e) = spawn(slot, &env) {
@@ -150,6 +160,15 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         if finishing.is_some_and(|f| now >= f) {
             outcome = Some(RunOutcome::Succeeded);
             break;
+        }
+        // A due restart in a run with recovery states rewinds the whole run.
+        let due = slots.iter().any(|s| matches!(s.state, State::Backoff(at) if now >= at));
+        let resume = if due && lockstep && finishing.is_none() { rivals_node::recovery::resume_point(&dir.path) } else { None };
+        if let (true, Some(trial)) = (due, resume) {
+            if let Err(e) = rewind(&mut slots, &mut env, &rx, stop_timeout, trial, &dir.path, on_rewind) {
+                outcome = Some(RunOutcome::Failed(format!("cannot restart the run from trial {trial}: {e}")));
+            }
+            continue;
         }
         // Restarts that are due.
         for slot in slots.iter_mut() {
@@ -212,6 +231,23 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         results: None,
     };
     Ok((outcome, summary))
+}
+
+/// Stops every process, rewinds the run to boundary `trial` and starts every process again from
+/// it.
+fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeout: Duration, trial: u32, run_dir: &std::path::Path, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<()> {
+    let failed: Vec<String> = slots.iter().filter(|s| matches!(s.state, State::Backoff(_))).map(|s| s.proc.spec.name.get_ref().clone()).collect();
+    eprintln!("[rivals] {}: rewinding the run to the end of trial {trial}", failed.join(", "));
+    let started = Instant::now();
+    teardown(slots, rx, stop_timeout);
+    on_rewind(trial)?;
+    rivals_node::recovery::forget_after(run_dir, trial);
+    env.settings.resume = Some(trial);
+    for slot in slots.iter_mut() {
+        spawn(slot, env)?;
+    }
+    eprintln!("[rivals] run restarted from the end of trial {trial} in {:.0} ms", started.elapsed().as_secs_f64() * 1e3);
+    Ok(())
 }
 
 /// What every child of the run gets: the run's settings (its name set per child).

@@ -162,18 +162,30 @@ fn truncated_and_corrupt_recordings_give_clear_errors_and_what_could_be_read() {
     let (code, info) = info_json(&s, &cut);
     assert_eq!(code, Some(3));
     assert!(info["status"].as_str().unwrap().contains("cut short") || info["status"].as_str().unwrap().contains("damaged"), "{info}");
-    // Corrupt bytes in the middle of the data.
-    let mut bad = bytes.clone();
-    let mid = bad.len() / 2;
-    for b in &mut bad[mid..mid + 64] {
-        *b ^= 0xa5;
+    // Corrupt bytes in the middle of the data are found.
+    let corrupt_at = |at: usize| {
+        let mut bad = bytes.clone();
+        for b in &mut bad[at..(at + 64).min(bytes.len())] {
+            *b ^= 0xa5;
+        }
+        let path = s.write("corrupt.mcap", "");
+        std::fs::write(&path, &bad).unwrap();
+        rivals(&s, &["log", "info", path.to_str().unwrap()])
+    };
+    let out = corrupt_at(bytes.len() / 2);
+    let (text, err) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(3), "{text}{err}");
+    assert!(text.contains("damaged") || text.contains("cut short"), "{:?}: {text}{err}", out.status);
+    // Wherever the damage is, the reader reports it: no panic, no abort on a corrupt length.
+    for k in 1..60 {
+        let out = corrupt_at(bytes.len() * k / 60);
+        let text = String::from_utf8_lossy(&out.stdout);
+        match out.status.code() {
+            Some(3) => assert!(text.contains("damaged") || text.contains("cut short"), "{text}"),
+            Some(0 | 2) => {}
+            other => panic!("corrupt at {}/60 of the file: exit {other:?}: {text}{}", k, String::from_utf8_lossy(&out.stderr)),
+        }
     }
-    let corrupt = s.write("corrupt.mcap", "");
-    std::fs::write(&corrupt, &bad).unwrap();
-    let out = rivals(&s, &["log", "info", corrupt.to_str().unwrap()]);
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert_ne!(out.status.code(), Some(101), "no panic: {text}");
-    assert!(text.contains("damaged") || text.contains("cut short"), "{text}");
     // Not a recording at all.
     let junk = s.write("junk.mcap", "this is not an mcap file");
     let out = rivals(&s, &["log", "info", junk.to_str().unwrap()]);

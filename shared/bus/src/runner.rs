@@ -209,6 +209,18 @@ fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: 
         if node.step(io)? == Flow::Finished {
             return Ok(Ended::Finished);
         }
+        inject_fault(io, settings);
+    }
+}
+
+/// Fault injection ([`Settings::kill_at_frame`]): once this process has published the frame,
+/// it dies as `kill -9` would kill it, with nothing cleaned up. A resuming process never does.
+fn inject_fault(io: &Wired<IoxTransport>, settings: &Settings) {
+    let due = settings.kill_at_frame.zip(io.last_sent()).is_some_and(|(at, sent)| sent >= at);
+    if due && settings.resume.is_none() {
+        eprintln!("fault injection: SIGKILL at frame {}", io.last_sent().unwrap_or(0));
+        // SAFETY: raise(3) on this process; SIGKILL cannot be caught, so nothing runs after.
+        unsafe { libc::raise(libc::SIGKILL) };
     }
 }
 
@@ -251,6 +263,7 @@ fn run_source<N: Node>(
         if node.step(io)? == Flow::Finished {
             break Ended::Finished;
         }
+        inject_fault(io, settings);
         let Some(frame) = io.last_sent() else { continue };
         if settings.mode.is_lockstep() {
             let deadline = Instant::now() + stall;

@@ -28,7 +28,7 @@ impl Module {
 }
 
 /// The choice made for one step.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Decision {
     /// Action to execute.
     pub action: u32,
@@ -202,8 +202,8 @@ impl LearningSystem {
         self.modules.iter_mut().map(|m| m.planner.solve(&m.model, tol, max)).collect()
     }
 
-    /// Checks a deserialised system and rebuilds its lookup tables.
-    pub(crate) fn rebuild(&mut self) -> Result<(), LearningError> {
+    /// Checks a deserialised system and rebuilds its lookup tables (serde leaves them out).
+    pub fn rebuild(&mut self) -> Result<(), LearningError> {
         self.config.validate()?;
         if self.modules.is_empty() || self.modules.len() > self.config.max_modules || self.assignments.len() != self.modules.len() {
             return Err(LearningError::Inconsistent("module count out of range".into()));

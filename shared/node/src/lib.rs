@@ -17,6 +17,7 @@ mod error;
 pub mod io;
 pub mod local;
 pub mod ports;
+pub mod recovery;
 pub mod settings;
 pub mod stats;
 

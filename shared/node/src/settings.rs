@@ -127,6 +127,14 @@ pub struct Settings {
     pub flow_control: Option<String>,
     /// How long a wait polls before it blocks, µs (`None`: the bus's default).
     pub spin_us: Option<u64>,
+    /// Stateful nodes save their state every this many trials (0: no recovery), see
+    /// [`crate::recovery`].
+    pub recovery_every: u32,
+    /// Resume from this trial boundary (set by the launcher when it restarts a run).
+    pub resume: Option<u32>,
+    /// Fault injection for tests: the process kills itself with SIGKILL once it has published
+    /// this frame (only when it is not resuming).
+    pub kill_at_frame: Option<u64>,
 }
 
 impl Default for Settings {
@@ -141,6 +149,9 @@ impl Default for Settings {
             subscribers: BTreeMap::new(),
             flow_control: None,
             spin_us: None,
+            recovery_every: 0,
+            resume: None,
+            kill_at_frame: None,
         }
     }
 }
@@ -157,6 +168,9 @@ pub const VARIABLES: &[(&str, &str)] = &[
     (Settings::SUBSCRIBERS, "topic=count,..."),
     (Settings::FLOW_CONTROL, "recorder flow-control topic"),
     (Settings::SPIN_US, "poll before blocking, us (tuning)"),
+    (Settings::RECOVERY_EVERY, "trials between recovery states (0: off)"),
+    (Settings::RESUME, "trial boundary to resume from"),
+    (Settings::KILL_AT_FRAME, "fault injection: SIGKILL self after this frame"),
 ];
 
 impl Settings {
@@ -180,6 +194,12 @@ impl Settings {
     pub const FLOW_CONTROL: &'static str = "RIVALS_FLOW_CONTROL";
     /// Variable of [`Settings::spin_us`].
     pub const SPIN_US: &'static str = "RIVALS_SPIN_US";
+    /// Variable of [`Settings::recovery_every`].
+    pub const RECOVERY_EVERY: &'static str = "RIVALS_RECOVERY_EVERY";
+    /// Variable of [`Settings::resume`].
+    pub const RESUME: &'static str = "RIVALS_RESUME_TRIAL";
+    /// Variable of [`Settings::kill_at_frame`].
+    pub const KILL_AT_FRAME: &'static str = "RIVALS_FAULT_KILL_AT_FRAME";
 
     /// Reads the settings from this process's environment.
     pub fn from_env() -> Result<Settings, SettingsError> {
@@ -218,6 +238,9 @@ impl Settings {
             subscribers,
             flow_control,
             spin_us: get(Self::SPIN_US).map(|v| parse(Self::SPIN_US, Some(v), 0, "microseconds")).transpose()?,
+            recovery_every: parse(Self::RECOVERY_EVERY, get(Self::RECOVERY_EVERY), d.recovery_every, "an unsigned integer")?,
+            resume: get(Self::RESUME).map(|v| parse(Self::RESUME, Some(v), 0, "a trial number")).transpose()?,
+            kill_at_frame: get(Self::KILL_AT_FRAME).map(|v| parse(Self::KILL_AT_FRAME, Some(v), 0, "a frame number")).transpose()?,
         })
     }
 
@@ -238,6 +261,13 @@ impl Settings {
         }
         if let Some(us) = self.spin_us {
             env.push((Self::SPIN_US, us.to_string()));
+        }
+        env.push((Self::RECOVERY_EVERY, self.recovery_every.to_string()));
+        if let Some(k) = self.resume {
+            env.push((Self::RESUME, k.to_string()));
+        }
+        if let Some(f) = self.kill_at_frame {
+            env.push((Self::KILL_AT_FRAME, f.to_string()));
         }
         env
     }
@@ -284,6 +314,9 @@ mod tests {
         s.flow_control = Some("log/ack".into());
         s.run_dir = Some("/tmp/x".into());
         s.spin_us = Some(0);
+        s.recovery_every = 10;
+        s.resume = Some(20);
+        s.kill_at_frame = Some(77);
         let env: Vec<(String, String)> = s.to_env().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         let m: HashMap<String, String> = env.into_iter().collect();
         assert_eq!(Settings::from_vars(|k| m.get(k).cloned()).unwrap(), s);

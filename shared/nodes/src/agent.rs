@@ -10,7 +10,10 @@ use rivals_learning::checkpoint;
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Settings};
 use rivals_policy::{ActionSet, Brain, Learner, Policy, agent_seed, fresh_learner};
 
-use crate::records::Records;
+use serde::{Deserialize, Serialize};
+
+use crate::boundary::Boundaries;
+use crate::records::{Records, RecordsMark};
 
 /// How an agent is built.
 #[derive(Debug, Clone)]
@@ -55,6 +58,20 @@ impl AgentOptions {
     }
 }
 
+/// What an agent keeps at a trial boundary: its whole brain (learner, random state, digest) and
+/// its bookkeeping. `B` is `&Brain` when saving, `Brain` when loading.
+#[derive(Serialize, Deserialize)]
+struct AgentState<B> {
+    brain: B,
+    frames: u64,
+    trials: u32,
+    outcomes: [u32; 4],
+    records: Option<RecordsMark>,
+}
+
+const STATE_MAGIC: &[u8; 8] = b"RIVALSAG";
+const STATE_VERSION: u32 = 1;
+
 /// The agent node.
 pub struct AgentNode {
     ports: Ports,
@@ -69,6 +86,7 @@ pub struct AgentNode {
     trials: u32,
     outcomes: [u32; 4],
     run_over: bool,
+    boundaries: Option<Boundaries>,
 }
 
 impl AgentNode {
@@ -78,7 +96,7 @@ impl AgentNode {
         let percepts = ports.input(&topics::percept(options.agent));
         let events = ports.input(&topics::TRIAL_EVENTS);
         let commands = ports.output(&topics::command(options.agent));
-        AgentNode { ports, percepts, events, commands, options, brain: None, records: None, checkpoint: None, frames: 0, trials: 0, outcomes: [0; 4], run_over: false }
+        AgentNode { ports, percepts, events, commands, options, brain: None, records: None, checkpoint: None, frames: 0, trials: 0, outcomes: [0; 4], run_over: false, boundaries: None }
     }
 
     /// An agent driven by `brain` as it is (the in-process pipeline builds brains itself).
@@ -123,6 +141,26 @@ impl AgentNode {
         Brain::new(o.agent, o.policy, learner, seed).map_err(NodeError::logic)
     }
 
+    /// Saves the agent's state at boundary `trial` (after the trial's records are written).
+    fn save_boundary(&mut self, trial: u32) -> Result<(), NodeError> {
+        let records = self.records.as_mut().map(Records::mark).transpose()?;
+        let (Some(b), Some(brain)) = (&self.boundaries, &self.brain) else { return Ok(()) };
+        b.save(trial, &AgentState { brain, frames: self.frames, trials: self.trials, outcomes: self.outcomes, records })
+    }
+
+    /// Restores the state of boundary `trial`; false if there is none (a fresh start).
+    fn restore_boundary(&mut self, trial: u32, records_dir: Option<&std::path::Path>, trace: bool) -> Result<bool, NodeError> {
+        let Some(b) = &self.boundaries else { return Ok(false) };
+        let Some(state) = b.load::<AgentState<Brain>>(trial)? else { return Ok(false) };
+        let o = &self.options;
+        self.brain = Some(state.brain.restored(o.agent, o.policy).map_err(NodeError::logic)?);
+        (self.frames, self.trials, self.outcomes) = (state.frames, state.trials, state.outcomes);
+        if let Some(dir) = records_dir {
+            self.records = Some(Records::resume(dir, o.agent, trace, state.records.unwrap_or_default())?);
+        }
+        Ok(true)
+    }
+
     fn brain_or_err(&mut self) -> Result<&mut Brain, NodeError> {
         self.brain.as_mut().ok_or_else(|| NodeError::logic("the agent was not started"))
     }
@@ -151,6 +189,9 @@ impl AgentNode {
                     if self.options.checkpoint_every > 0 && self.trials % self.options.checkpoint_every == 0 {
                         self.save()?;
                     }
+                    if self.boundaries.as_ref().is_some_and(|b| b.due(e.trial)) {
+                        self.save_boundary(e.trial)?;
+                    }
                 }
                 TrialEventKind::RunEnd => self.run_over = true,
             }
@@ -169,14 +210,25 @@ impl Node for AgentNode {
     }
 
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
-        if self.brain.is_none() {
-            self.brain = Some(self.build_brain(agent_seed(settings.seed, self.options.agent))?);
+        let agent = self.options.agent;
+        let trace = self.options.trace && self.options.policy == Policy::Learn;
+        let records_dir = settings.run_dir.as_ref().map(|d| d.join("agents"));
+        self.boundaries = if self.brain.is_none() { Boundaries::of(settings, agent.name(), STATE_MAGIC, STATE_VERSION) } else { None };
+        let resumed = match settings.resume {
+            Some(k) => self.restore_boundary(k, records_dir.as_deref(), trace)?,
+            None => false,
+        };
+        if !resumed {
+            if self.brain.is_none() {
+                self.brain = Some(self.build_brain(agent_seed(settings.seed, agent))?);
+            }
+            if let Some(dir) = &records_dir {
+                self.records = Some(Records::create(dir, agent, trace)?);
+            }
+            self.save_boundary(0)?;
         }
         if let Some(dir) = &settings.run_dir {
-            let agent = self.options.agent;
             self.checkpoint = Some(dir.join("checkpoints").join(format!("{}.ckpt", agent.name())));
-            let trace = self.options.trace && self.brain.as_ref().is_some_and(|b| b.learner().is_some());
-            self.records = Some(Records::create(&dir.join("agents"), agent, trace).map_err(NodeError::logic)?);
         }
         Ok(())
     }

@@ -3,6 +3,7 @@
 //! in-process [`pipeline`] wires the same types over memory. Nothing here knows of IPC.
 
 pub mod agent;
+mod boundary;
 pub mod logger;
 pub mod perception;
 pub mod pipeline;

@@ -156,6 +156,12 @@ impl Node for LoggerNode {
             (None, Some(d)) => d.join("recording.mcap"),
             (None, None) => PathBuf::from("recording.mcap"),
         };
+        // A run restarted from a trial boundary records into a new segment next to the first:
+        // what the first holds stays as it was.
+        if let Some(k) = settings.resume {
+            let stem = self.out.file_stem().map_or("recording".into(), |s| s.to_string_lossy().to_string());
+            self.out = self.out.with_file_name(format!("{stem}.after-trial-{k:06}.mcap"));
+        }
         let (writer, channels) = Writer::create(&self.out, &self.selected, !self.options.no_compression).map_err(NodeError::logic)?;
         for (tap, ch) in self.taps.iter_mut().zip(channels) {
             tap.channel = ch;

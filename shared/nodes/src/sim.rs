@@ -9,6 +9,9 @@ use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Command, 
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Kind, Node, NodeError, Output, Ports, Settings};
 use rivals_vision::{SceneConfig, render_front, render_omni, robot, scene};
 use rivals_world::World;
+use serde::{Deserialize, Serialize};
+
+use crate::boundary::Boundaries;
 
 /// What the simulator is told besides the run's settings.
 #[derive(Debug, Clone, Default)]
@@ -20,6 +23,23 @@ pub struct SimOptions {
     /// Stop after this many frames, cutting the trial in progress (0 = no limit).
     pub frames: u64,
 }
+
+/// What the simulator keeps at a trial boundary: with per-trial seeding the world needs only
+/// the trial number, the rest is the run's bookkeeping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct SimState {
+    /// Trials complete.
+    trial: u32,
+    /// The frame the next trial starts on.
+    frame: u64,
+    /// Outcomes so far, by wire value.
+    tally: [u32; 4],
+    /// The last trial's outcome and length.
+    last_outcome: Option<(Outcome, u32)>,
+}
+
+const STATE_MAGIC: &[u8; 8] = b"RIVALSIM";
+const STATE_VERSION: u32 = 1;
 
 /// The simulator node.
 pub struct SimNode {
@@ -40,6 +60,9 @@ pub struct SimNode {
     tally: [u32; 4],
     last_outcome: Option<(Outcome, u32)>,
     started: Option<Instant>,
+    boundaries: Option<Boundaries>,
+    /// The frame to publish first (a resumed run starts mid-way).
+    first_frame: u64,
 }
 
 fn velocity(c: &Command) -> [f64; 3] {
@@ -84,6 +107,8 @@ impl SimNode {
             tally: [0; 4],
             last_outcome: None,
             started: None,
+            boundaries: None,
+            first_frame: 0,
         }
     }
 
@@ -100,6 +125,11 @@ impl SimNode {
     /// Frames published so far.
     pub fn frames(&self) -> u64 {
         self.published.map_or(0, |f| f + 1)
+    }
+
+    fn state(&self, frame: u64) -> Result<SimState, NodeError> {
+        let trial = self.world.as_ref().ok_or_else(|| NodeError::logic("the simulator was not started"))?.trial();
+        Ok(SimState { trial, frame, tally: self.tally, last_outcome: self.last_outcome })
     }
 
     fn world(&mut self) -> Result<&mut World, NodeError> {
@@ -162,13 +192,28 @@ impl Node for SimNode {
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
         self.trials = self.options.trials.unwrap_or(settings.trials);
         let seed = self.options.seed.unwrap_or(settings.seed);
-        self.world = Some(World::new(self.cfg.world.clone(), seed).map_err(NodeError::logic)?);
+        let mut world = World::new(self.cfg.world.clone(), seed).map_err(NodeError::logic)?;
+        self.boundaries = Boundaries::of(settings, self.name(), STATE_MAGIC, STATE_VERSION);
+        if let Some(b) = &self.boundaries {
+            let resumed: Option<SimState> = match settings.resume {
+                Some(k) => b.load(k)?,
+                None => None,
+            };
+            match resumed {
+                Some(s) => {
+                    world.resume_after(s.trial);
+                    (self.tally, self.last_outcome, self.first_frame) = (s.tally, s.last_outcome, s.frame);
+                }
+                None => b.save(0, &SimState { trial: 0, frame: 0, tally: [0; 4], last_outcome: None })?,
+            }
+        }
+        self.world = Some(world);
         self.started = Some(Instant::now());
         Ok(())
     }
 
     fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
-        let mut frame = 0;
+        let mut frame = self.first_frame;
         if let Some(last) = self.published {
             // The commands of the frame published last (a late one of an older frame is stale).
             for i in 0..2 {
@@ -188,6 +233,10 @@ impl Node for SimNode {
                 self.last_outcome = Some((outcome, frames));
                 self.event(io, frame, TrialEventKind::End, outcome, frames, receiver)?;
                 self.in_trial = false;
+                let trial = self.world()?.trial();
+                if let Some(b) = self.boundaries.as_ref().filter(|b| b.due(trial)) {
+                    b.save(trial, &self.state(frame)?)?;
+                }
             } else if self.options.frames > 0 && frame >= self.options.frames {
                 return self.end_run(io, frame);
             }

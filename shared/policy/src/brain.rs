@@ -2,6 +2,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 use rivals_contract::{Agent, Command, MAX_MODULES, NONE_U16, Percept};
 
 use crate::PolicyError;
@@ -9,7 +10,7 @@ use crate::control;
 use crate::learner::{Learner, terminal_reward};
 
 /// What drives an agent.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Policy {
     /// The multi-module learning system.
     Learn,
@@ -68,7 +69,7 @@ impl Policy {
 }
 
 /// Action set of a learner.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ActionSet {
     /// Macro actions with ball-gazing control (passer 3, interceptor 2).
     Macro,
@@ -106,7 +107,7 @@ pub fn agent_seed(run_seed: u64, agent: Agent) -> u64 {
 }
 
 /// What happened in one trial, from this agent's side.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct TrialRecord {
     /// Trial number (1-based).
     pub trial: u32,
@@ -122,7 +123,9 @@ pub struct TrialRecord {
     pub decisions: u32,
 }
 
-/// One agent's policy.
+/// One agent's policy. It serialises whole (configuration, learner, random state, the trial in
+/// progress), so a checkpoint of it restores the agent exactly; see [`Brain::restored`].
+#[derive(Serialize, Deserialize)]
 pub struct Brain {
     agent: Agent,
     policy: Policy,
@@ -171,6 +174,18 @@ impl Brain {
         }
         let learner = if policy == Policy::Learn { learner } else { None };
         Ok(Brain { agent, policy, learner, rng: ChaCha8Rng::seed_from_u64(seed), block_left: false, trial: 0, current: TrialRecord::default(), last: None, digest: 0xcbf29ce484222325 })
+    }
+
+    /// Checks a deserialised brain against the agent and policy it must be, and rebuilds its
+    /// learner's lookup tables.
+    pub fn restored(mut self, agent: Agent, policy: Policy) -> Result<Brain, PolicyError> {
+        if self.agent != agent || self.policy != policy {
+            return Err(PolicyError::Mismatch(format!("the state is of the {} with {:?}, not the {} with {policy:?}", self.agent.name(), self.policy, agent.name())));
+        }
+        if let Some(l) = self.learner.take() {
+            self.learner = Some(l.restored()?);
+        }
+        Ok(self)
     }
 
     /// The agent.

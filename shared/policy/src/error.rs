@@ -29,6 +29,9 @@ pub enum PolicyError {
     /// The learner asked for a decision it did not make.
     #[error("the learner made no decision")]
     NoDecision,
+    /// A saved state does not belong to this agent.
+    #[error("{0}")]
+    Mismatch(String),
     /// The learning system refused.
     #[error(transparent)]
     Learning(#[from] LearningError),

@@ -4,6 +4,7 @@
 
 use rivals_contract::{Agent, Outcome, Percept};
 use rivals_learning::{Decision, Experience, LearningConfig, LearningError, LearningSystem};
+use serde::{Deserialize, Serialize};
 
 use crate::PolicyError;
 use crate::brain::ActionSet;
@@ -37,7 +38,7 @@ pub fn terminal_reward(agent: Agent, outcome: u8) -> f64 {
 }
 
 /// A running macro action.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct Running {
     state: u32,
     action: u32,
@@ -46,7 +47,7 @@ struct Running {
 }
 
 /// The learner side of an agent.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Learner {
     system: LearningSystem,
     macro_actions: bool,
@@ -60,6 +61,12 @@ impl Learner {
     /// Drives `system` with macro actions (`macro_actions`) or primitive ones.
     pub fn new(system: LearningSystem, macro_actions: bool, max_macro_frames: u32) -> Self {
         Learner { system, macro_actions, max_macro_frames: max_macro_frames.max(1), running: None, last: None, decisions: 0 }
+    }
+
+    /// Rebuilds the lookup tables of a deserialised learner.
+    pub fn restored(mut self) -> Result<Learner, LearningError> {
+        self.system.rebuild()?;
+        Ok(self)
     }
 
     /// The learning system.

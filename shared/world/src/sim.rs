@@ -57,6 +57,8 @@ pub fn primitive_action(a: u32) -> [f64; 3] {
 #[derive(Debug, Clone)]
 pub struct World {
     config: WorldConfig,
+    seed: u64,
+    /// The random stream of the trial in progress, seeded from (seed, trial).
     rng: ChaCha8Rng,
     robots: [Pose; 4],
     ball: Position,
@@ -66,12 +68,21 @@ pub struct World {
     passer_kicked: bool,
 }
 
+/// The seed of trial `trial`'s random stream (SplitMix64 of the pair).
+fn trial_seed(seed: u64, trial: u32) -> u64 {
+    let mut z = seed ^ (trial as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
 impl World {
     /// A world seeded with `seed`; call [`World::start_trial`] before stepping.
     pub fn new(config: WorldConfig, seed: u64) -> Result<World, ConfigError> {
         config.validate()?;
         let mut w = World {
             config,
+            seed,
             rng: ChaCha8Rng::seed_from_u64(seed),
             robots: [Pose::default(); 4],
             ball: Position::origin(),
@@ -87,6 +98,14 @@ impl World {
     /// The configuration.
     pub fn config(&self) -> &WorldConfig {
         &self.config
+    }
+
+    /// Continues as if trials `1..=trial` had been played: the next [`World::start_trial`]
+    /// starts trial `trial + 1`, exactly as it would have in an uninterrupted run.
+    pub fn resume_after(&mut self, trial: u32) {
+        self.trial = trial;
+        self.frame = 0;
+        self.passer_kicked = false;
     }
 
     /// Pose of a robot.
@@ -150,9 +169,12 @@ impl World {
         self.ball_vel = Vec2::zeros();
     }
 
-    /// Starts the next trial: Fig. 1's initial positions with seeded jitter.
+    /// Starts the next trial: Fig. 1's initial positions with jitter. Each trial's randomness
+    /// is seeded from the run's seed and the trial number alone, so a world can start any trial
+    /// without replaying the ones before it ([`World::resume_after`]).
     pub fn start_trial(&mut self) {
         self.trial += 1;
+        self.rng = ChaCha8Rng::seed_from_u64(trial_seed(self.seed, self.trial));
         self.frame = 0;
         self.passer_kicked = false;
         self.place();
@@ -402,6 +424,27 @@ mod tests {
         };
         assert_eq!(run(5), run(5));
         assert_ne!(run(5), run(6));
+    }
+
+    #[test]
+    fn a_resumed_world_starts_the_next_trial_as_the_uninterrupted_one() {
+        let mut played = World::new(WorldConfig::default(), 9).unwrap();
+        for _ in 0..4 {
+            played.start_trial();
+            for k in 0..30 {
+                played.step(primitive_action(k % 27), primitive_action(3));
+            }
+        }
+        played.start_trial();
+        let mut resumed = World::new(WorldConfig::default(), 9).unwrap();
+        resumed.resume_after(4);
+        resumed.start_trial();
+        assert_eq!(resumed.trial(), 5);
+        assert_eq!((resumed.ball(), resumed.poses()), (played.ball(), played.poses()));
+        let mut other = World::new(WorldConfig::default(), 9).unwrap();
+        other.resume_after(5);
+        other.start_trial();
+        assert_ne!(other.ball(), played.ball(), "each trial has its own jitter");
     }
 
     #[test]

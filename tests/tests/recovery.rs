@@ -1,0 +1,111 @@
+//! Fault injection: `kill -9` of any one process of a lockstep run, at a seeded random frame,
+//! and the run still ends with exactly the results of the uncrashed run (the learners' digests,
+//! `trials.csv`, `learning_curve.csv`, the agents' records), and leaves nothing behind.
+
+use std::sync::OnceLock;
+
+use rivals_tests::{Scratch, assert_nothing_left, logged_pids, rivals, unique_run_id};
+
+const TRIALS: u32 = 16;
+
+/// The main job (two learning agents) plus a recorder of the small services, in lockstep.
+fn graph() -> String {
+    let main = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml")).expect("launch/sim.toml");
+    format!(
+        "{main}\n[[process]]\nname = \"logger\"\nexe = \"rivals-logger\"\nargs = [\"--topics\", \"world/trial_events,percept/passer,percept/interceptor,command/passer,command/interceptor\"]\n"
+    )
+}
+
+/// What a run must reproduce.
+#[derive(Debug, PartialEq, Eq)]
+struct Results {
+    digests: Vec<String>,
+    files: Vec<(String, String)>,
+}
+
+/// Runs the graph, with `kill` = (process, frame) made to SIGKILL itself once; returns the
+/// results and the launcher's stderr.
+fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
+    let file = s.write("run.toml", &graph());
+    let id = unique_run_id("ft");
+    let trials = format!("run.trials={TRIALS}");
+    let mut args = vec!["launch".to_string(), file.display().to_string(), "--run-id".into(), id.clone(), "--set".into(), trials, "--set".into(), "run.recovery_every=4".into()];
+    if let Some((p, frame)) = kill {
+        for set in [format!("process.{p}.restart=\"on-failure\""), format!("process.{p}.max_restarts=1"), format!("process.{p}.env={{RIVALS_FAULT_KILL_AT_FRAME=\"{frame}\"}}")] {
+            args.extend(["--set".into(), set]);
+        }
+    }
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = rivals(s, &refs);
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout).to_string(), String::from_utf8_lossy(&out.stderr).to_string());
+    assert!(out.status.success(), "{kill:?}\n{stdout}\n{stderr}");
+    // The final summary lines of the agents (a stopped incarnation says so and does not count).
+    let mut digests: Vec<String> = stdout.lines().filter(|l| l.contains("digest") && !l.contains("(stopped)")).map(|l| l.split("digest ").nth(1).unwrap_or(l).to_string()).collect();
+    digests.sort();
+    assert_eq!(digests.len(), 2, "{stdout}");
+    let dir = s.path.join("runs").join(&id);
+    let files = ["trials.csv", "learning_curve.csv", "agents/passer.trials.csv", "agents/interceptor.trials.csv"]
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))))
+        .collect();
+    if let Some((p, _)) = kill {
+        let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+        assert!(summary.contains(&format!("[processes.{p}]\nrestarts = 1")), "{summary}");
+        if p == "logger" {
+            let segments = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("recording.after-trial-")).count();
+            assert_eq!(segments, 1, "the restarted recorder writes a second segment");
+        }
+    }
+    assert_nothing_left(&id, &logged_pids(&dir));
+    (Results { digests, files }, stderr)
+}
+
+fn reference() -> &'static Results {
+    static REFERENCE: OnceLock<Results> = OnceLock::new();
+    REFERENCE.get_or_init(|| run(&Scratch::new("ft-ref"), None).0)
+}
+
+/// A frame in the middle part of the run for `process`, from a fixed seed (SplitMix64).
+fn kill_frame(process: &str) -> u64 {
+    let mut z = process.bytes().fold(0x9e37_79b9_7f4a_7c15u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    150 + (z ^ (z >> 31)) % 1000
+}
+
+fn killed_run_equals_the_reference(process: &str) {
+    let frame = kill_frame(process);
+    let (results, stderr) = run(&Scratch::new(&format!("ft-{process}")), Some((process, frame)));
+    assert!(stderr.contains(&format!("process \"{process}\" killed by signal 9")), "{stderr}");
+    assert!(stderr.contains("rewinding the run to the end of trial"), "{stderr}");
+    let reference = reference();
+    assert_eq!(results.digests, reference.digests, "killed {process} at frame {frame}");
+    for ((name, got), (_, want)) in results.files.iter().zip(&reference.files) {
+        assert!(got == want, "killed {process} at frame {frame}: {name} differs\n--- got\n{got}\n--- want\n{want}");
+    }
+}
+
+#[test]
+fn killing_the_sim_changes_no_result() {
+    killed_run_equals_the_reference("sim");
+}
+
+#[test]
+fn killing_perception_changes_no_result() {
+    killed_run_equals_the_reference("perception");
+}
+
+#[test]
+fn killing_the_passer_changes_no_result() {
+    killed_run_equals_the_reference("passer");
+}
+
+#[test]
+fn killing_the_interceptor_changes_no_result() {
+    killed_run_equals_the_reference("interceptor");
+}
+
+#[test]
+fn killing_the_recorder_changes_no_result() {
+    killed_run_equals_the_reference("logger");
+}
