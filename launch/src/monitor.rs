@@ -3,6 +3,7 @@
 //! keeps every trial's outcome for the summary and the learning curve.
 
 use std::io::IsTerminal;
+use std::path::PathBuf;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -10,6 +11,8 @@ use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rivals_bus::{Bus, RunContext};
 use rivals_contract::{Outcome, TrialEventKind, topics};
+
+use crate::results::{TrialRow, write_csv};
 
 /// Trials over which the "so far" rates are computed (the paper's success rate window).
 pub const WINDOW: usize = 50;
@@ -53,6 +56,9 @@ pub enum MonitorError {
     /// Joining the run's bus or receiving its trial events failed.
     #[error("trial monitor: {0}")]
     Bus(#[from] rivals_bus::BusError),
+    /// The trial journal (`trials.csv`) could not be written.
+    #[error("trial monitor: {0}")]
+    Journal(String),
     /// A trial event carries a value this version does not know.
     #[error("trial monitor: malformed trial event: {0}")]
     Malformed(String),
@@ -84,13 +90,17 @@ impl Monitor {
     /// Subscribes to the run's trial events and returns once the subscription exists (so no
     /// event of the run is missed). `show` draws the bar on a terminal, or prints a line every
     /// tenth of the run otherwise.
-    pub fn start(ctx: &RunContext, total_trials: u32, show: bool) -> Result<Monitor, MonitorError> {
+    ///
+    /// `journal` is kept equal to the trials seen so far (`trials.csv` of the run directory,
+    /// so a launcher that dies leaves them for `rivals launch --resume`); `log` holds the trials
+    /// of a resumed run before its restart.
+    pub fn start(ctx: &RunContext, total_trials: u32, show: bool, journal: Option<PathBuf>, log: TrialLog) -> Result<Monitor, MonitorError> {
         let (control, control_rx) = crossbeam_channel::unbounded::<Control>();
         let (ready_tx, ready_rx) = bounded::<Result<(), MonitorError>>(1);
         let ctx = ctx.clone();
         let handle = std::thread::Builder::new()
             .name("monitor".into())
-            .spawn(move || watch(&ctx, total_trials, show, &ready_tx, &control_rx))
+            .spawn(move || watch(&ctx, total_trials, show, journal, log, &ready_tx, &control_rx))
             .map_err(|e| MonitorError::Thread(format!("cannot start the monitor thread: {e}")))?;
         match ready_rx.recv() {
             Ok(Ok(())) => Ok(Monitor { control, handle }),
@@ -118,7 +128,31 @@ impl Monitor {
     }
 }
 
-fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<(), MonitorError>>, control: &Receiver<Control>) -> Result<TrialLog, MonitorError> {
+/// The trials seen so far, as `trials.csv` rows.
+fn rows(log: &TrialLog) -> impl Iterator<Item = TrialRow> + '_ {
+    log.trials.iter().map(|t| TrialRow { trial: t.trial, outcome: t.outcome.name().to_string(), frames: t.frames })
+}
+
+/// Rewrites the journal from `log` (a start or a rewind).
+fn rewrite_journal(journal: &Option<PathBuf>, log: &TrialLog) -> Result<(), MonitorError> {
+    match journal {
+        Some(path) => write_csv(path, rows(log)).map_err(|e| MonitorError::Journal(e.to_string())),
+        None => Ok(()),
+    }
+}
+
+/// Appends the last trial of `log` to the journal.
+fn append_journal(journal: &Option<PathBuf>, log: &TrialLog) -> Result<(), MonitorError> {
+    let (Some(path), Some(row)) = (journal, rows(log).last()) else { return Ok(()) };
+    let err = |e: &dyn std::fmt::Display| MonitorError::Journal(format!("{}: {e}", path.display()));
+    let file = std::fs::OpenOptions::new().append(true).create(true).open(path).map_err(|e| err(&e))?;
+    let mut w = csv::WriterBuilder::new().has_headers(log.trials.len() == 1).from_writer(file);
+    w.serialize(row).map_err(|e| err(&e))?;
+    w.flush().map_err(|e| err(&e))
+}
+
+fn watch(ctx: &RunContext, total_trials: u32, show: bool, journal: Option<PathBuf>, mut log: TrialLog, ready: &Sender<Result<(), MonitorError>>, control: &Receiver<Control>) -> Result<TrialLog, MonitorError> {
+    rewrite_journal(&journal, &log)?;
     let setup = || -> Result<_, MonitorError> {
         let bus = Bus::join(ctx, "rivals-monitor")?;
         let events = bus.subscriber(&topics::TRIAL_EVENTS)?;
@@ -142,7 +176,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
             .progress_chars("=> "),
     );
     let mut total = total_trials;
-    let mut log = TrialLog::default();
+    bar.set_position(log.trials.len() as u64);
     loop {
         let request = match control.try_recv() {
             Ok(c) => Some(c),
@@ -166,6 +200,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
             if kind == TrialEventKind::End {
                 let outcome = e.outcome().map_err(|w| MonitorError::Malformed(format!("trial {}: {w}", e.trial)))?;
                 log.trials.push(TrialResult { trial: e.trial, outcome, frames: e.frames });
+                append_journal(&journal, &log)?;
                 bar.set_position(log.trials.len() as u64);
                 bar.set_message(rates_message(&log));
                 if show && !terminal && (log.trials.len() as u32) % (total / 10).max(1) == 0 {
@@ -178,6 +213,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, ready: &Sender<Result<
         if let Some(Control::Rewind(trial, done)) = request {
             log.trials.retain(|t| t.trial <= trial);
             log.run_ended = false;
+            rewrite_journal(&journal, &log)?;
             bar.set_position(log.trials.len() as u64);
             let _ = done.send(());
         }

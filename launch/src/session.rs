@@ -2,15 +2,16 @@
 //! directory, watch its trials, supervise its processes, clean its shared memory, write what
 //! it leaves behind. `rivals launch` and `rivals replay` are this function with arguments.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use rivals_bus::{RunContext, RunError};
-use rivals_contract::topics;
+use rivals_contract::{Outcome, topics};
+use rivals_node::recovery;
 
 use crate::launch_file::{self, LaunchError, Plan};
-use crate::monitor::{Monitor, MonitorError};
-use crate::results;
-use crate::run_dir::{self, RunDir, RunDirError, RunSummary};
+use crate::monitor::{Monitor, MonitorError, TrialLog, TrialResult};
+use crate::results::{self, read_trials};
+use crate::run_dir::{self, Manifest, RunDir, RunDirError, RunSummary};
 use crate::supervisor::{self, RunOutcome};
 
 /// What to launch and where.
@@ -26,6 +27,9 @@ pub struct LaunchOptions {
     pub run_id: Option<String>,
     /// No echo of process output and no progress on the terminal.
     pub quiet: bool,
+    /// Continue this run directory (its launcher died) instead of starting a new run: the file,
+    /// the overrides and the run id come from its manifest.
+    pub resume: Option<PathBuf>,
 }
 
 /// Why a launch did not get to run its processes, or could not finish its bookkeeping.
@@ -46,13 +50,24 @@ pub enum SessionError {
     /// The supervisor could not set up signal handling.
     #[error("supervisor: {0}")]
     Supervisor(std::io::Error),
+    /// The run directory cannot be resumed.
+    #[error("--resume {}: {message}", dir.display())]
+    Resume {
+        /// The run directory.
+        dir: PathBuf,
+        /// Why not.
+        message: String,
+    },
+    /// The results of the run cannot be read.
+    #[error(transparent)]
+    Results(#[from] results::ResultsError),
 }
 
 impl SessionError {
     /// The launcher's exit code: 2 for bad input (file, id, directory), 1 otherwise.
     pub fn exit_code(&self) -> u8 {
         match self {
-            SessionError::LaunchFile(_) | SessionError::RunId(RunError::InvalidRunId(_)) | SessionError::RunDir(_) => 2,
+            SessionError::LaunchFile(_) | SessionError::RunId(RunError::InvalidRunId(_)) | SessionError::RunDir(_) | SessionError::Resume { .. } => 2,
             _ => 1,
         }
     }
@@ -78,19 +93,62 @@ pub fn check(file: &std::path::Path, overrides: &[String]) -> Result<Plan, Launc
     launch_file::load(file, overrides)
 }
 
-/// Launches the file and supervises the run to its end.
-pub fn launch(opts: &LaunchOptions) -> Result<Finished, SessionError> {
+/// A run about to start: new, or resumed from its directory.
+struct Start {
+    plan: Plan,
+    run_id: String,
+    dir: RunDir,
+    resume: Option<u32>,
+    log: TrialLog,
+}
+
+fn new_run(opts: &LaunchOptions) -> Result<Start, SessionError> {
     let plan = launch_file::load(&opts.file, &opts.overrides)?;
+    let run_id = opts.run_id.clone().unwrap_or_else(run_dir::new_run_id);
+    RunContext::new(&run_id)?;
+    let dir = RunDir::create(&opts.runs_dir, &run_id)?;
+    dir.write_manifest(&run_id, &plan, &opts.overrides)?;
+    Ok(Start { plan, run_id, dir, resume: None, log: TrialLog::default() })
+}
+
+/// A run whose launcher died, continued from the last trial boundary its processes saved.
+fn resumed_run(path: &Path) -> Result<Start, SessionError> {
+    let refuse = |message: String| SessionError::Resume { dir: path.to_path_buf(), message };
+    let manifest = Manifest::read(path)?;
+    if RunSummary::read(path).is_ok_and(|s| s.succeeded()) {
+        return Err(refuse("the run already finished".into()));
+    }
+    let plan = launch_file::load(Path::new(&manifest.launch_file), &manifest.overrides)?;
+    if plan.resolved.to_toml() != manifest.launch.to_toml() {
+        return Err(refuse(format!("{} changed since the run started; resuming needs the same launch file", manifest.launch_file)));
+    }
+    let trial = recovery::resume_point(path).ok_or_else(|| refuse("no recovery state (recovery_every = 0, or no process saved one)".into()))?;
+    let mut log = TrialLog::default();
+    for row in read_trials(path)?.into_iter().filter(|r| r.trial <= trial) {
+        let outcome = Outcome::from_name(&row.outcome).ok_or_else(|| refuse(format!("trials.csv: trial {} has the outcome {:?}", row.trial, row.outcome)))?;
+        log.trials.push(TrialResult { trial: row.trial, outcome, frames: row.frames });
+    }
+    if log.trials.len() != trial as usize {
+        return Err(refuse(format!("trials.csv holds {} of the {trial} trials before the last boundary", log.trials.len())));
+    }
+    recovery::forget_after(path, trial);
+    Ok(Start { plan, run_id: manifest.run_id, dir: RunDir { path: path.to_path_buf() }, resume: Some(trial), log })
+}
+
+/// Launches the file (or resumes the run directory) and supervises the run to its end.
+pub fn launch(opts: &LaunchOptions) -> Result<Finished, SessionError> {
     let stale = rivals_bus::clean_stale_runs();
     if !stale.is_empty() {
         tracing::info!("removed leftovers of {} crashed run(s)", stale.len());
     }
-    let run_id = opts.run_id.clone().unwrap_or_else(run_dir::new_run_id);
+    let Start { plan, run_id, dir, resume, log } = match &opts.resume {
+        None => new_run(opts)?,
+        Some(path) => resumed_run(path)?,
+    };
     let ctx = RunContext::new(&run_id)?;
-    let dir = RunDir::create(&opts.runs_dir, &run_id)?;
-    dir.write_manifest(&run_id, &plan, &opts.overrides)?;
     if !opts.quiet {
-        eprintln!("[rivals] run {run_id}: {} processes, {} mode, seed {} -> {}", plan.processes.len(), plan.run.mode, plan.run.seed, dir.path.display());
+        let from = resume.map_or(String::new(), |k| format!(", resumed after trial {k}"));
+        eprintln!("[rivals] run {run_id}: {} processes, {} mode, seed {}{from} -> {}", plan.processes.len(), plan.run.mode, plan.run.seed, dir.path.display());
     }
     // Claim the run before anything of it exists in shared memory, so a concurrent launcher's
     // stale-run clean-up never takes it for the leftovers of a dead one.
@@ -98,7 +156,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<Finished, SessionError> {
     // Watch the trials if some process announces them.
     let events = topics::TRIAL_EVENTS.name;
     let monitor = if plan.processes.iter().any(|p| p.publishes.iter().any(|t| t == events)) {
-        match Monitor::start(&ctx, plan.run.trials, !opts.quiet) {
+        match Monitor::start(&ctx, plan.run.trials, !opts.quiet, Some(dir.path.join("trials.csv")), log) {
             Ok(m) => Some(m),
             Err(e) => {
                 ctx.remove_resources();
@@ -113,7 +171,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<Finished, SessionError> {
         Some(m) => m.rewind(trial).map_err(std::io::Error::other),
         None => Ok(()),
     };
-    let supervised = supervisor::run(&plan, &ctx, &dir, opts.quiet, &observers, &mut on_rewind);
+    let supervised = supervisor::run(&plan, &ctx, &dir, opts.quiet, &observers, resume, &mut on_rewind);
     let trial_log = monitor.map(Monitor::finish);
     let removed = ctx.remove_resources();
     tracing::debug!("removed {removed} shared-memory entries of run {run_id}");

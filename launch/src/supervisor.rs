@@ -72,14 +72,15 @@ fn describe(status: ExitStatus) -> String {
 
 /// Runs a validated plan to the end.
 /// `observers` are topics the launcher itself subscribes to (the monitor): lockstep publishers
-/// wait for them too. `on_rewind` is told the trial a lockstep run restarts after, once its
+/// wait for them too. `resume` starts every process from that trial boundary (a resumed run).
+/// `on_rewind` is told the trial a lockstep run restarts after, once its
 /// processes are stopped and before they start again (the monitor forgets the later trials).
 ///
 /// A process that fails and may restart (`restart = "on-failure"`) restarts alone, unless the
 /// run keeps recovery states ([`rivals_node::recovery`]): then every process is stopped and the
 /// whole run starts again from the last trial boundary they all saved, and repeats the lost
 /// trials exactly.
-pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: &[&str], on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<(RunOutcome, RunSummary)> {
+pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: &[&str], resume: Option<u32>, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<(RunOutcome, RunSummary)> {
     // Register before the first spawn so no SIGCHLD is missed.
     let mut signals = Signals::new([SIGINT, SIGTERM, SIGCHLD])?;
     let handle = signals.handle();
@@ -125,7 +126,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         flow_control,
         spin_us: None,
         recovery_every: plan.run.recovery_every,
-        resume: None,
+        resume,
         kill_at_frame: None,
     };
     let mut env = ChildEnv { settings, quiet };

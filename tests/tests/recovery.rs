@@ -4,7 +4,11 @@
 
 use std::sync::OnceLock;
 
-use rivals_tests::{Scratch, assert_nothing_left, logged_pids, rivals, unique_run_id};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use rivals_tests::{Scratch, assert_nothing_left, bin, logged_pids, rivals, unique_run_id, wait_until};
 
 const TRIALS: u32 = 16;
 
@@ -23,13 +27,31 @@ struct Results {
     files: Vec<(String, String)>,
 }
 
+/// The launcher's arguments for run `id` of the graph.
+fn launch_args(s: &Scratch, id: &str) -> Vec<String> {
+    let file = s.write("run.toml", &graph());
+    let trials = format!("run.trials={TRIALS}");
+    vec!["launch".to_string(), file.display().to_string(), "--run-id".into(), id.to_string(), "--set".into(), trials, "--set".into(), "run.recovery_every=4".into()]
+}
+
+/// What the run in `dir` produced, with the agents' final summary lines from `stdout`.
+fn results(dir: &Path, stdout: &str) -> Results {
+    // The final summary lines of the agents (a stopped incarnation says so and does not count).
+    let mut digests: Vec<String> = stdout.lines().filter(|l| l.contains("digest") && !l.contains("(stopped)")).map(|l| l.split("digest ").nth(1).unwrap_or(l).to_string()).collect();
+    digests.sort();
+    assert_eq!(digests.len(), 2, "{stdout}");
+    let files = ["trials.csv", "learning_curve.csv", "agents/passer.trials.csv", "agents/interceptor.trials.csv"]
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))))
+        .collect();
+    Results { digests, files }
+}
+
 /// Runs the graph, with `kill` = (process, frame) made to SIGKILL itself once; returns the
 /// results and the launcher's stderr.
 fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
-    let file = s.write("run.toml", &graph());
     let id = unique_run_id("ft");
-    let trials = format!("run.trials={TRIALS}");
-    let mut args = vec!["launch".to_string(), file.display().to_string(), "--run-id".into(), id.clone(), "--set".into(), trials, "--set".into(), "run.recovery_every=4".into()];
+    let mut args = launch_args(s, &id);
     if let Some((p, frame)) = kill {
         for set in [format!("process.{p}.restart=\"on-failure\""), format!("process.{p}.max_restarts=1"), format!("process.{p}.env={{RIVALS_FAULT_KILL_AT_FRAME=\"{frame}\"}}")] {
             args.extend(["--set".into(), set]);
@@ -39,15 +61,8 @@ fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
     let out = rivals(s, &refs);
     let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout).to_string(), String::from_utf8_lossy(&out.stderr).to_string());
     assert!(out.status.success(), "{kill:?}\n{stdout}\n{stderr}");
-    // The final summary lines of the agents (a stopped incarnation says so and does not count).
-    let mut digests: Vec<String> = stdout.lines().filter(|l| l.contains("digest") && !l.contains("(stopped)")).map(|l| l.split("digest ").nth(1).unwrap_or(l).to_string()).collect();
-    digests.sort();
-    assert_eq!(digests.len(), 2, "{stdout}");
     let dir = s.path.join("runs").join(&id);
-    let files = ["trials.csv", "learning_curve.csv", "agents/passer.trials.csv", "agents/interceptor.trials.csv"]
-        .iter()
-        .map(|f| (f.to_string(), std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))))
-        .collect();
+    let results = results(&dir, &stdout);
     if let Some((p, _)) = kill {
         let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
         assert!(summary.contains(&format!("[processes.{p}]\nrestarts = 1")), "{summary}");
@@ -57,7 +72,7 @@ fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
         }
     }
     assert_nothing_left(&id, &logged_pids(&dir));
-    (Results { digests, files }, stderr)
+    (results, stderr)
 }
 
 fn reference() -> &'static Results {
@@ -73,16 +88,20 @@ fn kill_frame(process: &str) -> u64 {
     150 + (z ^ (z >> 31)) % 1000
 }
 
+fn assert_same(results: &Results, what: &str) {
+    let reference = reference();
+    assert_eq!(results.digests, reference.digests, "{what}");
+    for ((name, got), (_, want)) in results.files.iter().zip(&reference.files) {
+        assert!(got == want, "{what}: {name} differs\n--- got\n{got}\n--- want\n{want}");
+    }
+}
+
 fn killed_run_equals_the_reference(process: &str) {
     let frame = kill_frame(process);
     let (results, stderr) = run(&Scratch::new(&format!("ft-{process}")), Some((process, frame)));
     assert!(stderr.contains(&format!("process \"{process}\" killed by signal 9")), "{stderr}");
     assert!(stderr.contains("rewinding the run to the end of trial"), "{stderr}");
-    let reference = reference();
-    assert_eq!(results.digests, reference.digests, "killed {process} at frame {frame}");
-    for ((name, got), (_, want)) in results.files.iter().zip(&reference.files) {
-        assert!(got == want, "killed {process} at frame {frame}: {name} differs\n--- got\n{got}\n--- want\n{want}");
-    }
+    assert_same(&results, &format!("killed {process} at frame {frame}"));
 }
 
 #[test]
@@ -108,4 +127,33 @@ fn killing_the_interceptor_changes_no_result() {
 #[test]
 fn killing_the_recorder_changes_no_result() {
     killed_run_equals_the_reference("logger");
+}
+
+/// `kill -9` of the launcher itself: its children die with it (nothing is left), and
+/// `rivals launch --resume RUN_DIR` continues the run to the same results.
+#[test]
+fn a_run_whose_launcher_was_killed_resumes_to_the_same_results() {
+    let s = Scratch::new("ft-launcher");
+    let id = unique_run_id("ftl");
+    let mut args = launch_args(&s, &id);
+    args.push("--quiet".into());
+    let mut launcher = Command::new(bin("rivals")).args(&args).current_dir(&s.path).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("start rivals");
+    let dir = s.path.join("runs").join(&id);
+    let halfway = wait_until(Duration::from_secs(120), || rivals_node::recovery::resume_point(&dir).is_some_and(|k| k >= TRIALS / 2));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(launcher.id() as libc::pid_t, libc::SIGKILL) };
+    let _ = launcher.wait();
+    assert!(halfway, "the run never reached trial {}", TRIALS / 2);
+    let pids = logged_pids(&dir);
+    let gone = |pid: &u32| unsafe { libc::kill(*pid as libc::pid_t, 0) } != 0;
+    assert!(wait_until(Duration::from_secs(10), || pids.iter().all(gone)), "the launcher's children outlived it: {pids:?}");
+
+    let out = rivals(&s, &["launch", "--resume", dir.to_str().unwrap()]);
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout).to_string(), String::from_utf8_lossy(&out.stderr).to_string());
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stderr.contains("resumed after trial"), "{stderr}");
+    assert_same(&results(&dir, &stdout), "resumed after the launcher was killed");
+    assert_nothing_left(&id, &logged_pids(&dir));
+    let again = rivals(&s, &["launch", "--resume", dir.to_str().unwrap()]);
+    assert_eq!(again.status.code(), Some(2), "a finished run is not resumed: {}", String::from_utf8_lossy(&again.stderr));
 }

@@ -62,8 +62,16 @@ struct CheckArgs {
 
 #[derive(clap::Args, Debug)]
 struct LaunchArgs {
-    #[command(flatten)]
-    check: CheckArgs,
+    /// The launch file (TOML).
+    #[arg(required_unless_present = "resume")]
+    file: Option<PathBuf>,
+    /// Override a setting: `run.seed=3`, `process.sim.args=["--x"]` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Continue the run in this run directory, whose launcher died, from the last trial
+    /// boundary its processes saved (launch file, overrides and run id from its manifest).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["file", "set", "run_id"])]
+    resume: Option<PathBuf>,
     /// Directory that receives `<run-id>/` (manifest, logs, results).
     #[arg(long, default_value = "runs", env = "RIVALS_RUNS_DIR")]
     runs_dir: PathBuf,
@@ -125,7 +133,7 @@ struct ReplayArgs {
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Cmd::Launch(args) => {
-            let opts = LaunchOptions { file: args.check.file, overrides: args.check.set, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet };
+            let opts = LaunchOptions { file: args.file.unwrap_or_default(), overrides: args.set, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet, resume: args.resume };
             return launch(&opts);
         }
         Cmd::Check(args) => check(&args),
@@ -206,7 +214,7 @@ fn replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     let dir = args.into.parent().unwrap_or(Path::new("."));
     let tmp = dir.join(format!(".replay-{}.toml", std::process::id()));
     std::fs::write(&tmp, graph.to_toml()).with_context(|| tmp.display().to_string())?;
-    let opts = LaunchOptions { file: tmp.clone(), overrides: Vec::new(), runs_dir: args.runs_dir, run_id: args.run_id, quiet: false };
+    let opts = LaunchOptions { file: tmp.clone(), overrides: Vec::new(), runs_dir: args.runs_dir, run_id: args.run_id, quiet: false, resume: None };
     let code = launch(&opts);
     let _ = std::fs::remove_file(&tmp);
     Ok(code)
