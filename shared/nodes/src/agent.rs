@@ -144,7 +144,7 @@ impl AgentNode {
     /// Saves the agent's state at boundary `trial` (after the trial's records are written).
     fn save_boundary(&mut self, trial: u32) -> Result<(), NodeError> {
         let records = self.records.as_mut().map(Records::mark).transpose()?;
-        let (Some(b), Some(brain)) = (&self.boundaries, &self.brain) else { return Ok(()) };
+        let (Some(b), Some(brain)) = (&mut self.boundaries, &self.brain) else { return Ok(()) };
         b.save(trial, &AgentState { brain, frames: self.frames, trials: self.trials, outcomes: self.outcomes, records })
     }
 
@@ -259,6 +259,9 @@ impl Node for AgentNode {
         }
         let brain = self.brain.as_ref().ok_or_else(|| NodeError::logic("the agent was not started"))?;
         let assigned = brain.learning_system().map(|s| format!(", experiences per module {:?}", s.assignments())).unwrap_or_default();
+        if let Some(b) = &self.boundaries {
+            eprintln!("{}: {}", self.options.agent.name(), b.report());
+        }
         let o = &self.outcomes;
         Ok(format!(
             "{}: {} trials, {} frames, passer {} interceptor {} draw {}, {} percepts lost, digest {:016x}{assigned}",

@@ -2,6 +2,7 @@
 //! files written atomically, the last few kept.
 
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 use rivals_learning::checkpoint;
 use rivals_node::{NodeError, Settings, recovery};
@@ -16,6 +17,8 @@ pub struct Boundaries {
     every: u32,
     magic: &'static [u8; 8],
     version: u32,
+    saved: u32,
+    spent: Duration,
 }
 
 impl Boundaries {
@@ -25,7 +28,7 @@ impl Boundaries {
     pub fn of(settings: &Settings, name: &str, magic: &'static [u8; 8], version: u32) -> Option<Boundaries> {
         let run_dir = settings.run_dir.clone().filter(|_| settings.recovery_every > 0)?;
         let process = if settings.process.is_empty() { name.to_string() } else { settings.process.clone() };
-        Some(Boundaries { run_dir, process, every: settings.recovery_every, magic, version })
+        Some(Boundaries { run_dir, process, every: settings.recovery_every, magic, version, saved: 0, spent: Duration::ZERO })
     }
 
     /// True if the node saves at the end of `trial`.
@@ -34,14 +37,22 @@ impl Boundaries {
     }
 
     /// Saves `state` as this node's state at boundary `trial`, then prunes older ones.
-    pub fn save<T: Serialize + ?Sized>(&self, trial: u32, state: &T) -> Result<(), NodeError> {
+    pub fn save<T: Serialize + ?Sized>(&mut self, trial: u32, state: &T) -> Result<(), NodeError> {
+        let started = Instant::now();
         let path = recovery::boundary_path(&self.run_dir, &self.process, trial);
         // Atomic against a crash of this process (rename), not synced to disk: a boundary
         // protects a run against process faults, and an fsync per boundary would cost more
         // than the state's serialisation.
         checkpoint::write_atomic(&path, &checkpoint::encode(self.magic, self.version, state), false).map_err(NodeError::logic)?;
         recovery::prune(&self.run_dir, &self.process);
+        self.saved += 1;
+        self.spent += started.elapsed();
         Ok(())
+    }
+
+    /// For the node's summary line: how many states were saved and the time it took.
+    pub fn report(&self) -> String {
+        format!("{} recovery states saved in {:.1} ms", self.saved, self.spent.as_secs_f64() * 1e3)
     }
 
     /// The state saved at boundary `trial`. Boundary 0 is the start of the run: a node without

@@ -194,7 +194,7 @@ impl Node for SimNode {
         let seed = self.options.seed.unwrap_or(settings.seed);
         let mut world = World::new(self.cfg.world.clone(), seed).map_err(NodeError::logic)?;
         self.boundaries = Boundaries::of(settings, self.name(), STATE_MAGIC, STATE_VERSION);
-        if let Some(b) = &self.boundaries {
+        if let Some(b) = self.boundaries.as_mut() {
             let resumed: Option<SimState> = match settings.resume {
                 Some(k) => b.load(k)?,
                 None => None,
@@ -234,8 +234,11 @@ impl Node for SimNode {
                 self.event(io, frame, TrialEventKind::End, outcome, frames, receiver)?;
                 self.in_trial = false;
                 let trial = self.world()?.trial();
-                if let Some(b) = self.boundaries.as_ref().filter(|b| b.due(trial)) {
-                    b.save(trial, &self.state(frame)?)?;
+                if self.boundaries.as_ref().is_some_and(|b| b.due(trial)) {
+                    let state = self.state(frame)?;
+                    if let Some(b) = self.boundaries.as_mut() {
+                        b.save(trial, &state)?;
+                    }
                 }
             } else if self.options.frames > 0 && frame >= self.options.frames {
                 return self.end_run(io, frame);
@@ -258,6 +261,9 @@ impl Node for SimNode {
         let frame = self.frames();
         if self.world.is_some() {
             self.end_run(io, frame)?;
+        }
+        if let Some(b) = &self.boundaries {
+            eprintln!("sim: {}", b.report());
         }
         let secs = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         let t = &self.tally;
