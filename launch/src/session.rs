@@ -30,6 +30,8 @@ pub struct LaunchOptions {
     /// Continue this run directory (its launcher died) instead of starting a new run: the file,
     /// the overrides and the run id come from its manifest.
     pub resume: Option<PathBuf>,
+    /// Clear an existing run directory of the same id first (otherwise it is refused).
+    pub overwrite: bool,
 }
 
 /// Why a launch did not get to run its processes, or could not finish its bookkeeping.
@@ -58,6 +60,9 @@ pub enum SessionError {
         /// Why not.
         message: String,
     },
+    /// A run directory with this id exists already.
+    #[error("{}: a run with this id exists; pick another --run-id, pass --overwrite to replace it, or --resume it", .0.display())]
+    Exists(PathBuf),
     /// The results of the run cannot be read.
     #[error(transparent)]
     Results(#[from] results::ResultsError),
@@ -67,7 +72,7 @@ impl SessionError {
     /// The launcher's exit code: 2 for bad input (file, id, directory), 1 otherwise.
     pub fn exit_code(&self) -> u8 {
         match self {
-            SessionError::LaunchFile(_) | SessionError::RunId(RunError::InvalidRunId(_)) | SessionError::RunDir(_) | SessionError::Resume { .. } => 2,
+            SessionError::LaunchFile(_) | SessionError::RunId(RunError::InvalidRunId(_)) | SessionError::RunDir(_) | SessionError::Resume { .. } | SessionError::Exists(_) | SessionError::RunId(RunError::Live { .. }) => 2,
             _ => 1,
         }
     }
@@ -105,7 +110,19 @@ struct Start {
 fn new_run(opts: &LaunchOptions) -> Result<Start, SessionError> {
     let plan = launch_file::load(&opts.file, &opts.overrides)?;
     let run_id = opts.run_id.clone().unwrap_or_else(run_dir::new_run_id);
-    RunContext::new(&run_id)?;
+    // Claim the run before anything of it exists, so a second launcher of the same id is
+    // refused and a concurrent launcher's stale-run clean-up never takes it for a dead one.
+    let ctx = RunContext::new(&run_id)?;
+    ctx.claim(std::process::id())?;
+    let path = opts.runs_dir.join(&run_id);
+    let used = std::fs::read_dir(&path).is_ok_and(|mut d| d.next().is_some());
+    if used && !opts.overwrite {
+        ctx.remove_resources();
+        return Err(SessionError::Exists(path));
+    }
+    if used {
+        std::fs::remove_dir_all(&path).map_err(|source| RunDirError::Io { path: path.clone(), source })?;
+    }
     let dir = RunDir::create(&opts.runs_dir, &run_id)?;
     dir.write_manifest(&run_id, &plan, &opts.overrides)?;
     Ok(Start { plan, run_id, dir, resume: None, log: TrialLog::default() })
@@ -115,6 +132,7 @@ fn new_run(opts: &LaunchOptions) -> Result<Start, SessionError> {
 fn resumed_run(path: &Path) -> Result<Start, SessionError> {
     let refuse = |message: String| SessionError::Resume { dir: path.to_path_buf(), message };
     let manifest = Manifest::read(path)?;
+    RunContext::new(&manifest.run_id)?.claim(std::process::id())?;
     if RunSummary::read(path).is_ok_and(|s| s.succeeded()) {
         return Err(refuse("the run already finished".into()));
     }
@@ -150,9 +168,6 @@ pub fn launch(opts: &LaunchOptions) -> Result<Finished, SessionError> {
         let from = resume.map_or(String::new(), |k| format!(", resumed after trial {k}"));
         eprintln!("[rivals] run {run_id}: {} processes, {} mode, seed {}{from} -> {}", plan.processes.len(), plan.run.mode, plan.run.seed, dir.path.display());
     }
-    // Claim the run before anything of it exists in shared memory, so a concurrent launcher's
-    // stale-run clean-up never takes it for the leftovers of a dead one.
-    ctx.write_owner(std::process::id())?;
     // Watch the trials if some process announces them.
     let events = topics::TRIAL_EVENTS.name;
     let monitor = if plan.processes.iter().any(|p| p.publishes.iter().any(|t| t == events)) {

@@ -93,7 +93,6 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         }
     });
 
-    ctx.write_owner(std::process::id()).map_err(|e| std::io::Error::other(e.to_string()))?;
     let mut counts = plan.expected_subscribers();
     for t in observers {
         *counts.entry(t.to_string()).or_insert(0) += 1;

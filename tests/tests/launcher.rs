@@ -185,3 +185,37 @@ unsafe fn libc_kill(pid: i32, sig: i32) {
     }
     unsafe { kill(pid, sig) };
 }
+
+#[test]
+fn a_live_run_id_is_refused_and_a_used_one_needs_overwrite() {
+    let s = Scratch::new("takeover");
+    let endless = s.write("run.toml", &graph(r#""--frames", "0""#, "").replace("lockstep", "realtime"));
+    let id = unique_run_id("take");
+    let mut first = start_launcher(&s, &endless, &id);
+    let run_dir = s.path.join("runs").join(&id);
+    wait_ready(&run_dir, &["clock", "f1", "f2"]);
+    let manifest = std::fs::read_to_string(run_dir.join("manifest.toml")).unwrap();
+    // A second launcher of the same id is refused at once, naming the live launcher.
+    let out = rivals(&s, &["launch", endless.to_str().unwrap(), "--run-id", &id, "--set", "run.seed=99"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains(&format!("pid {}", first.id())) && stderr.contains("is live"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(run_dir.join("manifest.toml")).unwrap(), manifest, "the live run's directory is untouched");
+    // The first run is not disturbed: it stops cleanly on SIGINT.
+    unsafe { libc::kill(first.id() as libc::pid_t, libc::SIGINT) };
+    let status = first.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "interrupted, not failed");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+
+    // Reusing the finished run's id is refused; --overwrite replaces it.
+    let short = s.write("short.toml", &graph(r#""--frames", "50""#, ""));
+    let out = rivals(&s, &["launch", short.to_str().unwrap(), "--run-id", &id]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--overwrite"));
+    assert!(run_dir.join("logs/clock.log").exists(), "the old run is kept");
+    let out = rivals(&s, &["launch", short.to_str().unwrap(), "--run-id", &id, "--overwrite"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let log = std::fs::read_to_string(run_dir.join("logs/clock.log")).unwrap();
+    assert_eq!(log.matches("--- [rivals] start clock").count(), 1, "the old logs were cleared, not appended to: {log}");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+}

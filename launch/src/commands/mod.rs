@@ -81,6 +81,9 @@ struct LaunchArgs {
     /// Do not echo process output to the terminal (it is still in the run's logs).
     #[arg(long)]
     quiet: bool,
+    /// Replace the run directory of the same id if it exists (its files are deleted first).
+    #[arg(long, conflicts_with = "resume")]
+    overwrite: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -133,7 +136,7 @@ struct ReplayArgs {
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Cmd::Launch(args) => {
-            let opts = LaunchOptions { file: args.file.unwrap_or_default(), overrides: args.set, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet, resume: args.resume };
+            let opts = LaunchOptions { file: args.file.unwrap_or_default(), overrides: args.set, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet, resume: args.resume, overwrite: args.overwrite };
             return launch(&opts);
         }
         Cmd::Check(args) => check(&args),
@@ -214,7 +217,7 @@ fn replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     let dir = args.into.parent().unwrap_or(Path::new("."));
     let tmp = dir.join(format!(".replay-{}.toml", std::process::id()));
     std::fs::write(&tmp, graph.to_toml()).with_context(|| tmp.display().to_string())?;
-    let opts = LaunchOptions { file: tmp.clone(), overrides: Vec::new(), runs_dir: args.runs_dir, run_id: args.run_id, quiet: false, resume: None };
+    let opts = LaunchOptions { file: tmp.clone(), overrides: Vec::new(), runs_dir: args.runs_dir, run_id: args.run_id, quiet: false, resume: None, overwrite: false };
     let code = launch(&opts);
     let _ = std::fs::remove_file(&tmp);
     Ok(code)

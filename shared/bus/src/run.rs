@@ -24,6 +24,14 @@ pub enum RunError {
     /// `RIVALS_RUN_ID` is not set.
     #[error("{} is not set: start this process through `rivals launch`, or pass --run-id", rivals_node::Settings::RUN_ID)]
     MissingRunId,
+    /// Another live launcher owns the run.
+    #[error("run {id} is live: its launcher (pid {pid}) is still running; pick another --run-id, or `rivals stop` it first")]
+    Live {
+        /// The run id.
+        id: String,
+        /// The live launcher's pid.
+        pid: u32,
+    },
     /// A file system operation failed.
     #[error("{path}: {source}", path = .0.display(), source = .1)]
     Io(PathBuf, io::Error),
@@ -98,16 +106,36 @@ impl RunContext {
         config.global.set_root_path(
             &iceoryx2::prelude::Path::new(root.as_bytes()).expect("root path is a valid path"),
         );
+        // A node going away does not clean up after dead ones: iceoryx2 0.10 can wait forever
+        // there on a service whose creator was killed half-way (seen: a launcher hung in its
+        // monitor's drop after SIGTERM reached a child still creating its services). The
+        // launcher removes every resource of the run when it ends; new nodes and opened
+        // services still clean up dead predecessors, which a restarted process needs.
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
         config
     }
 
     /// Records `pid` as the owner of this run, so a later [`clean_stale_runs`] can tell whether
-    /// the run is still alive.
-    pub fn write_owner(&self, pid: u32) -> Result<(), RunError> {
+    /// the run is still alive. Refused with [`RunError::Live`] while another live process owns
+    /// it (the owner file is created exclusively, so two launchers cannot both take a run).
+    pub fn claim(&self, pid: u32) -> Result<(), RunError> {
         let root = self.root_path();
         fs::create_dir_all(&root).map_err(|e| RunError::Io(root.clone(), e))?;
         let file = root.join(OWNER_FILE);
-        fs::write(&file, pid.to_string()).map_err(|e| RunError::Io(file, e))
+        loop {
+            match fs::OpenOptions::new().write(true).create_new(true).open(&file) {
+                Ok(mut f) => {
+                    use std::io::Write as _;
+                    return f.write_all(pid.to_string().as_bytes()).map_err(|e| RunError::Io(file, e));
+                }
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => match read_owner(&root) {
+                    Some(owner) if owner != pid && process_alive(owner) => return Err(RunError::Live { id: self.run_id.clone(), pid: owner }),
+                    // A dead owner (or this very process): the claim is free.
+                    _ => fs::remove_file(&file).map_err(|e| RunError::Io(file.clone(), e))?,
+                },
+                Err(e) => return Err(RunError::Io(file, e)),
+            }
+        }
     }
 
     /// The `/dev/shm` entries of this run.

@@ -260,7 +260,7 @@ impl Node for AgentNode {
         let brain = self.brain.as_ref().ok_or_else(|| NodeError::logic("the agent was not started"))?;
         let assigned = brain.learning_system().map(|s| format!(", experiences per module {:?}", s.assignments())).unwrap_or_default();
         if let Some(b) = &self.boundaries {
-            eprintln!("{}: {}", self.options.agent.name(), b.report());
+            eprintln!("recovery: {}", b.report());
         }
         let o = &self.outcomes;
         Ok(format!(

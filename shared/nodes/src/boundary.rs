@@ -52,7 +52,7 @@ impl Boundaries {
 
     /// For the node's summary line: how many states were saved and the time it took.
     pub fn report(&self) -> String {
-        format!("{} recovery states saved in {:.1} ms", self.saved, self.spent.as_secs_f64() * 1e3)
+        format!("{} states saved in {:.1} ms", self.saved, self.spent.as_secs_f64() * 1e3)
     }
 
     /// The state saved at boundary `trial`. Boundary 0 is the start of the run: a node without

@@ -263,7 +263,7 @@ impl Node for SimNode {
             self.end_run(io, frame)?;
         }
         if let Some(b) = &self.boundaries {
-            eprintln!("sim: {}", b.report());
+            eprintln!("recovery: {}", b.report());
         }
         let secs = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         let t = &self.tally;
