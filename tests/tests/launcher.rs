@@ -142,9 +142,12 @@ fn sigkill_of_the_launcher_takes_the_children_along() {
     let gone = wait_until(Duration::from_secs(1), || pids.iter().all(|p| !rivals_bus::process_alive(*p)));
     assert!(gone, "children outlived the launcher by more than 1 s");
     // The launcher could not clean up after itself: `rivals clean` (and every later launch) does.
+    // A launch of a test running in parallel may have cleaned it first; then nothing is left.
     let out = rivals(&s, &["clean"]);
     assert!(out.status.success());
-    assert!(String::from_utf8_lossy(&out.stdout).contains(&id), "{}", String::from_utf8_lossy(&out.stdout));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let cleaned_by_us = stdout.contains(&id);
+    assert!(cleaned_by_us || rivals_bus::RunContext::new(&id).unwrap().shm_entries().is_empty(), "{stdout}");
     assert_nothing_left(&id, &pids);
 }
 
