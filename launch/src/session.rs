@@ -155,6 +155,10 @@ fn resumed_run(path: &Path) -> Result<Start, SessionError> {
 
 /// Launches the file (or resumes the run directory) and supervises the run to its end.
 pub fn launch(opts: &LaunchOptions) -> Result<Finished, SessionError> {
+    // Everything the run creates (shared memory, sockets, its directory) is private to the
+    // user; children inherit the mask. iceoryx2 itself creates one segment world-writable.
+    // SAFETY: umask(2) only sets this process's file-creation mask.
+    unsafe { libc::umask(0o077) };
     let stale = rivals_bus::clean_stale_runs();
     if !stale.is_empty() {
         tracing::info!("removed leftovers of {} crashed run(s)", stale.len());

@@ -222,3 +222,40 @@ fn a_live_run_id_is_refused_and_a_used_one_needs_overwrite() {
     assert_eq!(log.matches("--- [rivals] start clock").count(), 1, "the old logs were cleared, not appended to: {log}");
     assert_nothing_left(&id, &logged_pids(&run_dir));
 }
+
+#[test]
+fn a_runs_shared_memory_and_files_are_private_to_the_user() {
+    use std::os::unix::fs::PermissionsExt;
+    let s = Scratch::new("private");
+    let file = s.write("run.toml", &graph(r#""--frames", "0""#, "").replace("lockstep", "realtime"));
+    let id = unique_run_id("private");
+    let mut child = start_launcher(&s, &file, &id);
+    let run_dir = s.path.join("runs").join(&id);
+    wait_ready(&run_dir, &["clock", "f1", "f2"]);
+    let ctx = rivals_bus::RunContext::new(&id).unwrap();
+    // Shared memory, the iceoryx2 root directory (what is inside is iceoryx2's and cannot be
+    // reached through it) and everything in the run directory.
+    let mut paths = ctx.shm_entries();
+    paths.push(ctx.root_path());
+    let mut dirs = vec![run_dir.clone()];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                dirs.push(p.clone());
+            }
+            paths.push(p);
+        }
+    }
+    assert!(paths.len() > 10 && paths.iter().any(|p| p.ends_with("manifest.toml")), "{paths:?}");
+    let open: Vec<String> = paths
+        .iter()
+        .filter_map(|p| std::fs::symlink_metadata(p).ok().map(|m| (p, m.permissions().mode() & 0o777)))
+        .filter(|(_, mode)| mode & 0o077 != 0)
+        .map(|(p, mode)| format!("{:o} {}", mode, p.display()))
+        .collect();
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    let _ = child.wait();
+    assert!(open.is_empty(), "readable or writable by others:\n{}", open.join("\n"));
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+}

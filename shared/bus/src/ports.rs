@@ -59,6 +59,7 @@ impl Bus {
             .config(&config)
             .create::<ipc::Service>()
             .map_err(|e| BusError::new(name, format!("cannot create node: {e:?}")))?;
+        ctx.make_private();
         Ok(Bus { node, ctx: ctx.clone(), expected_subscribers: Default::default() })
     }
 

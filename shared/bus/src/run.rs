@@ -119,8 +119,10 @@ impl RunContext {
     /// the run is still alive. Refused with [`RunError::Live`] while another live process owns
     /// it (the owner file is created exclusively, so two launchers cannot both take a run).
     pub fn claim(&self, pid: u32) -> Result<(), RunError> {
+        use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
         let root = self.root_path();
-        fs::create_dir_all(&root).map_err(|e| RunError::Io(root.clone(), e))?;
+        fs::DirBuilder::new().recursive(true).mode(0o700).create(&root).map_err(|e| RunError::Io(root.clone(), e))?;
+        fs::set_permissions(&root, fs::Permissions::from_mode(0o700)).map_err(|e| RunError::Io(root.clone(), e))?;
         let file = root.join(OWNER_FILE);
         loop {
             match fs::OpenOptions::new().write(true).create_new(true).open(&file) {
@@ -134,6 +136,20 @@ impl RunContext {
                     _ => fs::remove_file(&file).map_err(|e| RunError::Io(file.clone(), e))?,
                 },
                 Err(e) => return Err(RunError::Io(file, e)),
+            }
+        }
+    }
+
+    /// Takes group and other permissions off the run's shared-memory segments. iceoryx2 0.10
+    /// creates its global management segment world-writable whatever the umask; every other
+    /// segment is already `0600`, and the root path is a `0700` directory.
+    pub fn make_private(&self) {
+        use std::os::unix::fs::PermissionsExt;
+        for entry in self.shm_entries() {
+            if let Ok(m) = fs::metadata(&entry) {
+                if m.permissions().mode() & 0o077 != 0 {
+                    let _ = fs::set_permissions(&entry, fs::Permissions::from_mode(0o600));
+                }
             }
         }
     }
