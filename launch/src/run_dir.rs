@@ -92,6 +92,20 @@ pub struct ProcessSummary {
     pub restarts: u32,
     /// How it ended.
     pub status: String,
+    /// Why it was restarted, one entry per restart (`killed by signal 9`, ...).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub restart_causes: Vec<String>,
+}
+
+/// One rewind of a lockstep run to a trial boundary after a failure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rewind {
+    /// The run restarted after this trial.
+    pub after_trial: u32,
+    /// The processes whose failure caused it.
+    pub failed: Vec<String>,
+    /// From the decision to rewind until every process was started again, ms.
+    pub restart_ms: f64,
 }
 
 /// `summary.toml`: how the run ended and what it measured.
@@ -103,6 +117,9 @@ pub struct RunSummary {
     pub outcome: String,
     /// The processes by name.
     pub processes: BTreeMap<String, ProcessSummary>,
+    /// Rewinds to a trial boundary, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rewinds: Vec<Rewind>,
     /// The trial results, if the run had trials.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub results: Option<RunResults>,
@@ -239,12 +256,14 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("rivals-summary-{}", std::process::id()));
         let run = RunDir::create(&dir, "s1").unwrap();
         let mut processes = BTreeMap::new();
-        processes.insert("sim".to_string(), ProcessSummary { restarts: 1, status: "exited with code 0".into() });
-        let summary = RunSummary { run_id: "s1".into(), outcome: RunSummary::SUCCEEDED.into(), processes, results: None };
+        processes.insert("sim".to_string(), ProcessSummary { restarts: 1, status: "exited with code 0".into(), restart_causes: vec!["killed by signal 9".into()] });
+        let rewinds = vec![Rewind { after_trial: 10, failed: vec!["sim".into()], restart_ms: 150.0 }];
+        let summary = RunSummary { run_id: "s1".into(), outcome: RunSummary::SUCCEEDED.into(), processes, rewinds: rewinds.clone(), results: None };
         run.write_summary(&summary).unwrap();
         let back = RunSummary::read(&run.path).unwrap();
         assert!(back.succeeded());
         assert_eq!(back.processes, summary.processes);
+        assert_eq!(back.rewinds, rewinds);
         std::fs::write(run.path.join(RunDir::SUMMARY), "outcome = 3\n").unwrap();
         let err = RunSummary::read(&run.path).unwrap_err().to_string();
         assert!(err.contains("summary.toml") && err.contains("line 1"), "{err}");

@@ -14,7 +14,7 @@ use signal_hook::consts::{SIGCHLD, SIGINT, SIGTERM};
 use signal_hook::iterator::Signals;
 
 use crate::launch_file::{Plan, ResolvedProcess, Restart};
-use crate::run_dir::{ProcessSummary, RunDir, RunSummary};
+use crate::run_dir::{ProcessSummary, Rewind, RunDir, RunSummary};
 use rivals_bus::RunContext;
 
 /// How a run ended.
@@ -54,6 +54,7 @@ struct Slot {
     proc: ResolvedProcess,
     child: Option<Child>,
     restarts: u32,
+    restart_causes: Vec<String>,
     state: State,
     log: Arc<Mutex<File>>,
     stopped_by_us: bool,
@@ -105,6 +106,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             proc: p.clone(),
             child: None,
             restarts: 0,
+            restart_causes: Vec::new(),
             state: State::Running,
             log: Arc::new(Mutex::new(log)),
             stopped_by_us: false,
@@ -131,6 +133,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     let mut env = ChildEnv { settings, quiet };
     let lockstep = env.settings.mode.is_lockstep();
     let mut outcome = None;
+    let mut rewinds = Vec::new();
     for slot in slots.iter_mut() {
         if let Err(e) = spawn(slot, &env) {
             outcome = Some(RunOutcome::Failed(format!("cannot start process {:?}: {e}", slot.proc.spec.name.get_ref())));
@@ -165,8 +168,9 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         let due = slots.iter().any(|s| matches!(s.state, State::Backoff(at) if now >= at));
         let resume = if due && lockstep && finishing.is_none() { rivals_node::recovery::resume_point(&dir.path) } else { None };
         if let (true, Some(trial)) = (due, resume) {
-            if let Err(e) = rewind(&mut slots, &mut env, &rx, stop_timeout, trial, &dir.path, on_rewind) {
-                outcome = Some(RunOutcome::Failed(format!("cannot restart the run from trial {trial}: {e}")));
+            match rewind(&mut slots, &mut env, &rx, stop_timeout, trial, &dir.path, on_rewind) {
+                Ok(r) => rewinds.push(r),
+                Err(e) => outcome = Some(RunOutcome::Failed(format!("cannot restart the run from trial {trial}: {e}"))),
             }
             continue;
         }
@@ -217,7 +221,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
                 State::Done(m) | State::Failed(m) => m.clone(),
                 other => format!("{other:?}"),
             };
-            (s.proc.spec.name.get_ref().clone(), ProcessSummary { restarts: s.restarts, status })
+            (s.proc.spec.name.get_ref().clone(), ProcessSummary { restarts: s.restarts, status, restart_causes: s.restart_causes.clone() })
         })
         .collect();
     let summary = RunSummary {
@@ -228,6 +232,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             RunOutcome::Interrupted(s) => format!("interrupted by signal {s}"),
         },
         processes,
+        rewinds,
         results: None,
     };
     Ok((outcome, summary))
@@ -235,7 +240,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
 
 /// Stops every process, rewinds the run to boundary `trial` and starts every process again from
 /// it.
-fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeout: Duration, trial: u32, run_dir: &std::path::Path, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<()> {
+fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeout: Duration, trial: u32, run_dir: &std::path::Path, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<Rewind> {
     let failed: Vec<String> = slots.iter().filter(|s| matches!(s.state, State::Backoff(_))).map(|s| s.proc.spec.name.get_ref().clone()).collect();
     eprintln!("[rivals] {}: rewinding the run to the end of trial {trial}", failed.join(", "));
     let started = Instant::now();
@@ -246,8 +251,9 @@ fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeo
     for slot in slots.iter_mut() {
         spawn(slot, env)?;
     }
-    eprintln!("[rivals] run restarted from the end of trial {trial} in {:.0} ms", started.elapsed().as_secs_f64() * 1e3);
-    Ok(())
+    let restart_ms = started.elapsed().as_secs_f64() * 1e3;
+    eprintln!("[rivals] run restarted from the end of trial {trial} in {restart_ms:.0} ms");
+    Ok(Rewind { after_trial: trial, failed, restart_ms: (restart_ms * 10.0).round() / 10.0 })
 }
 
 /// What every child of the run gets: the run's settings (its name set per child).
@@ -335,6 +341,7 @@ fn reap(slot: &mut Slot, finishing: &mut Option<Instant>, stop_timeout: Duration
     if spec.restart == Restart::OnFailure && slot.restarts < spec.max_restarts {
         let backoff = Duration::from_millis(spec.backoff_ms.saturating_mul(1 << slot.restarts.min(16)));
         slot.restarts += 1;
+        slot.restart_causes.push(how.clone());
         eprintln!(
             "[rivals] process {name:?} {how}; restart {}/{} in {} ms",
             slot.restarts,

@@ -66,6 +66,7 @@ fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
     if let Some((p, _)) = kill {
         let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
         assert!(summary.contains(&format!("[processes.{p}]\nrestarts = 1")), "{summary}");
+        assert!(summary.contains("restart_causes = [\"killed by signal 9\"]") && summary.contains("[[rewinds]]"), "{summary}");
         if p == "logger" {
             let segments = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("recording.after-trial-")).count();
             assert_eq!(segments, 1, "the restarted recorder writes a second segment");
