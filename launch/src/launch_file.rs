@@ -7,6 +7,7 @@
 //! seed = 1
 //! trials = 1500
 //! stop_timeout_ms = 2000 # SIGTERM -> SIGKILL grace per process
+//! recovery_every = 10    # stateful processes save a recovery state every N trials (0: off)
 //!
 //! [[process]]
 //! name = "sim"
@@ -15,6 +16,7 @@
 //! env = { }
 //! restart = "never"      # or "on-failure"
 //! max_restarts = 0
+//! restart_window_s = 60  # optional: only restarts in the last 60 s count against max_restarts
 //! backoff_ms = 200       # doubled after every restart
 //! ends_run = true        # its clean exit ends the run
 //! # publishes / subscribes: optional; by default the launcher asks `exe args --ports`
@@ -127,9 +129,13 @@ pub struct ProcessSpec {
     /// Restart policy.
     #[serde(default)]
     pub restart: Restart,
-    /// Restarts allowed with `on-failure`.
+    /// Restarts allowed with `on-failure` (within `restart_window_s`, if set).
     #[serde(default)]
     pub max_restarts: u32,
+    /// Restart intensity: only restarts within the last this many seconds count against
+    /// `max_restarts` (Erlang's intensity / period). Without it every restart counts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restart_window_s: Option<f64>,
     /// Delay before the first restart; doubled after each.
     #[serde(default = "default_backoff")]
     pub backoff_ms: u64,
@@ -152,6 +158,7 @@ impl ProcessSpec {
             env: BTreeMap::new(),
             restart: Restart::Never,
             max_restarts: 0,
+            restart_window_s: None,
             backoff_ms: default_backoff(),
             ends_run: false,
             publishes: None,
@@ -353,6 +360,9 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
                 span_of(i, |p| p.name.span()),
                 format!("process {name:?}: max_restarts = {} needs restart = \"on-failure\"", p.max_restarts),
             ));
+        }
+        if let Some(w) = p.restart_window_s.filter(|w| !(w.is_finite() && *w > 0.0)) {
+            return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: restart_window_s = {w}: must be a positive number of seconds")));
         }
     }
 

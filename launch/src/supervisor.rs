@@ -5,6 +5,7 @@
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -57,6 +58,9 @@ struct Slot {
     restart_causes: Vec<String>,
     state: State,
     log: Arc<Mutex<File>>,
+    log_path: PathBuf,
+    /// When each restart within the restart window happened.
+    restart_times: Vec<Instant>,
     stopped_by_us: bool,
 }
 
@@ -109,6 +113,8 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             restart_causes: Vec::new(),
             state: State::Running,
             log: Arc::new(Mutex::new(log)),
+            log_path: dir.log_path(p.spec.name.get_ref()),
+            restart_times: Vec::new(),
             stopped_by_us: false,
         });
     }
@@ -338,7 +344,13 @@ fn reap(slot: &mut Slot, finishing: &mut Option<Instant>, stop_timeout: Duration
         return;
     }
     let spec = &slot.proc.spec;
-    if spec.restart == Restart::OnFailure && slot.restarts < spec.max_restarts {
+    // Restart intensity: with a window, only the restarts within it count.
+    if let Some(window) = spec.restart_window_s.map(Duration::from_secs_f64) {
+        slot.restart_times.retain(|t| t.elapsed() < window);
+    }
+    let counted = if spec.restart_window_s.is_some() { slot.restart_times.len() as u32 } else { slot.restarts };
+    if spec.restart == Restart::OnFailure && counted < spec.max_restarts {
+        slot.restart_times.push(Instant::now());
         let backoff = Duration::from_millis(spec.backoff_ms.saturating_mul(1 << slot.restarts.min(16)));
         slot.restarts += 1;
         slot.restart_causes.push(how.clone());
@@ -350,13 +362,21 @@ fn reap(slot: &mut Slot, finishing: &mut Option<Instant>, stop_timeout: Duration
         );
         slot.state = State::Backoff(Instant::now() + backoff);
     } else {
-        let detail = if spec.restart == Restart::OnFailure {
-            format!("process {name:?} {how} after {} restarts (max_restarts = {})", slot.restarts, spec.max_restarts)
-        } else {
-            format!("process {name:?} {how} (restart = \"never\")")
+        let detail = match (spec.restart, spec.restart_window_s) {
+            (Restart::OnFailure, Some(w)) => format!("process {name:?} {how} after {} restarts, {counted} of them in the last {w} s (max_restarts = {} per restart_window_s = {w})", slot.restarts, spec.max_restarts),
+            (Restart::OnFailure, None) => format!("process {name:?} {how} after {} restarts (max_restarts = {})", slot.restarts, spec.max_restarts),
+            _ => format!("process {name:?} {how} (restart = \"never\")"),
         };
-        slot.state = State::Failed(detail);
+        slot.state = State::Failed(format!("{detail}{}", last_lines(&slot.log_path, 5)));
     }
+}
+
+/// The last `n` lines a process wrote (its log), for a failure message; empty if none.
+fn last_lines(log: &std::path::Path, n: usize) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with("--- [rivals]")).collect();
+    let tail = &lines[lines.len().saturating_sub(n)..];
+    if tail.is_empty() { String::new() } else { format!("; its last lines:\n    {}", tail.join("\n    ")) }
 }
 
 /// Stops every running child in reverse start order: SIGTERM, wait up to `timeout`, SIGKILL.

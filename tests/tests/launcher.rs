@@ -161,7 +161,8 @@ fn a_crashing_child_is_restarted_then_fails_the_run() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("restart 1/2") && stderr.contains("restart 2/2"), "{stderr}");
-    assert!(stderr.contains("process \"f1\" exited with code 3 after 2 restarts (max_restarts = 2)"), "{stderr}");
+    assert!(stderr.contains("process \"f1\" exited with code 3 after 2 restarts (max_restarts = 2); its last lines:"), "{stderr}");
+    assert!(stderr.contains("failing on purpose with code 3"), "the failure shows what the process said: {stderr}");
     let run_dir = s.path.join("runs").join(&id);
     let log = std::fs::read_to_string(run_dir.join("logs/f1.log")).unwrap();
     assert_eq!(log.matches("--- [rivals] start f1").count(), 3, "{log}");
@@ -258,4 +259,21 @@ fn a_runs_shared_memory_and_files_are_private_to_the_user() {
     let _ = child.wait();
     assert!(open.is_empty(), "readable or writable by others:\n{}", open.join("\n"));
     assert_nothing_left(&id, &logged_pids(&run_dir));
+}
+
+#[test]
+fn restart_intensity_counts_the_restarts_within_the_window() {
+    let s = Scratch::new("intensity");
+    let extra = "args = [\"--fail-immediately\", \"4\"]\nrestart = \"on-failure\"\nmax_restarts = 1\nrestart_window_s = 60.0\nbackoff_ms = 10";
+    let file = s.write("run.toml", &graph(r#""--frames", "0""#, extra));
+    let id = unique_run_id("intensity");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--set", "run.stop_timeout_ms=500"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("after 1 restarts, 1 of them in the last 60 s (max_restarts = 1 per restart_window_s = 60)"), "{stderr}");
+    assert_nothing_left(&id, &logged_pids(&s.path.join("runs").join(&id)));
+    let bad = s.write("bad.toml", &graph(r#""--frames", "0""#, "restart = \"on-failure\"\nmax_restarts = 1\nrestart_window_s = -1.0"));
+    let out = rivals(&s, &["check", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("restart_window_s = -1: must be a positive number of seconds"), "{}", String::from_utf8_lossy(&out.stderr));
 }
