@@ -81,6 +81,15 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     let csv = std::fs::read_to_string(s.path.join("csv").join("command_passer.csv")).unwrap();
     assert!(csv.starts_with("log_time_ns,frame,seq,publish_ns,origin_ns"), "{}", &csv[..100]);
     assert_eq!(csv.lines().count() as u64, count(&info, "command/passer") + 1);
+    // JSON keeps integers integers, and nanosecond timestamps exact (all 64 bits).
+    let json_out = s.path.join("commands.jsonl");
+    let export = rivals(&s, &["log", "export", file.to_str().unwrap(), "--format", "json", "--topic", "command/passer", "--out", json_out.to_str().unwrap()]);
+    assert!(export.status.success(), "{}", String::from_utf8_lossy(&export.stderr));
+    let first_json: serde_json::Value = serde_json::from_str(std::fs::read_to_string(&json_out).unwrap().lines().next().unwrap()).unwrap();
+    assert!(first_json["header"]["seq"].is_u64() && first_json["payload"]["agent"].is_u64(), "{first_json}");
+    assert!(first_json["payload"]["vx"].is_f64(), "{first_json}");
+    let first_csv: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!(first_json["header"]["publish_ns"].as_u64().unwrap().to_string(), first_csv[3], "publish_ns is exact in both exports");
     let plot = rivals(&s, &["log", "plot", file.to_str().unwrap(), "--out", s.path.join("plots").to_str().unwrap()]);
     assert!(plot.status.success(), "{}", String::from_utf8_lossy(&plot.stderr));
     assert!(s.path.join("plots").join("latency.png").exists() && s.path.join("plots").join("success_rates.png").exists());

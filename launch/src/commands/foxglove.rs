@@ -65,11 +65,11 @@ pub fn export(file: &Path, out: &Path) -> anyhow::Result<u64> {
                 }
             };
             let body = if image {
-                let width = d.get("width").unwrap_or(0.0) as u64;
-                let height = d.get("height").unwrap_or(0.0) as u64;
+                let width = d.get_u64("width").unwrap_or(0);
+                let height = d.get_u64("height").unwrap_or(0);
                 let pixels_at = schema.header_size + schema.fields.iter().find(|f| f.count == 0).map_or(0, |f| f.offset);
                 let pixels = m.data.get(pixels_at..).unwrap_or(&[]);
-                let ns = d.get("publish_ns").unwrap_or(0.0) as u64;
+                let ns = d.get_u64("publish_ns").unwrap_or(0);
                 json!({
                     "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
                     "frame_id": m.channel.topic,

@@ -224,8 +224,8 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
         let Some(schema) = &m.channel.schema else { return };
         let Ok(d) = schema.decode(m.data) else { return };
         let t = (m.log_time - *t0.get_or_insert(m.log_time)) as f64 / 1e9;
-        let (publish, origin) = (d.get("publish_ns").unwrap_or(0.0), d.get("origin_ns").unwrap_or(0.0));
-        let hop_us = (publish - origin) / 1e3;
+        let (publish, origin) = (d.get_u64("publish_ns").unwrap_or(0), d.get_u64("origin_ns").unwrap_or(0));
+        let hop_us = publish.saturating_sub(origin) as f64 / 1e3;
         match m.channel.type_name.as_str() {
             "rivals/TrialEvent/v1" if d.get("kind") == Some(1.0) => outcomes.push((d.get("trial").unwrap_or(0.0), d.get("outcome").unwrap_or(0.0) as u8)),
             "rivals/Command/v1" => {
@@ -235,7 +235,7 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
                     let lines = reliability.entry(m.channel.topic.clone()).or_default();
                     lines.resize(n.max(lines.len()), Vec::new());
                     for (i, g) in rel.iter().take(n).enumerate() {
-                        lines[i].push((t, *g));
+                        lines[i].push((t, g.as_f64()));
                     }
                 }
             }

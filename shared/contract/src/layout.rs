@@ -41,16 +41,62 @@ impl Scalar {
         }
     }
 
-    /// Reads one little-endian value at `at` as f64 (exact for every type but u64 > 2^53).
-    pub fn read(self, bytes: &[u8], at: usize) -> Option<f64> {
+    /// Reads one little-endian value at `at`, exactly.
+    pub fn read(self, bytes: &[u8], at: usize) -> Option<Number> {
         let b = bytes.get(at..at + self.size())?;
         Some(match self {
-            Scalar::U8 => b[0] as f64,
-            Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
-            Scalar::U32 => u32::from_le_bytes(b.try_into().ok()?) as f64,
-            Scalar::U64 => u64::from_le_bytes(b.try_into().ok()?) as f64,
-            Scalar::F32 => f32::from_le_bytes(b.try_into().ok()?) as f64,
+            Scalar::U8 => Number::Int(b[0] as u64),
+            Scalar::U16 => Number::Int(u16::from_le_bytes([b[0], b[1]]) as u64),
+            Scalar::U32 => Number::Int(u32::from_le_bytes(b.try_into().ok()?) as u64),
+            Scalar::U64 => Number::Int(u64::from_le_bytes(b.try_into().ok()?)),
+            Scalar::F32 => Number::Float(f32::from_le_bytes(b.try_into().ok()?)),
         })
+    }
+}
+
+/// One value read from a sample: integers stay integers (a nanosecond timestamp needs all 64
+/// bits), floats stay `f32`. Printed and serialised as what it is: `7`, not `7.0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Number {
+    /// An unsigned integer field.
+    Int(u64),
+    /// A float field.
+    Float(f32),
+}
+
+impl Number {
+    /// As a float (loses precision for integers above 2^53).
+    pub fn as_f64(self) -> f64 {
+        match self {
+            Number::Int(i) => i as f64,
+            Number::Float(f) => f as f64,
+        }
+    }
+
+    /// The integer, if this is one.
+    pub fn as_u64(self) -> Option<u64> {
+        match self {
+            Number::Int(i) => Some(i),
+            Number::Float(_) => None,
+        }
+    }
+}
+
+impl core::fmt::Display for Number {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Number::Int(i) => write!(f, "{i}"),
+            Number::Float(x) => write!(f, "{x}"),
+        }
+    }
+}
+
+impl serde::Serialize for Number {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Number::Int(i) => s.serialize_u64(*i),
+            Number::Float(x) => s.serialize_f32(*x),
+        }
     }
 }
 
@@ -246,9 +292,10 @@ mod tests {
             let f = layout.iter().find(|f| f.name == name).unwrap();
             f.scalar.read(bytes, f.offset).unwrap()
         };
-        assert_eq!(get("agent"), 1.0);
-        assert_eq!(get("module"), 3.0);
-        assert_eq!(get("vx"), 0.25);
-        assert_eq!(get("reliability"), -1.5);
+        assert_eq!(get("agent"), Number::Int(1));
+        assert_eq!(get("module"), Number::Int(3));
+        assert_eq!(get("vx"), Number::Float(0.25));
+        assert_eq!(get("reliability"), Number::Float(-1.5));
+        assert_eq!((Number::Int(u64::MAX).to_string(), Number::Float(0.1).to_string()), (u64::MAX.to_string(), "0.1".to_string()), "exact, no float round trip");
     }
 }

@@ -1,7 +1,7 @@
 //! Decoding recorded messages with the schema the recording carries (not this build's types),
 //! so old recordings stay readable and a layout this build does not know is still decoded.
 
-use rivals_contract::layout::Scalar;
+use rivals_contract::layout::{Number, Scalar};
 use serde_json::Value;
 
 use crate::RecordingError;
@@ -37,9 +37,9 @@ pub struct Schema {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decoded {
     /// Header fields.
-    pub header: Vec<(String, Vec<f64>)>,
+    pub header: Vec<(String, Vec<Number>)>,
     /// Payload fields.
-    pub fields: Vec<(String, Vec<f64>)>,
+    pub fields: Vec<(String, Vec<Number>)>,
     /// Bytes of a variable tail, if the type has one.
     pub tail_bytes: Option<usize>,
 }
@@ -87,7 +87,7 @@ impl Schema {
 
     /// Decodes one message (header bytes + payload bytes).
     pub fn decode(&self, data: &[u8]) -> Result<Decoded, RecordingError> {
-        let read = |fields: &[SchemaField], bytes: &[u8], tail: &mut Option<usize>| -> Result<Vec<(String, Vec<f64>)>, RecordingError> {
+        let read = |fields: &[SchemaField], bytes: &[u8], tail: &mut Option<usize>| -> Result<Vec<(String, Vec<Number>)>, RecordingError> {
             let mut out = Vec::new();
             for f in fields {
                 if f.count == 0 {
@@ -111,21 +111,28 @@ impl Schema {
     }
 }
 
-fn number(v: f64) -> String {
-    if v.fract() == 0.0 && v.abs() < 1e15 { format!("{}", v as i64) } else { format!("{v}") }
-}
 
 impl Decoded {
     /// A header or payload value by name (first element).
-    pub fn get(&self, name: &str) -> Option<f64> {
+    pub fn value(&self, name: &str) -> Option<Number> {
         self.header.iter().chain(&self.fields).find(|(n, _)| n == name).and_then(|(_, v)| v.first().copied())
+    }
+
+    /// A value by name as a float.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.value(name).map(Number::as_f64)
+    }
+
+    /// An integer value by name, exactly.
+    pub fn get_u64(&self, name: &str) -> Option<u64> {
+        self.value(name).and_then(Number::as_u64)
     }
 
     /// One line: `name=value ...` (arrays as `[a, b]`).
     pub fn to_line(&self) -> String {
         let mut parts = Vec::new();
         for (n, v) in self.header.iter().chain(&self.fields) {
-            let text = if v.len() == 1 { number(v[0]) } else { format!("[{}]", v.iter().map(|x| number(*x)).collect::<Vec<_>>().join(", ")) };
+            let text = if v.len() == 1 { v[0].to_string() } else { format!("[{}]", v.iter().map(Number::to_string).collect::<Vec<_>>().join(", ")) };
             parts.push(format!("{n}={text}"));
         }
         if let Some(t) = self.tail_bytes {
@@ -149,12 +156,12 @@ impl Decoded {
 
     /// The values as one CSV row.
     pub fn csv_row(&self) -> String {
-        self.header.iter().chain(&self.fields).flat_map(|(_, v)| v.iter().map(|x| number(*x))).collect::<Vec<_>>().join(",")
+        self.header.iter().chain(&self.fields).flat_map(|(_, v)| v.iter().map(Number::to_string)).collect::<Vec<_>>().join(",")
     }
 
     /// The values as a JSON object (`{"header": {...}, "payload": {...}}`).
     pub fn to_json(&self) -> Value {
-        let obj = |fields: &[(String, Vec<f64>)]| {
+        let obj = |fields: &[(String, Vec<Number>)]| {
             let mut m = serde_json::Map::new();
             for (n, v) in fields {
                 m.insert(n.clone(), if v.len() == 1 { serde_json::json!(v[0]) } else { serde_json::json!(v) });
