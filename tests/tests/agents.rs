@@ -75,6 +75,7 @@ fn a_run_leaves_results_and_resume_continues_from_the_checkpoint() {
     assert!(!ok, "{failed}");
     let log = std::fs::read_to_string(dir4.join("logs").join("passer.log")).unwrap();
     assert!(log.contains("bad.ckpt"), "{log}");
+    assert!(!log.contains('\x1b'), "no colour codes in a log file: {log:?}");
 }
 
 fn file_len(p: &Path) -> u64 {

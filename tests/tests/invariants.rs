@@ -76,3 +76,19 @@ fn library_functions_return_typed_errors() {
     assert!(files.len() > 50, "only {} files found: the scan looks in the wrong place", files.len());
     assert!(offenders.is_empty(), "public functions with String errors:\n{}", offenders.join("\n"));
 }
+
+/// The tests install nothing themselves: their prerequisites are the README's and `.ci/run`'s.
+#[test]
+fn tests_install_no_packages() {
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR")));
+    let mut files = Vec::new();
+    rust_files(root, &mut files);
+    let installs: Vec<String> = files
+        .iter()
+        .filter(|p| !p.ends_with("invariants.rs"))
+        .filter(|p| std::fs::read_to_string(p).is_ok_and(|t| t.contains(r#""pip", "install""#) || t.contains(r#""apt-get""#) || t.contains(r#""cargo", "install""#)))
+        .map(|p| p.display().to_string())
+        .collect();
+    assert!(files.len() > 5, "the scan found {} files", files.len());
+    assert!(installs.is_empty(), "tests that install packages: {installs:?}");
+}

@@ -118,19 +118,12 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     assert_eq!(counts["command/interceptor"].as_u64(), Some(count(&info, "command/interceptor")));
 }
 
-/// `python3` and a PYTHONPATH under which `import mcap` works (installed from PyPI into the
-/// target directory if the system has none).
+/// `python3` with the independent MCAP reader, a test prerequisite the README names and
+/// `.ci/run` installs (`python3 -m pip install mcap`). The tests install nothing themselves.
 fn python_with_mcap() -> (String, String) {
-    let ok = |path: &str| Command::new("python3").env("PYTHONPATH", path).args(["-c", "import mcap"]).status().is_ok_and(|s| s.success());
-    let target = format!("{}/../target/python-mcap", env!("CARGO_MANIFEST_DIR"));
-    if ok("") {
-        return ("python3".into(), String::new());
-    }
-    if !ok(&target) {
-        let st = Command::new("python3").args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--target", &target, "mcap"]).status().expect("python3 -m pip");
-        assert!(st.success(), "pip install mcap failed");
-    }
-    ("python3".into(), target)
+    let ok = Command::new("python3").args(["-c", "import mcap"]).status().is_ok_and(|s| s.success());
+    assert!(ok, "the Python package `mcap` is missing: `python3 -m pip install mcap` (README, test prerequisites)");
+    ("python3".into(), String::new())
 }
 
 #[test]

@@ -30,7 +30,9 @@ pub fn init_logging() {
     use tracing_subscriber::EnvFilter;
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+    // Colour only on a terminal: a launched process's stderr is a pipe into its log file.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).with_target(false).try_init();
 }
 
 /// The exit code of a process's main work: success, or the error logged and a failure code.
