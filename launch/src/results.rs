@@ -102,7 +102,8 @@ pub fn read_trials(run_dir: &Path) -> Result<Vec<TrialRow>, ResultsError> {
 }
 
 fn rates((passer, interceptor, draw): (f64, f64, f64)) -> Rates {
-    Rates { passer, interceptor, draw }
+    let r = |v| rivals_node::stats::round(v, 4);
+    Rates { passer: r(passer), interceptor: r(interceptor), draw: r(draw) }
 }
 
 /// Writes the CSV files and the plot into `dir`; returns the `[results]` table.

@@ -86,7 +86,7 @@ pub struct Manifest {
 }
 
 /// The end state of one process in the summary.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProcessSummary {
     /// Restarts made.
     pub restarts: u32,
@@ -95,6 +95,10 @@ pub struct ProcessSummary {
     /// Why it was restarted, one entry per restart (`killed by signal 9`, ...).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub restart_causes: Vec<String>,
+    /// What its last run measured (frames, rate, latency, deadline misses, samples received
+    /// and lost per input), as its runtime reported it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stats: Option<rivals_node::stats::NodeReport>,
 }
 
 /// One rewind of a lockstep run to a trial boundary after a failure.
@@ -115,6 +119,9 @@ pub struct RunSummary {
     pub run_id: String,
     /// `succeeded`, `failed: <why>` or `interrupted by signal <n>`.
     pub outcome: String,
+    /// From the first process started to the last one stopped, seconds.
+    #[serde(default)]
+    pub wall_s: f64,
     /// The processes by name.
     pub processes: BTreeMap<String, ProcessSummary>,
     /// Rewinds to a trial boundary, in order.
@@ -256,9 +263,9 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("rivals-summary-{}", std::process::id()));
         let run = RunDir::create(&dir, "s1").unwrap();
         let mut processes = BTreeMap::new();
-        processes.insert("sim".to_string(), ProcessSummary { restarts: 1, status: "exited with code 0".into(), restart_causes: vec!["killed by signal 9".into()] });
+        processes.insert("sim".to_string(), ProcessSummary { restarts: 1, status: "exited with code 0".into(), restart_causes: vec!["killed by signal 9".into()], stats: None });
         let rewinds = vec![Rewind { after_trial: 10, failed: vec!["sim".into()], restart_ms: 150.0 }];
-        let summary = RunSummary { run_id: "s1".into(), outcome: RunSummary::SUCCEEDED.into(), processes, rewinds: rewinds.clone(), results: None };
+        let summary = RunSummary { run_id: "s1".into(), outcome: RunSummary::SUCCEEDED.into(), wall_s: 1.5, processes, rewinds: rewinds.clone(), results: None };
         run.write_summary(&summary).unwrap();
         let back = RunSummary::read(&run.path).unwrap();
         assert!(back.succeeded());

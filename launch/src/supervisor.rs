@@ -140,6 +140,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     let lockstep = env.settings.mode.is_lockstep();
     let mut outcome = None;
     let mut rewinds = Vec::new();
+    let run_started = Instant::now();
     for slot in slots.iter_mut() {
         if let Err(e) = spawn(slot, &env) {
             outcome = Some(RunOutcome::Failed(format!("cannot start process {:?}: {e}", slot.proc.spec.name.get_ref())));
@@ -227,7 +228,9 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
                 State::Done(m) | State::Failed(m) => m.clone(),
                 other => format!("{other:?}"),
             };
-            (s.proc.spec.name.get_ref().clone(), ProcessSummary { restarts: s.restarts, status, restart_causes: s.restart_causes.clone() })
+            let name = s.proc.spec.name.get_ref().clone();
+            let stats = std::fs::read_to_string(rivals_node::stats::NodeReport::path(&dir.path, &name)).ok().and_then(|t| toml::from_str(&t).ok());
+            (name, ProcessSummary { restarts: s.restarts, status, restart_causes: s.restart_causes.clone(), stats })
         })
         .collect();
     let summary = RunSummary {
@@ -237,6 +240,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             RunOutcome::Failed(m) => format!("failed: {m}"),
             RunOutcome::Interrupted(s) => format!("interrupted by signal {s}"),
         },
+        wall_s: rivals_node::stats::round(run_started.elapsed().as_secs_f64(), 2),
         processes,
         rewinds,
         results: None,

@@ -27,6 +27,13 @@ fn digests(s: &Scratch, file: &str, sets: &[&str]) -> Vec<String> {
     lines.sort();
     assert_eq!(lines.len(), 2, "{stdout}");
     assert!(lines.iter().all(|l| l.contains("0 percepts lost")), "{lines:?}");
+    // The summary gathers what each process measured.
+    let summary = std::fs::read_to_string(s.path.join("runs").join(&id).join("summary.toml")).unwrap();
+    for needle in ["wall_s = ", "[processes.sim.stats]\nended = \"finished\"", "[processes.sim.stats.latency]\np50_us = ", "[processes.passer.stats.inputs.\"percept/passer\"]\nreceived = "] {
+        assert!(summary.contains(needle), "{needle:?} not in {summary}");
+    }
+    let losses: Vec<&str> = summary.lines().filter(|l| l.starts_with("lost = ")).collect();
+    assert!(losses.len() >= 8 && losses.iter().all(|l| *l == "lost = 0"), "lockstep loses nothing: {summary}");
     assert_nothing_left(&id, &logged_pids(&s.path.join("runs").join(&id)));
     lines
 }

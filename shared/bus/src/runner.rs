@@ -15,7 +15,7 @@ use iceoryx2::prelude::{WaitSet, ipc};
 
 use rivals_contract::{Ack, Header, Sample, Topic, topics};
 use rivals_node::io::{RawInput, RawOutput, Transport, Wired};
-use rivals_node::stats::{DeadlineStats, Latencies};
+use rivals_node::stats::{DeadlineStats, InputReport, Latencies, NodeReport, round};
 use rivals_node::{Ended, Flow, Kind, Node, NodeError, Role, Settings};
 
 use crate::error::BusError;
@@ -165,14 +165,53 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
         wait_for_subscribers(&bus, out.topic(), || out.subscribers(), settings.expected_subscribers(out.topic()))?;
     }
     node.start(&settings)?;
+    let started = Instant::now();
     let stall = Duration::from_secs_f64(args.stall_timeout_s);
-    let (ended, extra) = match node.kind() {
+    let (ended, mut stats) = match node.kind() {
         Kind::Source => run_source(node, &mut io, &transport, &bus, &settings, stall)?,
-        Kind::Reactive => (run_reactive(node, &mut io, &transport, &settings)?, String::new()),
+        Kind::Reactive => (run_reactive(node, &mut io, &transport, &settings)?, SourceStats::default()),
     };
     let summary = node.stop(&mut io, ended)?;
+    let extra = format_stats(&settings, &stats.deadlines, &mut stats.latencies, node.kind());
     println!("{summary}{extra}{}", if ended == Ended::Stopped { " (stopped)" } else { "" });
+    if let Some(dir) = &settings.run_dir {
+        let report = report(&io, &settings, ended, started.elapsed(), &mut stats, node.kind());
+        write_report(&NodeReport::path(dir, &name), &report);
+    }
     Ok(())
+}
+
+/// What a source's loop measured.
+#[derive(Debug, Default)]
+struct SourceStats {
+    deadlines: DeadlineStats,
+    latencies: Latencies,
+}
+
+fn report(io: &Wired<IoxTransport>, settings: &Settings, ended: Ended, wall: Duration, stats: &mut SourceStats, kind: Kind) -> NodeReport {
+    let frames = io.last_sent().map_or(0, |f| f + 1);
+    let wall_s = wall.as_secs_f64();
+    let realtime_source = kind == Kind::Source && !settings.mode.is_lockstep();
+    NodeReport {
+        ended: if ended == Ended::Stopped { "stopped" } else { "finished" }.to_string(),
+        wall_s: round(wall_s, 2),
+        frames_published: frames,
+        frames_per_s: round(frames as f64 / wall_s.max(1e-9), 1),
+        deadline_misses: realtime_source.then_some(stats.deadlines),
+        latency: stats.latencies.report(),
+        inputs: io.inputs().iter().map(|p| (p.topic().to_string(), InputReport { received: p.received(), lost: p.gaps() })).collect(),
+    }
+}
+
+/// Writes the node's report; a failure is logged, it does not fail the node.
+fn write_report(path: &std::path::Path, report: &NodeReport) {
+    let written = path.parent().map_or(Ok(()), std::fs::create_dir_all).and_then(|_| {
+        let text = toml::to_string(report).map_err(std::io::Error::other)?;
+        std::fs::write(path, text)
+    });
+    if let Err(e) = written {
+        tracing::warn!("cannot write {}: {e}", path.display());
+    }
 }
 
 fn wait_for_subscribers(bus: &Bus, topic: &str, count: impl Fn() -> usize, want: usize) -> Result<(), RunnerError> {
@@ -232,7 +271,7 @@ fn run_source<N: Node>(
     bus: &Bus,
     settings: &Settings,
     stall: Duration,
-) -> Result<(Ended, String), RunnerError> {
+) -> Result<(Ended, SourceStats), RunnerError> {
     let barriers = transport.waitables(&[Role::Barrier]);
     let refs: Vec<&dyn Waitable> = barriers.iter().map(|w| w.as_ref()).collect();
     let ws = waitset()?;
@@ -274,7 +313,7 @@ fn run_source<N: Node>(
                     break;
                 }
                 match waiter.wait(deadline.saturating_duration_since(Instant::now()))? {
-                    Wake::Stop => return Ok((Ended::Stopped, String::new())),
+                    Wake::Stop => return Ok((Ended::Stopped, SourceStats { deadlines, latencies })),
                     Wake::Timeout => return Err(NodeError::Stalled(format!("no sample of frame {frame} on {missing:?} within {stall:?}")).into()),
                     _ => {}
                 }
@@ -283,7 +322,7 @@ fn run_source<N: Node>(
             // Sleep until the next tick; whatever arrived for this frame by then counts.
             loop {
                 match waiter.wait(Duration::from_secs(3600))? {
-                    Wake::Stop => return Ok((Ended::Stopped, format_stats(settings, &deadlines, &mut latencies))),
+                    Wake::Stop => return Ok((Ended::Stopped, SourceStats { deadlines, latencies })),
                     Wake::Tick => break,
                     _ => {}
                 }
@@ -292,12 +331,12 @@ fn run_source<N: Node>(
             record_latencies(io, frame, &mut latencies)?;
         }
     };
-    Ok((ended, format_stats(settings, &deadlines, &mut latencies)))
+    Ok((ended, SourceStats { deadlines, latencies }))
 }
 
-fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut Latencies) -> String {
+fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut Latencies, kind: Kind) -> String {
     let mut s = String::new();
-    if !settings.mode.is_lockstep() {
+    if kind == Kind::Source && !settings.mode.is_lockstep() {
         s.push_str(&format!("; deadline misses {} of {}", deadlines.misses, deadlines.frames));
     }
     let n = latencies.len();

@@ -1,8 +1,14 @@
-//! Statistics every runtime keeps: deadline misses and latency percentiles.
+//! Statistics every runtime keeps: deadline misses and latency percentiles, and the report
+//! a node's run leaves.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
 
 /// Counts realtime deadline misses: a frame whose barrier inputs had not all arrived when the
 /// next frame was due.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct DeadlineStats {
     /// Frames checked.
     pub frames: u64,
@@ -48,11 +54,74 @@ impl Latencies {
         self.0.is_empty()
     }
 
+    /// The percentiles as a report (rounded to 0.1 us), if any latency was recorded.
+    pub fn report(&mut self) -> Option<LatencyReport> {
+        let samples = self.0.len() as u64;
+        self.summary_us().map(|(p50, p99, max)| LatencyReport { p50_us: round(p50, 1), p99_us: round(p99, 1), max_us: round(max, 1), samples })
+    }
+
     /// p50, p99 and max in microseconds, if any was recorded.
     pub fn summary_us(&mut self) -> Option<(f64, f64, f64)> {
         self.0.sort_unstable();
         let at = |q| percentile(&self.0, q).map(|v| v as f64 / 1000.0);
         Some((at(0.5)?, at(0.99)?, at(1.0)?))
+    }
+}
+
+/// Rounds to `digits` decimals (figures for people, not for arithmetic).
+pub fn round(v: f64, digits: i32) -> f64 {
+    let k = 10f64.powi(digits);
+    (v * k).round() / k
+}
+
+/// Frame-to-command latency percentiles, microseconds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LatencyReport {
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Largest.
+    pub max_us: f64,
+    /// Samples measured.
+    pub samples: u64,
+}
+
+/// What one input of a node got.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputReport {
+    /// Samples received.
+    pub received: u64,
+    /// Samples lost (sequence gaps).
+    pub lost: u64,
+}
+
+/// What a node's run measured, written by its runtime when it stops (`stats/<process>.toml`
+/// in the run directory) and gathered by the launcher into `summary.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NodeReport {
+    /// `finished` or `stopped`.
+    pub ended: String,
+    /// From start to stop, seconds.
+    pub wall_s: f64,
+    /// Frames this node published (the last frame number plus one).
+    pub frames_published: u64,
+    /// Of them per second of `wall_s`.
+    pub frames_per_s: f64,
+    /// Realtime sources: ticks that missed their deadline, and ticks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline_misses: Option<DeadlineStats>,
+    /// Sources: the frame-to-command latency of their barrier inputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency: Option<LatencyReport>,
+    /// Every input by topic.
+    pub inputs: BTreeMap<String, InputReport>,
+}
+
+impl NodeReport {
+    /// Where a process's report goes in its run directory.
+    pub fn path(run_dir: &Path, process: &str) -> PathBuf {
+        run_dir.join("stats").join(format!("{process}.toml"))
     }
 }
 
