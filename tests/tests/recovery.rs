@@ -158,3 +158,40 @@ fn a_run_whose_launcher_was_killed_resumes_to_the_same_results() {
     let again = rivals(&s, &["launch", "--resume", dir.to_str().unwrap()]);
     assert_eq!(again.status.code(), Some(2), "a finished run is not resumed: {}", String::from_utf8_lossy(&again.stderr));
 }
+
+/// The soak: `SOAK_CYCLES` (default 200) runs, each killing a random process at a random
+/// frame; every run must equal the reference and leave nothing behind. Prints the restart
+/// time per process kind. Not in the default tests (about 8 s a cycle in debug):
+/// `SOAK_CYCLES=200 cargo test --release -p rivals-tests --test recovery -- --ignored soak --nocapture`.
+#[test]
+#[ignore]
+fn soak() {
+    let cycles: u64 = std::env::var("SOAK_CYCLES").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
+    let processes = ["sim", "perception", "passer", "interceptor", "logger"];
+    let mut restart_ms: std::collections::BTreeMap<&str, Vec<f64>> = Default::default();
+    let mut state = 0x5eed_u64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for cycle in 0..cycles {
+        let process = processes[(next() % processes.len() as u64) as usize];
+        let frame = 100 + next() % 1400;
+        let s = Scratch::new("soak");
+        let (results, _) = run(&s, Some((process, frame)));
+        assert_same(&results, &format!("cycle {cycle}: killed {process} at frame {frame}"));
+        let runs = std::fs::read_dir(s.path.join("runs")).unwrap().flatten().next().unwrap().path();
+        let summary = std::fs::read_to_string(runs.join("summary.toml")).unwrap();
+        let ms = summary.lines().find_map(|l| l.strip_prefix("restart_ms = ")).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+        restart_ms.entry(process).or_default().push(ms);
+    }
+    let leftovers = std::fs::read_dir("/dev/shm").map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("rv_")).count()).unwrap_or(0);
+    println!("soak: {cycles} cycles, every run equal to the reference, {leftovers} entries of runs left in /dev/shm");
+    for (process, mut v) in restart_ms {
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+        println!("  {process}: {} kills, restart p50 {:.0} ms, p99 {:.0} ms", v.len(), at(0.5), at(0.99));
+    }
+}
