@@ -33,6 +33,9 @@ pub fn waitset() -> Result<WaitSet<ipc::Service>, BusError> {
         .map_err(|e| BusError::new("waitset", format!("cannot create waitset: {e:?}")))
 }
 
+/// The longest a wait blocks before it looks at its subscribers' queues again.
+pub const RECHECK: Duration = Duration::from_millis(50);
+
 /// Blocks until one of its subscribers has data, its interval ticks, a timeout, or a stop signal.
 pub struct Waiter<'a> {
     waitset: &'a WaitSet<ipc::Service>,
@@ -111,7 +114,10 @@ impl<'a> Waiter<'a> {
                     }
                     CallbackProgression::Continue
                 },
-                deadline.saturating_duration_since(Instant::now()),
+                // Never block longer than RECHECK: a notification that got lost (seen about once
+                // in a hundred lockstep runs with a recorder under load: a queued sample nobody
+                // was woken for, and a 30 s stall) then costs at most that long.
+                deadline.saturating_duration_since(Instant::now()).min(RECHECK),
             );
             self.drain_listeners();
             match result {
