@@ -123,7 +123,7 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
 fn python_with_mcap() -> (String, String) {
     let ok = Command::new("python3").args(["-c", "import mcap"]).status().is_ok_and(|s| s.success());
     assert!(ok, "the Python package `mcap` is missing: `python3 -m pip install mcap` (README, test prerequisites)");
-    ("python3".into(), String::new())
+    ("python3".into(), std::env::var("PYTHONPATH").unwrap_or_default())
 }
 
 #[test]
