@@ -211,7 +211,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             outcome = Some(RunOutcome::Interrupted(s));
         }
     }
-    let outcome = outcome.expect("loop ends with an outcome");
+    let mut outcome = outcome.expect("loop ends with an outcome");
     if !quiet {
         if let RunOutcome::Interrupted(_) = outcome {
             eprintln!("[rivals] stop requested: tearing down");
@@ -232,7 +232,15 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             let stats = std::fs::read_to_string(rivals_node::stats::NodeReport::path(&dir.path, &name)).ok().and_then(|t| toml::from_str(&t).ok());
             (name, ProcessSummary { restarts: s.restarts, status, restart_causes: s.restart_causes.clone(), stats })
         })
-        .collect();
+        .collect::<std::collections::BTreeMap<String, ProcessSummary>>();
+    // A run whose processes ended cleanly but one of them never got a sample on a declared
+    // input did not do what its graph says (a stand-in that publishes nothing, a wrong topic).
+    if outcome == RunOutcome::Succeeded {
+        let starved = processes.iter().find_map(|(name, p)| p.stats.as_ref()?.inputs.iter().find(|(_, i)| i.received == 0).map(|(t, _)| (name, t)));
+        if let Some((name, topic)) = starved {
+            outcome = RunOutcome::Failed(format!("process {name:?} never received a sample on its input {topic:?}; does its publisher publish?"));
+        }
+    }
     let summary = RunSummary {
         run_id: ctx.run_id().to_string(),
         outcome: match &outcome {

@@ -99,3 +99,21 @@ fn every_shipped_launch_file_validates() {
         assert!(stdout.contains("sub command/passer") && stdout.contains("pub percept/interceptor"), "{stdout}");
     }
 }
+
+/// A run whose processes all end cleanly, but where a learner never received a percept (its
+/// publisher is a stand-in that publishes nothing), fails and names the starved input.
+#[test]
+fn a_run_whose_learner_never_received_a_percept_fails() {
+    let s = Scratch::new("starved");
+    let main = std::fs::read_to_string(launch_file("sim.toml")).unwrap();
+    let stand_in = "[[process]]\nname = \"perception\"\nexe = \"fixture-follower\"\npublishes = [\"percept/passer\", \"percept/interceptor\"]\nsubscribes = []\n";
+    let graph = main.replace("[[process]]\nname = \"perception\"\nexe = \"rivals-perception\"\n", stand_in);
+    assert!(graph.contains("fixture-follower"), "{graph}");
+    let file = s.write("starved.toml", &graph);
+    let id = unique_run_id("starved");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet", "--set", "run.mode=\"realtime\"", "--set", "run.rate_hz=200.0", "--set", "process.sim.args=[\"--frames\", \"40\"]"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("process \"interceptor\" never received a sample on its input \"percept/interceptor\""), "{stderr}");
+    assert_nothing_left(&id, &logged_pids(&s.path.join("runs").join(&id)));
+}
