@@ -40,6 +40,11 @@ pub struct TrialLog {
 }
 
 impl TrialLog {
+    /// The trials as `trials.csv` rows.
+    pub fn rows(&self) -> impl DoubleEndedIterator<Item = TrialRow> + '_ {
+        self.trials.iter().map(|t| TrialRow { trial: t.trial, outcome: t.outcome.name().to_string(), frames: t.frames })
+    }
+
     /// Rates `(passer, interceptor, draw)` over the last `WINDOW` trials up to index `end`.
     pub fn window_rates(&self, end: usize) -> (f64, f64, f64) {
         let start = end.saturating_sub(WINDOW);
@@ -128,22 +133,18 @@ impl Monitor {
     }
 }
 
-/// The trials seen so far, as `trials.csv` rows.
-fn rows(log: &TrialLog) -> impl Iterator<Item = TrialRow> + '_ {
-    log.trials.iter().map(|t| TrialRow { trial: t.trial, outcome: t.outcome.name().to_string(), frames: t.frames })
-}
 
 /// Rewrites the journal from `log` (a start or a rewind).
 fn rewrite_journal(journal: &Option<PathBuf>, log: &TrialLog) -> Result<(), MonitorError> {
     match journal {
-        Some(path) => write_csv(path, rows(log)).map_err(|e| MonitorError::Journal(e.to_string())),
+        Some(path) => write_csv(path, log.rows()).map_err(|e| MonitorError::Journal(e.to_string())),
         None => Ok(()),
     }
 }
 
 /// Appends the last trial of `log` to the journal.
 fn append_journal(journal: &Option<PathBuf>, log: &TrialLog) -> Result<(), MonitorError> {
-    let (Some(path), Some(row)) = (journal, rows(log).last()) else { return Ok(()) };
+    let (Some(path), Some(row)) = (journal, log.rows().next_back()) else { return Ok(()) };
     let err = |e: &dyn std::fmt::Display| MonitorError::Journal(format!("{}: {e}", path.display()));
     let file = std::fs::OpenOptions::new().append(true).create(true).open(path).map_err(|e| err(&e))?;
     let mut w = csv::WriterBuilder::new().has_headers(log.trials.len() == 1).from_writer(file);

@@ -108,8 +108,7 @@ fn rates((passer, interceptor, draw): (f64, f64, f64)) -> Rates {
 
 /// Writes the CSV files and the plot into `dir`; returns the `[results]` table.
 pub fn write(dir: &Path, log: &TrialLog, title: &str) -> Result<RunResults, ResultsError> {
-    let trials = log.trials.iter().map(|t| TrialRow { trial: t.trial, outcome: t.outcome.name().to_string(), frames: t.frames });
-    write_csv(&dir.join("trials.csv"), trials)?;
+    write_csv(&dir.join("trials.csv"), log.rows())?;
     let curve: Vec<CurveRow> = (0..log.trials.len())
         .map(|k| {
             let r = rates(log.window_rates(k + 1));
