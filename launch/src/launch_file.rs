@@ -18,6 +18,8 @@
 //! max_restarts = 0
 //! restart_window_s = 60  # optional: only restarts in the last 60 s count against max_restarts
 //! backoff_ms = 200       # doubled after every restart
+//! restart_group = "robot" # optional: a restart of one member restarts every member
+//! health_timeout_s = 10.0 # a process whose heartbeat stops this long is killed (0: off)
 //! ends_run = true        # its clean exit ends the run
 //! # publishes / subscribes: optional; by default the launcher asks `exe args --ports`
 //! ```
@@ -99,6 +101,12 @@ fn default_backoff() -> u64 {
     200
 }
 
+/// Heartbeats move at least every 50 ms, also while a process waits; 10 s without one is a
+/// process that no longer runs, not a slow one.
+fn default_health_timeout() -> f64 {
+    10.0
+}
+
 impl Default for RunSettings {
     fn default() -> Self {
         RunSettings {
@@ -139,6 +147,16 @@ pub struct ProcessSpec {
     /// Delay before the first restart; doubled after each.
     #[serde(default = "default_backoff")]
     pub backoff_ms: u64,
+    /// Restart strategy: processes that share a group are restarted together (Erlang's
+    /// one-for-all); a process without one restarts alone (one-for-one). A lockstep run with
+    /// recovery states always restarts as one group, from a trial boundary.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restart_group: Option<String>,
+    /// Health check: a running process whose heartbeat ([`rivals_bus::health`]) has not moved for
+    /// this many seconds is hung (frozen, stuck in a loop); it is killed, and its restart policy
+    /// applies. 0 turns the check off.
+    #[serde(default = "default_health_timeout")]
+    pub health_timeout_s: f64,
     /// A clean exit of this process ends the run (the others are then stopped).
     #[serde(default)]
     pub ends_run: bool,
@@ -160,6 +178,8 @@ impl ProcessSpec {
             max_restarts: 0,
             restart_window_s: None,
             backoff_ms: default_backoff(),
+            restart_group: None,
+            health_timeout_s: default_health_timeout(),
             ends_run: false,
             publishes: None,
             subscribes: None,
@@ -360,6 +380,12 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
                 span_of(i, |p| p.name.span()),
                 format!("process {name:?}: max_restarts = {} needs restart = \"on-failure\"", p.max_restarts),
             ));
+        }
+        if !(p.health_timeout_s.is_finite() && p.health_timeout_s >= 0.0) {
+            return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: health_timeout_s = {}: must be a number of seconds, 0 or more", p.health_timeout_s)));
+        }
+        if let Some(g) = p.restart_group.as_deref().filter(|g| g.is_empty()) {
+            return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: restart_group = {g:?}: name the group")));
         }
         if let Some(w) = p.restart_window_s.filter(|w| !(w.is_finite() && *w > 0.0)) {
             return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: restart_window_s = {w}: must be a positive number of seconds")));

@@ -62,7 +62,15 @@ struct Slot {
     /// When each restart within the restart window happened.
     restart_times: Vec<Instant>,
     stopped_by_us: bool,
+    /// The heartbeat counter last read, and when it last moved.
+    heartbeat: Option<u64>,
+    heartbeat_moved: Instant,
+    /// Set when the health check killed the process: why.
+    hung: Option<String>,
 }
+
+/// How often the launcher reads the heartbeats.
+const HEALTH_POLL: Duration = Duration::from_millis(250);
 
 /// Writes prefixed lines to the terminal; one lock so lines never interleave.
 static STDOUT_LOCK: Mutex<()> = Mutex::new(());
@@ -116,6 +124,9 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             log_path: dir.log_path(p.spec.name.get_ref()),
             restart_times: Vec::new(),
             stopped_by_us: false,
+            heartbeat: None,
+            heartbeat_moved: Instant::now(),
+            hung: None,
         });
     }
     // A recorder in the graph publishes `log/ack`: lockstep sources then wait for it.
@@ -135,6 +146,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         recovery_every: plan.run.recovery_every,
         resume,
         kill_at_frame: None,
+        stop_at_frame: None,
     };
     let mut env = ChildEnv { settings, quiet };
     let lockstep = env.settings.mode.is_lockstep();
@@ -142,7 +154,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     let mut rewinds = Vec::new();
     let run_started = Instant::now();
     for slot in slots.iter_mut() {
-        if let Err(e) = spawn(slot, &env) {
+        if let Err(e) = spawn(slot, &env, &dir.path) {
             outcome = Some(RunOutcome::Failed(format!("cannot start process {:?}: {e}", slot.proc.spec.name.get_ref())));
             break;
         }
@@ -181,16 +193,27 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             }
             continue;
         }
-        // Restarts that are due.
-        for slot in slots.iter_mut() {
-            if let State::Backoff(at) = slot.state {
-                if now >= at {
-                    if let Err(e) = spawn(slot, &env) {
-                        slot.state = State::Failed(format!("cannot restart process {:?}: {e}", slot.proc.spec.name.get_ref()));
-                    }
+        // Restarts that are due, each with its restart group.
+        for i in 0..slots.len() {
+            if matches!(slots[i].state, State::Backoff(at) if now >= at) {
+                let mut interrupted = None;
+                restart_with_group(&mut slots, i, &rx, stop_timeout, &mut interrupted);
+                if let Some(s) = interrupted {
+                    outcome = Some(RunOutcome::Interrupted(s));
                 }
             }
         }
+        if outcome.is_some() {
+            break;
+        }
+        for slot in slots.iter_mut() {
+            if matches!(slot.state, State::Backoff(at) if now >= at) {
+                if let Err(e) = spawn(slot, &env, &dir.path) {
+                    slot.state = State::Failed(format!("cannot restart process {:?}: {e}", slot.proc.spec.name.get_ref()));
+                }
+            }
+        }
+        let watched = check_health(&mut slots, &dir.path);
         let next_timer = slots
             .iter()
             .filter_map(|s| match s.state {
@@ -198,6 +221,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
                 _ => None,
             })
             .chain(finishing)
+            .chain(watched.then(|| Instant::now() + HEALTH_POLL))
             .min();
         let signal = match next_timer {
             Some(at) => match rx.recv_timeout(at.saturating_duration_since(Instant::now())) {
@@ -217,7 +241,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
             eprintln!("[rivals] stop requested: tearing down");
         }
     }
-    teardown(&mut slots, &rx, stop_timeout);
+    let _ = teardown(&mut slots, &rx, stop_timeout);
     handle.close();
     let _ = signal_thread.join();
 
@@ -262,12 +286,14 @@ fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeo
     let failed: Vec<String> = slots.iter().filter(|s| matches!(s.state, State::Backoff(_))).map(|s| s.proc.spec.name.get_ref().clone()).collect();
     eprintln!("[rivals] {}: rewinding the run to the end of trial {trial}", failed.join(", "));
     let started = Instant::now();
-    teardown(slots, rx, stop_timeout);
+    if let Some(s) = teardown(slots, rx, stop_timeout) {
+        return Err(std::io::Error::other(format!("stopped by signal {s} while rewinding")));
+    }
     on_rewind(trial)?;
     rivals_node::recovery::forget_after(run_dir, trial);
     env.settings.resume = Some(trial);
     for slot in slots.iter_mut() {
-        spawn(slot, env)?;
+        spawn(slot, env, run_dir)?;
     }
     let restart_ms = started.elapsed().as_secs_f64() * 1e3;
     eprintln!("[rivals] run restarted from the end of trial {trial} in {restart_ms:.0} ms");
@@ -280,9 +306,71 @@ struct ChildEnv {
     quiet: bool,
 }
 
-fn spawn(slot: &mut Slot, env: &ChildEnv) -> std::io::Result<()> {
+/// Stops the other running members of slot `failed`'s restart group and schedules them to start
+/// again with it (one-for-all within the group).
+fn restart_with_group(slots: &mut [Slot], failed: usize, rx: &Receiver<i32>, stop_timeout: Duration, interrupted: &mut Option<i32>) {
+    let Some(group) = slots[failed].proc.spec.restart_group.clone() else { return };
+    let at = match slots[failed].state {
+        State::Backoff(at) => at,
+        _ => return,
+    };
+    let cause = format!("restarted with its group {group:?}: {:?} {}", slots[failed].proc.spec.name.get_ref(), slots[failed].restart_causes.last().map_or("failed", String::as_str));
+    for (j, slot) in slots.iter_mut().enumerate() {
+        if j == failed || slot.proc.spec.restart_group.as_ref() != Some(&group) || slot.child.is_none() {
+            continue;
+        }
+        eprintln!("[rivals] process {:?} {cause}", slot.proc.spec.name.get_ref());
+        stop(slot, rx, stop_timeout, interrupted);
+        slot.restarts += 1;
+        slot.restart_causes.push(cause.clone());
+        slot.state = State::Backoff(at);
+    }
+}
+
+/// Reads the heartbeat of every running process with a health check, and kills one whose
+/// heartbeat has not moved for its `health_timeout_s` (its reaping then applies the restart
+/// policy). Returns whether any process is watched.
+fn check_health(slots: &mut [Slot], run_dir: &std::path::Path) -> bool {
+    let mut watched = false;
+    for slot in slots.iter_mut() {
+        let timeout = slot.proc.spec.health_timeout_s;
+        let Some(child) = slot.child.as_ref() else { continue };
+        if timeout <= 0.0 || slot.hung.is_some() || slot.state != State::Running {
+            continue;
+        }
+        watched = true;
+        let name = slot.proc.spec.name.get_ref();
+        let beat = rivals_bus::health::read(&rivals_bus::health::path(run_dir, name));
+        if beat.is_none() || beat != slot.heartbeat {
+            // Starting (no heartbeat yet: not watched until it has one) or making progress.
+            slot.heartbeat = beat;
+            slot.heartbeat_moved = Instant::now();
+            continue;
+        }
+        if slot.heartbeat_moved.elapsed().as_secs_f64() >= timeout {
+            let why = format!("hung: no progress (heartbeat) for {timeout} s, killed");
+            eprintln!("[rivals] process {name:?} {why}");
+            slot.hung = Some(why);
+            // SAFETY: kill(2) on our own child; SIGKILL also ends a stopped (SIGSTOP) process.
+            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGKILL) };
+        }
+    }
+    watched
+}
+
+fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io::Result<()> {
     let spec = &slot.proc.spec;
     let name = spec.name.get_ref().clone();
+    // The new incarnation's heartbeat starts from nothing (the old counter must not count).
+    let heartbeat = rivals_bus::health::path(run_dir, &name);
+    if let Err(e) = std::fs::remove_file(&heartbeat) {
+        if e.kind() != std::io::ErrorKind::NotFound {
+            return Err(e);
+        }
+    }
+    slot.heartbeat = None;
+    slot.heartbeat_moved = Instant::now();
+    slot.hung = None;
     let mut cmd = Command::new(&slot.proc.exe);
     cmd.args(&spec.args)
         .stdin(Stdio::null())
@@ -343,7 +431,7 @@ fn reap(slot: &mut Slot, finishing: &mut Option<Instant>, stop_timeout: Duration
     let Ok(Some(status)) = child.try_wait() else { return };
     slot.child = None;
     let name = slot.proc.spec.name.get_ref().clone();
-    let how = describe(status);
+    let how = slot.hung.take().unwrap_or_else(|| describe(status));
     {
         let mut log = slot.log.lock().expect("log lock");
         let _ = writeln!(log, "--- [rivals] {name} {how}");
@@ -392,42 +480,10 @@ fn last_lines(log: &std::path::Path, n: usize) -> String {
 }
 
 /// Stops every running child in reverse start order: SIGTERM, wait up to `timeout`, SIGKILL.
-fn teardown(slots: &mut [Slot], rx: &Receiver<i32>, timeout: Duration) {
+fn teardown(slots: &mut [Slot], rx: &Receiver<i32>, timeout: Duration) -> Option<i32> {
+    let mut interrupted = None;
     for slot in slots.iter_mut().rev() {
-        let Some(child) = slot.child.as_mut() else { continue };
-        slot.stopped_by_us = true;
-        // SAFETY: plain kill(2) on our own child's pid.
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-        let deadline = Instant::now() + timeout;
-        let mut status = None;
-        loop {
-            if let Ok(Some(s)) = child.try_wait() {
-                status = Some(s);
-                break;
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
-            }
-            // Woken by SIGCHLD (or any signal), else by the deadline.
-            let _ = rx.recv_timeout(left);
-        }
-        let status = match status {
-            Some(s) => s,
-            None => {
-                let _ = child.kill();
-                match child.wait() {
-                    Ok(s) => s,
-                    Err(_) => continue,
-                }
-            }
-        };
-        let how = format!("{} (stopped by the launcher)", describe(status));
-        if let Ok(mut log) = slot.log.lock() {
-            let _ = writeln!(log, "--- [rivals] {} {how}", slot.proc.spec.name.get_ref());
-        }
-        slot.child = None;
-        slot.state = State::Done(how);
+        stop(slot, rx, timeout, &mut interrupted);
     }
     // Restarts still pending never happen.
     for slot in slots.iter_mut() {
@@ -435,4 +491,45 @@ fn teardown(slots: &mut [Slot], rx: &Receiver<i32>, timeout: Duration) {
             slot.state = State::Done("not restarted: run ended".into());
         }
     }
+    interrupted
+}
+
+/// Stops one running child: SIGTERM, wait up to `timeout`, SIGKILL.
+fn stop(slot: &mut Slot, rx: &Receiver<i32>, timeout: Duration, interrupted: &mut Option<i32>) {
+    let Some(child) = slot.child.as_mut() else { return };
+    slot.stopped_by_us = true;
+    // SAFETY: plain kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let deadline = Instant::now() + timeout;
+    let mut status = None;
+    loop {
+        if let Ok(Some(s)) = child.try_wait() {
+            status = Some(s);
+            break;
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        // Woken by SIGCHLD (or any signal), else by the deadline. A stop request is kept.
+        if let Ok(s @ (SIGINT | SIGTERM)) = rx.recv_timeout(left) {
+            *interrupted = Some(s);
+        }
+    }
+    let status = match status {
+        Some(s) => s,
+        None => {
+            let _ = child.kill();
+            match child.wait() {
+                Ok(s) => s,
+                Err(_) => return,
+            }
+        }
+    };
+    let how = format!("{} (stopped by the launcher)", describe(status));
+    if let Ok(mut log) = slot.log.lock() {
+        let _ = writeln!(log, "--- [rivals] {} {how}", slot.proc.spec.name.get_ref());
+    }
+    slot.child = None;
+    slot.state = State::Done(how);
 }

@@ -277,3 +277,79 @@ fn restart_intensity_counts_the_restarts_within_the_window() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("restart_window_s = -1: must be a positive number of seconds"), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+/// A realtime run of the clock (100 Hz, 300 frames) and two followers with these extra keys.
+fn realtime_graph(f1_extra: &str, f2_extra: &str) -> String {
+    format!(
+        r#"
+[run]
+mode = "realtime"
+rate_hz = 100.0
+seed = 7
+
+[[process]]
+name = "clock"
+exe = "fixture-clock"
+args = ["--frames", "300"]
+ends_run = true
+
+[[process]]
+name = "f1"
+exe = "fixture-follower"
+{f1_extra}
+
+[[process]]
+name = "f2"
+exe = "fixture-follower"
+{f2_extra}
+"#
+    )
+}
+
+#[test]
+fn a_frozen_process_is_killed_by_the_health_check_and_restarted() {
+    let s = Scratch::new("frozen");
+    let extra = "args = [\"--freeze-at\", \"20\"]\nrestart = \"on-failure\"\nmax_restarts = 1\nbackoff_ms = 10\nhealth_timeout_s = 1.0";
+    let file = s.write("run.toml", &realtime_graph(extra, ""));
+    let id = unique_run_id("frozen");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(stderr.contains("process \"f1\" hung: no progress (heartbeat) for 1 s, killed"), "{stderr}");
+    let run_dir = s.path.join("runs").join(&id);
+    let summary = std::fs::read_to_string(run_dir.join("summary.toml")).unwrap();
+    assert!(summary.contains("[processes.f1]\nrestarts = 1") && summary.contains("restart_causes = [\"hung: no progress (heartbeat) for 1 s, killed\"]"), "{summary}");
+    // The other follower waited the whole time and was never taken for hung.
+    assert!(summary.contains("[processes.f2]\nrestarts = 0"), "{summary}");
+    let log = std::fs::read_to_string(run_dir.join("logs/f1.log")).unwrap();
+    assert_eq!(log.matches("--- [rivals] start f1").count(), 2, "{log}");
+    assert!(log.contains("end of run after"), "the restarted follower ran to the end: {log}");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+}
+
+#[test]
+fn a_restart_group_restarts_its_members_together_and_no_one_else() {
+    let s = Scratch::new("group");
+    let f1 = "args = [\"--crash-at\", \"20\"]\nrestart = \"on-failure\"\nmax_restarts = 1\nbackoff_ms = 10\nrestart_group = \"followers\"";
+    let f2 = "restart_group = \"followers\"";
+    let id = unique_run_id("group");
+    let out = rivals(&s, &["launch", s.write("run.toml", &realtime_graph(f1, f2)).to_str().unwrap(), "--run-id", &id]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let run_dir = s.path.join("runs").join(&id);
+    let summary = std::fs::read_to_string(run_dir.join("summary.toml")).unwrap();
+    assert!(summary.contains("[processes.f2]\nrestarts = 1") && summary.contains(r#"restart_causes = ['restarted with its group "followers": "f1" killed by signal 6']"#), "{summary}");
+    assert!(summary.contains("[processes.clock]\nrestarts = 0"), "{summary}");
+    let log = std::fs::read_to_string(run_dir.join("logs/f2.log")).unwrap();
+    assert_eq!(log.matches("--- [rivals] start f2").count(), 2, "{log}");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+
+    // Without the group, the same crash restarts f1 alone.
+    let id = unique_run_id("alone");
+    let out = rivals(&s, &["launch", s.write("alone.toml", &realtime_graph(&f1.replace("restart_group = \"followers\"", ""), "")).to_str().unwrap(), "--run-id", &id]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let run_dir = s.path.join("runs").join(&id);
+    let summary = std::fs::read_to_string(run_dir.join("summary.toml")).unwrap();
+    assert!(summary.contains("[processes.f1]\nrestarts = 1") && summary.contains("[processes.f2]\nrestarts = 0"), "{summary}");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+}

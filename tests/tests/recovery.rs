@@ -47,13 +47,34 @@ fn results(dir: &Path, stdout: &str) -> Results {
     Results { digests, files }
 }
 
-/// Runs the graph, with `kill` = (process, frame) made to SIGKILL itself once; returns the
-/// results and the launcher's stderr.
-fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
+/// How a fault takes a process out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fault {
+    /// `kill -9`.
+    Kill,
+    /// `kill -STOP`: frozen, found by the health check (2 s here).
+    Freeze,
+}
+
+/// The restart cause a fault leaves in the summary.
+fn cause(fault: Fault) -> &'static str {
+    match fault {
+        Fault::Kill => "killed by signal 9",
+        Fault::Freeze => "hung: no progress (heartbeat) for 2 s, killed",
+    }
+}
+
+/// Runs the graph, with `kill` = (process, frame) made to SIGKILL (or SIGSTOP) itself once;
+/// returns the results and the launcher's stderr.
+fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault) -> (Results, String) {
     let id = unique_run_id("ft");
     let mut args = launch_args(s, &id);
     if let Some((p, frame)) = kill {
-        for set in [format!("process.{p}.restart=\"on-failure\""), format!("process.{p}.max_restarts=1"), format!("process.{p}.env={{RIVALS_FAULT_KILL_AT_FRAME=\"{frame}\"}}")] {
+        let var = match fault {
+            Fault::Kill => "RIVALS_FAULT_KILL_AT_FRAME",
+            Fault::Freeze => "RIVALS_FAULT_STOP_AT_FRAME",
+        };
+        for set in [format!("process.{p}.restart=\"on-failure\""), format!("process.{p}.max_restarts=1"), format!("process.{p}.env={{{var}=\"{frame}\"}}"), format!("process.{p}.health_timeout_s=2.0")] {
             args.extend(["--set".into(), set]);
         }
     }
@@ -66,7 +87,7 @@ fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
     if let Some((p, _)) = kill {
         let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
         assert!(summary.contains(&format!("[processes.{p}]\nrestarts = 1")), "{summary}");
-        assert!(summary.contains("restart_causes = [\"killed by signal 9\"]") && summary.contains("[[rewinds]]"), "{summary}");
+        assert!(summary.contains(&format!("restart_causes = [\"{}\"]", cause(fault))) && summary.contains("[[rewinds]]"), "{summary}");
         if p == "logger" {
             let segments = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("recording.after-trial-")).count();
             assert_eq!(segments, 1, "the restarted recorder writes a second segment");
@@ -74,6 +95,11 @@ fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
     }
     assert_nothing_left(&id, &logged_pids(&dir));
     (results, stderr)
+}
+
+/// [`run_with`] a `kill -9`.
+fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
+    run_with(s, kill, Fault::Kill)
 }
 
 fn reference() -> &'static Results {
@@ -103,6 +129,17 @@ fn killed_run_equals_the_reference(process: &str) {
     assert!(stderr.contains(&format!("process \"{process}\" killed by signal 9")), "{stderr}");
     assert!(stderr.contains("rewinding the run to the end of trial"), "{stderr}");
     assert_same(&results, &format!("killed {process} at frame {frame}"));
+}
+
+/// Health check: a process frozen with SIGSTOP keeps the whole lockstep run waiting; the
+/// launcher finds it by its still heartbeat, kills it, and the run recovers as from a kill.
+#[test]
+fn freezing_the_passer_is_found_by_the_health_check_and_changes_no_result() {
+    let frame = kill_frame("frozen passer");
+    let (results, stderr) = run_with(&Scratch::new("ft-frozen"), Some(("passer", frame)), Fault::Freeze);
+    assert!(stderr.contains("process \"passer\" hung: no progress (heartbeat) for 2 s, killed"), "{stderr}");
+    assert!(stderr.contains("rewinding the run to the end of trial"), "{stderr}");
+    assert_same(&results, &format!("froze the passer at frame {frame}"));
 }
 
 #[test]

@@ -12,6 +12,7 @@
 //! * [`runner`]: a node in its own process (ports, settings, pacing, statistics).
 
 mod error;
+pub mod health;
 mod ports;
 mod run;
 pub mod runner;

@@ -158,6 +158,11 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
     let ctx = RunContext::new(&settings.run_id)?;
     let name = if settings.process.is_empty() { node.name().to_string() } else { settings.process.clone() };
     let mut bus = Bus::join(&ctx, &name)?;
+    if let Some(dir) = &settings.run_dir {
+        let path = crate::health::path(dir, &name);
+        let heartbeat = crate::health::Heartbeat::create(&path).map_err(|e| NodeError::logic(format!("cannot create the heartbeat {}: {e}", path.display())))?;
+        crate::health::install(heartbeat);
+    }
     bus.expect_subscribers(&settings);
     let transport = IoxTransport::new(&bus);
     let mut io = Wired::open(&transport, node.ports())?;
@@ -217,6 +222,7 @@ fn write_report(path: &std::path::Path, report: &NodeReport) {
 fn wait_for_subscribers(bus: &Bus, topic: &str, count: impl Fn() -> usize, want: usize) -> Result<(), RunnerError> {
     let start = Instant::now();
     while count() < want {
+        crate::health::beat();
         if bus.node().wait(Duration::from_millis(1)).is_err() {
             return Err(BusError::stopped(topic).into());
         }
@@ -252,14 +258,21 @@ fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: 
     }
 }
 
-/// Fault injection ([`Settings::kill_at_frame`]): once this process has published the frame,
-/// it dies as `kill -9` would kill it, with nothing cleaned up. A resuming process never does.
+/// Fault injection ([`Settings::kill_at_frame`], [`Settings::stop_at_frame`]): once this
+/// process has published the frame, it dies as `kill -9` would kill it, with nothing cleaned up,
+/// or freezes as `kill -STOP` would freeze it. A resuming process never does.
 fn inject_fault(io: &Wired<IoxTransport>, settings: &Settings) {
-    let due = settings.kill_at_frame.zip(io.last_sent()).is_some_and(|(at, sent)| sent >= at);
-    if due && settings.resume.is_none() {
-        eprintln!("fault injection: SIGKILL at frame {}", io.last_sent().unwrap_or(0));
-        // SAFETY: raise(3) on this process; SIGKILL cannot be caught, so nothing runs after.
-        unsafe { libc::raise(libc::SIGKILL) };
+    crate::health::beat();
+    if settings.resume.is_some() {
+        return;
+    }
+    let due = |at: Option<u64>| at.zip(io.last_sent()).is_some_and(|(at, sent)| sent >= at);
+    for (at, signal, name) in [(settings.kill_at_frame, libc::SIGKILL, "SIGKILL"), (settings.stop_at_frame, libc::SIGSTOP, "SIGSTOP")] {
+        if due(at) {
+            eprintln!("fault injection: {name} at frame {}", io.last_sent().unwrap_or(0));
+            // SAFETY: raise(3) on this process; neither signal can be caught.
+            unsafe { libc::raise(signal) };
+        }
     }
 }
 

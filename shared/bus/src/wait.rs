@@ -104,6 +104,7 @@ impl<'a> Waiter<'a> {
         }
         let deadline = Instant::now() + timeout;
         loop {
+            crate::health::beat();
             let mut ticked = false;
             let result = self.waitset.wait_and_process_once_with_timeout(
                 |id| {

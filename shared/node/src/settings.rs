@@ -135,6 +135,9 @@ pub struct Settings {
     /// Fault injection for tests: the process kills itself with SIGKILL once it has published
     /// this frame (only when it is not resuming).
     pub kill_at_frame: Option<u64>,
+    /// Fault injection for tests: the process freezes itself with SIGSTOP once it has published
+    /// this frame (only when it is not resuming), as a hung process would hang.
+    pub stop_at_frame: Option<u64>,
 }
 
 impl Default for Settings {
@@ -152,6 +155,7 @@ impl Default for Settings {
             recovery_every: 0,
             resume: None,
             kill_at_frame: None,
+            stop_at_frame: None,
         }
     }
 }
@@ -171,6 +175,7 @@ pub const VARIABLES: &[(&str, &str)] = &[
     (Settings::RECOVERY_EVERY, "trials between recovery states (0: off)"),
     (Settings::RESUME, "trial boundary to resume from"),
     (Settings::KILL_AT_FRAME, "fault injection: SIGKILL self after this frame"),
+    (Settings::STOP_AT_FRAME, "fault injection: SIGSTOP self after this frame"),
 ];
 
 impl Settings {
@@ -200,6 +205,8 @@ impl Settings {
     pub const RESUME: &'static str = "RIVALS_RESUME_TRIAL";
     /// Variable of [`Settings::kill_at_frame`].
     pub const KILL_AT_FRAME: &'static str = "RIVALS_FAULT_KILL_AT_FRAME";
+    /// Variable of [`Settings::stop_at_frame`].
+    pub const STOP_AT_FRAME: &'static str = "RIVALS_FAULT_STOP_AT_FRAME";
 
     /// Reads the settings from this process's environment.
     pub fn from_env() -> Result<Settings, SettingsError> {
@@ -241,6 +248,7 @@ impl Settings {
             recovery_every: parse(Self::RECOVERY_EVERY, get(Self::RECOVERY_EVERY), d.recovery_every, "an unsigned integer")?,
             resume: get(Self::RESUME).map(|v| parse(Self::RESUME, Some(v), 0, "a trial number")).transpose()?,
             kill_at_frame: get(Self::KILL_AT_FRAME).map(|v| parse(Self::KILL_AT_FRAME, Some(v), 0, "a frame number")).transpose()?,
+            stop_at_frame: get(Self::STOP_AT_FRAME).map(|v| parse(Self::STOP_AT_FRAME, Some(v), 0, "a frame number")).transpose()?,
         })
     }
 
@@ -268,6 +276,9 @@ impl Settings {
         }
         if let Some(f) = self.kill_at_frame {
             env.push((Self::KILL_AT_FRAME, f.to_string()));
+        }
+        if let Some(f) = self.stop_at_frame {
+            env.push((Self::STOP_AT_FRAME, f.to_string()));
         }
         env
     }
@@ -317,6 +328,7 @@ mod tests {
         s.recovery_every = 10;
         s.resume = Some(20);
         s.kill_at_frame = Some(77);
+        s.stop_at_frame = Some(78);
         let env: Vec<(String, String)> = s.to_env().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         let m: HashMap<String, String> = env.into_iter().collect();
         assert_eq!(Settings::from_vars(|k| m.get(k).cloned()).unwrap(), s);

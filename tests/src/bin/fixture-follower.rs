@@ -15,6 +15,9 @@ struct Args {
     /// Abort (SIGABRT) when this frame arrives.
     #[arg(long)]
     crash_at: Option<u64>,
+    /// Freeze (SIGSTOP itself) when this frame arrives, as a hung process would.
+    #[arg(long)]
+    freeze_at: Option<u64>,
     /// After the first tick, compute forever without looking at signals (needs SIGKILL).
     #[arg(long)]
     hang: bool,
@@ -51,6 +54,11 @@ fn run(args: &Args) -> Result<(), rivals_bus::BusError> {
     let seed: u64 = std::env::var("RIVALS_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
     let name = std::env::var("RIVALS_PROCESS_NAME").unwrap_or_else(|_| "follower".into());
     let bus = Bus::join(&ctx, &name)?;
+    // Beat like every runner-based process, so the launcher's health check watches it.
+    if let Some(dir) = std::env::var_os("RIVALS_RUN_DIR") {
+        let heartbeat = rivals_bus::health::Heartbeat::create(&rivals_bus::health::path(std::path::Path::new(&dir), &name)).map_err(|e| rivals_bus::BusError::new("health", e.to_string()))?;
+        rivals_bus::health::install(heartbeat);
+    }
     let ticks = bus.subscriber(&TEST_TICK)?;
     let acks = bus.publisher(&TEST_ACK)?;
     let ws = waitset()?;
@@ -72,6 +80,11 @@ fn run(args: &Args) -> Result<(), rivals_bus::BusError> {
             if args.crash_at == Some(frame) {
                 eprintln!("crashing on purpose at frame {frame}");
                 std::process::abort();
+            }
+            if args.freeze_at == Some(frame) {
+                eprintln!("freezing on purpose at frame {frame}");
+                // SAFETY: raise(3) on this process.
+                unsafe { libc::raise(libc::SIGSTOP) };
             }
             if args.hang {
                 println!("hanging");
