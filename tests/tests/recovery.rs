@@ -25,6 +25,25 @@ fn graph() -> String {
 struct Results {
     digests: Vec<String>,
     files: Vec<(String, String)>,
+    /// The recording, read as one across its segments: per service, every sample's header
+    /// (without its sequence number and times, which a restart changes) and payload.
+    recording: std::collections::BTreeMap<String, Vec<Vec<u8>>>,
+}
+
+/// The run's recording as [`Results::recording`]; it must be whole.
+fn recording(dir: &Path) -> std::collections::BTreeMap<String, Vec<Vec<u8>>> {
+    let mut rec = rivals_recording::Recording::open(&dir.join("recording.mcap")).expect("recording.mcap");
+    let mut samples: std::collections::BTreeMap<String, Vec<Vec<u8>>> = Default::default();
+    rec.scan(|m| {
+        if m.channel.topic != rivals_recording::GAP_TOPIC {
+            let mut data = m.data.to_vec();
+            // Keep the frame (bytes 0..8) and the layout version; blank seq, publish and origin time.
+            data[8..32].fill(0);
+            samples.entry(m.channel.topic.clone()).or_default().push(data);
+        }
+    });
+    assert!(rec.complete(), "{}: {:?}", dir.display(), rec.damage);
+    samples
 }
 
 /// The launcher's arguments for run `id` of the graph.
@@ -44,7 +63,7 @@ fn results(dir: &Path, stdout: &str) -> Results {
         .iter()
         .map(|f| (f.to_string(), std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))))
         .collect();
-    Results { digests, files }
+    Results { digests, files, recording: recording(dir) }
 }
 
 /// How a fault takes a process out.
@@ -88,10 +107,12 @@ fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault) -> (Results, S
         let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
         assert!(summary.contains(&format!("[processes.{p}]\nrestarts = 1")), "{summary}");
         assert!(summary.contains(&format!("restart_causes = [\"{}\"]", cause(fault))) && summary.contains("[[rewinds]]"), "{summary}");
-        if p == "logger" {
-            let segments = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("recording.after-trial-")).count();
-            assert_eq!(segments, 1, "the restarted recorder writes a second segment");
-        }
+        let segments = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("recording.after-trial-")).count();
+        assert_eq!(segments, 1, "the restarted run records a second segment");
+        // `rivals log info` reads the two segments as one whole recording.
+        let info = rivals(s, &["log", "info", dir.join("recording.mcap").to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&info.stdout);
+        assert!(info.status.success() && text.contains("2 segments"), "{text}{}", String::from_utf8_lossy(&info.stderr));
     }
     assert_nothing_left(&id, &logged_pids(&dir));
     (results, stderr)
@@ -120,6 +141,12 @@ fn assert_same(results: &Results, what: &str) {
     assert_eq!(results.digests, reference.digests, "{what}");
     for ((name, got), (_, want)) in results.files.iter().zip(&reference.files) {
         assert!(got == want, "{what}: {name} differs\n--- got\n{got}\n--- want\n{want}");
+    }
+    assert_eq!(results.recording.keys().collect::<Vec<_>>(), reference.recording.keys().collect::<Vec<_>>(), "{what}: recorded services");
+    for (topic, want) in &reference.recording {
+        let got = &results.recording[topic];
+        let first_difference = got.iter().zip(want).position(|(a, b)| a != b);
+        assert!(got.len() == want.len() && first_difference.is_none(), "{what}: the recording of {topic} differs: {} samples against {}, first difference at {first_difference:?}", got.len(), want.len());
     }
 }
 

@@ -106,10 +106,23 @@ fn info(file: &Path, json: bool) -> anyhow::Result<ExitCode> {
             .values()
             .map(|c| serde_json::json!({"topic": c.topic, "type": c.type_name, "messages": c.count, "bytes": c.bytes, "rate_hz": c.rate_hz(), "first_seq": c.first_seq, "last_seq": c.last_seq, "missing": c.missing}))
             .collect();
-        let v = serde_json::json!({"file": file.display().to_string(), "complete": r.complete(), "status": damage_note(&r), "duration_s": duration, "channels": chans, "gaps": gaps.len(), "summary": r.summary});
+        let segments: Vec<String> = r.segments.iter().map(|s| s.path.display().to_string()).collect();
+        let v = serde_json::json!({"file": file.display().to_string(), "segments": segments, "complete": r.complete(), "status": damage_note(&r), "duration_s": duration, "channels": chans, "gaps": gaps.len(), "summary": r.summary});
         println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
     } else {
         println!("{}: {}", file.display(), damage_note(&r));
+        if r.segments.len() > 1 {
+            println!("{} segments (the run was restarted), read as one:", r.segments.len());
+            for seg in &r.segments {
+                let name = seg.path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+                let state = match (&seg.damage, &seg.summary) {
+                    (Some(d), _) => format!("cut short ({d})"),
+                    (None, None) => "cut short (its recorder was killed)".into(),
+                    (None, Some(_)) => "finished".into(),
+                };
+                println!("  {name}: {state}{}", seg.join.as_ref().map_or(String::new(), |j| format!("; {j}")));
+            }
+        }
         println!("duration {duration:.3} s, {} channels, {} messages", channels.len(), channels.values().map(|c| c.count).sum::<u64>());
         println!("{:<26} {:<24} {:>9} {:>11} {:>10} {:>8}", "topic", "type", "messages", "bytes", "rate Hz", "missing");
         for c in channels.values() {

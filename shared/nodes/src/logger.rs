@@ -7,6 +7,12 @@
 //! lockstep launch file it acknowledges on `log/ack` the newest frame every per-frame service
 //! delivered, and the source paces itself on that, so nothing is lost. Attached to a running
 //! run it records best effort and reports every gap.
+//!
+//! In a run with recovery states the recorder is stateful too: once every recorded service has
+//! delivered the frames of trials `1..=k` at a boundary `k`, it marks the boundary in the file
+//! and flushes it ([`Writer::boundary`]), then saves its boundary state. A run rewound to `k`
+//! records into a new segment, and the segments read as one recording with nothing lost or
+//! repeated ([`rivals_recording::Recording::open`]), even when the recorder itself was killed.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -14,6 +20,22 @@ use std::path::PathBuf;
 use rivals_contract::{Ack, Sample as _, TopicInfo, TrialEvent, monotonic_ns, topics};
 use rivals_node::{AnyInput, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Role, Settings};
 use rivals_recording::{Sample as Record, Writer};
+use serde::{Deserialize, Serialize};
+
+use crate::boundary::Boundaries;
+
+/// Frames a recorder's boundary state.
+const STATE_MAGIC: &[u8; 8] = b"RIVALSLG";
+const STATE_VERSION: u32 = 1;
+
+/// What the recorder keeps at a trial boundary: which boundary its file marks durable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+struct LoggerState {
+    /// The boundary: trials `1..=trial` are in the file.
+    trial: u32,
+    /// The first frame after it.
+    frame: u64,
+}
 
 /// How a recorder is built.
 #[derive(Debug, Clone, Default)]
@@ -70,6 +92,9 @@ pub struct LoggerNode {
     total: u64,
     acked: Option<u64>,
     run_ended: bool,
+    boundaries: Option<Boundaries>,
+    /// Boundaries seen on the trial events (trial, first frame after it), not yet durable.
+    pending: Vec<LoggerState>,
 }
 
 /// The topics whose arrival wakes the recorder: the last samples of a frame (commands, else
@@ -93,12 +118,14 @@ impl LoggerNode {
         // The run's end is announced on the trial events: watch them even if they are not recorded.
         let events = if selected.iter().any(|t| t.name == topics::TRIAL_EVENTS.name) { None } else { Some(ports.input(&topics::TRIAL_EVENTS)) };
         let acks = if options.attach { None } else { Some(ports.output(&topics::LOG_ACK)) };
-        Ok(LoggerNode { ports, options, selected, taps, events, acks, writer: None, out: PathBuf::new(), run_id: String::new(), total: 0, acked: None, run_ended: false })
+        Ok(LoggerNode { ports, options, selected, taps, events, acks, writer: None, out: PathBuf::new(), run_id: String::new(), total: 0, acked: None, run_ended: false, boundaries: None, pending: Vec::new() })
     }
 
     fn drain<I: Io>(&mut self, io: &mut I) -> Result<(), NodeError> {
         let writer = self.writer.as_ref().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
         let mut failure = None;
+        let boundaries = self.boundaries.as_ref();
+        let pending = &mut self.pending;
         for tap in &mut self.taps {
             let is_events = tap.info.name == topics::TRIAL_EVENTS.name;
             loop {
@@ -106,7 +133,11 @@ impl LoggerNode {
                 let got = io.recv_bytes(tap.input, &mut |h, payload| {
                     let recv_ns = monotonic_ns();
                     if is_events && payload.len() == core::mem::size_of::<TrialEvent>() {
-                        ended = bytemuck::pod_read_unaligned::<TrialEvent>(payload).ends_run();
+                        let e = bytemuck::pod_read_unaligned::<TrialEvent>(payload);
+                        ended = e.ends_run();
+                        if let Some(b) = boundary_of(&e, h.frame, boundaries) {
+                            pending.push(b);
+                        }
                     }
                     let mut data = Vec::with_capacity(core::mem::size_of_val(h) + payload.len());
                     data.extend_from_slice(bytemuck::bytes_of(h));
@@ -134,11 +165,52 @@ impl LoggerNode {
         }
         if let Some(events) = self.events {
             while let Some(e) = io.recv(events)? {
-                self.run_ended |= rivals_node::Delivered::payload(&e).ends_run();
+                let (h, e) = (rivals_node::Delivered::header(&e), rivals_node::Delivered::payload(&e));
+                self.run_ended |= e.ends_run();
+                if let Some(b) = boundary_of(e, h.frame, self.boundaries.as_ref()) {
+                    self.pending.push(b);
+                }
             }
         }
         failure.map_or(Ok(()), |e| Err(NodeError::logic(e)))
     }
+
+    /// The newest frame every per-frame service has delivered (events are stamped with the next
+    /// frame, so they do not count).
+    fn newest_frame(&self) -> Option<u64> {
+        self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name).filter_map(|t| t.last_frame).min()
+    }
+
+    /// Marks and saves every pending boundary whose trials every recorded service has delivered:
+    /// each per-frame service's newest frame is at least the boundary's last frame.
+    fn settle_boundaries(&mut self, newest: Option<u64>) -> Result<(), NodeError> {
+        let per_frame = self.taps.iter().any(|t| t.info.name != topics::TRIAL_EVENTS.name);
+        while let Some(&b) = self.pending.first() {
+            let delivered = !per_frame || newest.is_some_and(|n| n + 1 >= b.frame);
+            if !delivered {
+                break;
+            }
+            self.pending.remove(0);
+            self.save_boundary(b)?;
+        }
+        Ok(())
+    }
+
+    fn save_boundary(&mut self, b: LoggerState) -> Result<(), NodeError> {
+        let writer = self.writer.as_ref().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
+        writer.boundary(b.trial, b.frame).map_err(NodeError::logic)?;
+        match self.boundaries.as_mut() {
+            Some(bs) => bs.save(b.trial, &b),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The boundary an event announces: the end of a trial the recorder saves at (the event is
+/// stamped with the first frame after it).
+fn boundary_of(e: &TrialEvent, frame: u64, boundaries: Option<&Boundaries>) -> Option<LoggerState> {
+    let is_end = e.kind().is_ok_and(|k| k == rivals_contract::TrialEventKind::End);
+    (is_end && boundaries.is_some_and(|b| b.due(e.trial))).then_some(LoggerState { trial: e.trial, frame })
 }
 
 impl Node for LoggerNode {
@@ -168,19 +240,33 @@ impl Node for LoggerNode {
         }
         self.writer = Some(writer);
         self.run_id = settings.run_id.clone();
+        // A recorder the run planned for (not one attached to a running run) keeps boundaries.
+        if !self.options.attach {
+            self.boundaries = Boundaries::of(settings, self.name(), STATE_MAGIC, STATE_VERSION);
+        }
+        if let Some(b) = self.boundaries.as_ref() {
+            match settings.resume {
+                // The earlier segment marks this boundary; the state only has to be readable.
+                Some(k) => {
+                    b.load::<LoggerState>(k)?;
+                }
+                None => self.save_boundary(LoggerState { trial: 0, frame: 0 })?,
+            }
+        }
         Ok(())
     }
 
     fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
         self.drain(io)?;
         if let Some(acks) = self.acks {
-            // The newest frame every per-frame service has delivered (events are stamped with the
-            // next frame, so they do not count).
-            let newest = self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name).filter_map(|t| t.last_frame).min();
+            let newest = self.newest_frame();
             if let Some(frame) = newest.filter(|f| self.acked != Some(*f)) {
                 io.send(acks, frame, None, Ack { frame, samples: self.total })?;
                 self.acked = Some(frame);
             }
+        }
+        if !self.pending.is_empty() {
+            self.settle_boundaries(self.newest_frame())?;
         }
         Ok(if self.run_ended { Flow::Finished } else { Flow::Continue })
     }
@@ -188,6 +274,7 @@ impl Node for LoggerNode {
     fn stop<I: Io>(&mut self, io: &mut I, _ended: Ended) -> Result<String, NodeError> {
         // Whatever is still queued was published before the end: take it too.
         self.drain(io)?;
+        self.settle_boundaries(self.newest_frame())?;
         let mut summary = BTreeMap::new();
         summary.insert("run_id".to_string(), self.run_id.clone());
         summary.insert("ended".to_string(), if self.run_ended { "run end" } else { "stopped" }.to_string());
@@ -200,6 +287,9 @@ impl Node for LoggerNode {
         }
         let writer = self.writer.take().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
         let stats = writer.finish(summary).map_err(NodeError::logic)?;
+        if let Some(b) = &self.boundaries {
+            eprintln!("recovery: {}", b.report());
+        }
         Ok(format!(
             "logger: {} samples ({:.1} MB before compression) in {}, {missing} lost{}",
             self.total,

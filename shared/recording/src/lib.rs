@@ -13,7 +13,11 @@
 //! * sequence gaps seen by the recorder are messages on [`GAP_TOPIC`] (JSON);
 //! * a finished recording ends with a metadata record [`SUMMARY_NAME`] (counts, gaps, run id);
 //!   a recording without it was cut short (the recorder was killed), and is read up to its
-//!   last complete chunk.
+//!   last complete chunk;
+//! * a recorder of a run with recovery states marks each trial boundary it made durable with a
+//!   metadata record [`BOUNDARY_NAME`] (`trial`, `frame`: the first frame after the boundary).
+//!   A restarted run records into a new segment, `<stem>.after-trial-<k>.mcap`; opening the
+//!   first segment reads the chain as one recording ([`Recording::open`]).
 
 pub mod decode;
 pub mod error;
@@ -33,3 +37,7 @@ pub const SCHEMA_ENCODING: &str = "rivals-layout+json";
 pub const GAP_TOPIC: &str = "rivals/gaps";
 /// Name of the metadata record a finished recording ends with.
 pub const SUMMARY_NAME: &str = "rivals.recording";
+/// Name of the metadata records that mark a trial boundary made durable.
+pub const BOUNDARY_NAME: &str = "rivals.boundary";
+/// Infix of the later segments of a recording: `<stem>.after-trial-<k:06>.mcap`.
+pub const SEGMENT_INFIX: &str = ".after-trial-";

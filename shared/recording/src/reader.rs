@@ -56,15 +56,39 @@ pub struct Message<'a> {
     pub data: &'a [u8],
 }
 
-/// An opened recording.
+/// An opened recording: one file, or a run's chain of segments read as one.
 pub struct Recording {
+    /// The file opened (the first segment).
+    pub path: PathBuf,
+    /// Its files, in order: the first, then each segment a restarted run recorded
+    /// (`<stem>.after-trial-<k>.mcap`).
+    pub segments: Vec<Segment>,
+    /// The summary the recorder wrote when it finished the last segment (`None`: it was cut
+    /// short).
+    pub summary: Option<BTreeMap<String, String>>,
+    /// Why the recording is not whole, if it is not: a damaged or cut-short last segment, or an
+    /// earlier segment that does not hold every sample up to where the next one starts.
+    pub damage: Option<String>,
+}
+
+/// One file of a recording.
+pub struct Segment {
     /// The file.
     pub path: PathBuf,
     bytes: Vec<u8>,
-    /// The summary the recorder wrote when it finished (`None`: the recording was cut short).
+    /// The recorder's summary in this file.
     pub summary: Option<BTreeMap<String, String>>,
-    /// Why reading stopped before the end of the file, if it did (truncated or corrupt).
+    /// Why reading this file stopped before its end, if it did.
     pub damage: Option<String>,
+    /// The trial boundaries the recorder marked as durable: trial -> first frame after it.
+    pub boundaries: BTreeMap<u32, u64>,
+    /// The trial the run was restarted after when this segment began (`None`: the first).
+    pub after_trial: Option<u32>,
+    /// What a joined reading keeps of this segment: the samples of trials up to and including
+    /// `.0` (frames before `.1`); the next segment repeats the rest. `None`: all of it.
+    pub keep_until: Option<(u32, u64)>,
+    /// How this segment joins the next one, for reports.
+    pub join: Option<String>,
 }
 
 /// Opcode of a chunk record.
@@ -141,15 +165,59 @@ fn seq_of(data: &[u8]) -> Option<u64> {
     data.get(8..16).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
 }
 
-impl Recording {
-    /// Opens `path`: checks it is an MCAP file and reads its summary record.
-    pub fn open(path: &Path) -> Result<Recording, RecordingError> {
+/// The trial a later segment's name says the run restarted after (`<stem>.after-trial-<k>.mcap`).
+fn segment_trial(name: &str, stem: &str) -> Option<u32> {
+    name.strip_prefix(stem)?.strip_prefix(crate::SEGMENT_INFIX)?.strip_suffix(".mcap")?.parse().ok()
+}
+
+/// The later segments next to `path` (`<stem>.after-trial-<k>.mcap`), by trial.
+fn later_segments(path: &Path) -> Vec<(u32, PathBuf)> {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name().and_then(|n| n.to_str())) else { return Vec::new() };
+    let Some(stem) = name.strip_suffix(".mcap").filter(|s| !s.contains(crate::SEGMENT_INFIX)) else { return Vec::new() };
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let mut found: Vec<(u32, PathBuf)> = std::fs::read_dir(dir)
+        .map(|d| d.flatten().filter_map(|e| Some((segment_trial(e.file_name().to_str()?, stem)?, e.path()))).collect())
+        .unwrap_or_default();
+    found.sort();
+    found
+}
+
+/// The first frame of any sample in `segment` (the frame a restarted run resumed on).
+fn first_frame(segment: &Segment) -> Option<u64> {
+    let stream = mcap::MessageStream::new_with_options(&segment.bytes, Options::IgnoreEndMagic | Options::ValidateChunkCrcs).ok()?;
+    stream.flatten().filter(|m| m.channel.topic != GAP_TOPIC).filter_map(|m| m.data.get(..8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))).min()
+}
+
+/// True if a message of an earlier segment belongs to the trials it keeps (`keep`): a trial
+/// event of those trials (not the run's end, which a stopped simulator announces), or any other
+/// sample of a frame before the boundary. Gap reports are kept.
+fn kept(topic: &str, data: &[u8], (trial, frame): (u32, u64)) -> bool {
+    const HEADER: usize = core::mem::size_of::<rivals_contract::Header>();
+    if topic == GAP_TOPIC {
+        return true;
+    }
+    if topic == rivals_contract::topics::TRIAL_EVENTS.name {
+        return match data.get(HEADER..).filter(|p| p.len() == core::mem::size_of::<rivals_contract::TrialEvent>()) {
+            Some(p) => {
+                let e: rivals_contract::TrialEvent = bytemuck::pod_read_unaligned(p);
+                e.trial <= trial && !rivals_contract::Sample::ends_run(&e)
+            }
+            None => false,
+        };
+    }
+    data.get(..8).is_some_and(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) < frame)
+}
+
+impl Segment {
+    /// Reads one file: checks it is an MCAP file, reads its summary and boundary markers.
+    fn open(path: &Path, after_trial: Option<u32>) -> Result<Segment, RecordingError> {
         let mut bytes = std::fs::read(path).map_err(|source| RecordingError::Io { path: path.to_path_buf(), source })?;
         if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
             return Err(RecordingError::NotMcap(path.to_path_buf()));
         }
         let mut summary = None;
         let mut damage = None;
+        let mut boundaries = BTreeMap::new();
         // Only the well-framed records before the first damaged one are handed on.
         if let Err((at, why)) = check_framing(&bytes) {
             bytes.truncate(at);
@@ -160,6 +228,11 @@ impl Recording {
                 for r in reader {
                     match r {
                         Ok(Record::Metadata(m)) if m.name == SUMMARY_NAME => summary = Some(m.metadata),
+                        Ok(Record::Metadata(m)) if m.name == crate::BOUNDARY_NAME => {
+                            if let (Some(Ok(t)), Some(Ok(f))) = (m.metadata.get("trial").map(|v| v.parse::<u32>()), m.metadata.get("frame").map(|v| v.parse::<u64>())) {
+                                boundaries.insert(t, f);
+                            }
+                        }
                         Ok(_) => {}
                         Err(e) => {
                             damage.get_or_insert(format!("{e}"));
@@ -172,7 +245,47 @@ impl Recording {
                 damage.get_or_insert(format!("{e}"));
             }
         }
-        Ok(Recording { path: path.to_path_buf(), bytes, summary, damage })
+        Ok(Segment { path: path.to_path_buf(), bytes, summary, damage, boundaries, after_trial, keep_until: None, join: None })
+    }
+}
+
+impl Recording {
+    /// Opens `path`: checks it is an MCAP file and reads its summary record. If later segments
+    /// of it lie next to it (`<stem>.after-trial-<k>.mcap`, written when a run restarted from
+    /// trial boundary `k`), the chain reads as one recording: of each earlier segment only the
+    /// trials before the next segment's restart are kept. An earlier segment cut short (its
+    /// recorder was killed) is whole if it marked that boundary as durable; if it did not, the
+    /// recording is reported as damaged.
+    pub fn open(path: &Path) -> Result<Recording, RecordingError> {
+        let mut segments = vec![Segment::open(path, None)?];
+        for (k, p) in later_segments(path) {
+            segments.push(Segment::open(&p, Some(k))?);
+        }
+        let mut damage = None;
+        for i in 0..segments.len() - 1 {
+            let k = segments[i + 1].after_trial.expect("a later segment has its trial");
+            let next_name = segments[i + 1].path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+            let seg = &segments[i];
+            let (keep, join) = match seg.boundaries.get(&k) {
+                Some(&frame) => (Some((k, frame)), format!("holds every sample up to its trial-{k} boundary (frame {frame}); {next_name} goes on from there")),
+                None => {
+                    let frame = first_frame(&segments[i + 1]);
+                    let why = format!("{}: no durable trial-{k} boundary, where {next_name} starts", seg.path.display());
+                    if seg.damage.is_some() || frame.is_none() {
+                        damage.get_or_insert(format!("{why}; {}", seg.damage.clone().unwrap_or_else(|| "the next segment is empty".into())));
+                    }
+                    (frame.map(|f| (k, f)), format!("has no trial-{k} boundary marker: joined at the first frame of {next_name}"))
+                }
+            };
+            segments[i].keep_until = keep;
+            segments[i].join = Some(join);
+        }
+        let last = segments.last().expect("at least one segment");
+        if let Some(d) = &last.damage {
+            damage = Some(if segments.len() > 1 { format!("{}: {d}", last.path.display()) } else { d.clone() });
+        }
+        let summary = last.summary.clone();
+        Ok(Recording { path: path.to_path_buf(), segments, summary, damage })
     }
 
     /// True if the recorder finished the file (summary written, nothing damaged).
@@ -180,45 +293,66 @@ impl Recording {
         self.summary.is_some() && self.damage.is_none()
     }
 
-    /// Visits every readable message in file order; returns the channels with their
-    /// statistics. Reading stops at the first damaged record (see [`Recording::damage`]).
+    /// Visits every readable message in order (segment by segment; in each, in file order, and
+    /// of an earlier segment only what it keeps); returns the channels with their statistics.
+    /// Reading a segment stops at its first damaged record (see [`Recording::damage`]).
     pub fn scan(&mut self, mut visit: impl FnMut(Message<'_>)) -> BTreeMap<u16, ChannelInfo> {
         let mut channels: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
-        let stream = match mcap::MessageStream::new_with_options(&self.bytes, Options::IgnoreEndMagic | Options::ValidateChunkCrcs) {
-            Ok(s) => s,
-            Err(e) => {
-                self.damage.get_or_insert(format!("{e}"));
-                return channels;
+        let last = self.segments.len() - 1;
+        for (i, seg) in self.segments.iter().enumerate() {
+            // Channels are merged by topic: a segment's own ids map onto the first segment's.
+            let mut ids: BTreeMap<u16, u16> = BTreeMap::new();
+            for c in channels.values_mut() {
+                c.last_seq = None;
             }
-        };
-        for m in stream {
-            let m = match m {
-                Ok(m) => m,
+            let stream = match mcap::MessageStream::new_with_options(&seg.bytes, Options::IgnoreEndMagic | Options::ValidateChunkCrcs) {
+                Ok(s) => s,
                 Err(e) => {
-                    self.damage.get_or_insert(format!("{e}"));
-                    break;
+                    if i == last {
+                        self.damage.get_or_insert(format!("{e}"));
+                    }
+                    continue;
                 }
             };
-            let info = channels.entry(m.channel.id).or_insert_with(|| ChannelInfo {
-                topic: m.channel.topic.clone(),
-                type_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-                schema: m.channel.schema.as_ref().filter(|s| s.encoding == crate::SCHEMA_ENCODING).and_then(|s| Schema::parse(&s.data).ok()),
-                first_ns: m.log_time,
-                ..ChannelInfo::default()
-            });
-            info.count += 1;
-            info.bytes += m.data.len() as u64;
-            info.last_ns = m.log_time;
-            if info.topic != GAP_TOPIC {
-                if let Some(seq) = seq_of(&m.data) {
-                    if let Some(last) = info.last_seq {
-                        info.missing += seq.saturating_sub(last + 1);
+            for m in stream {
+                let m = match m {
+                    Ok(m) => m,
+                    Err(e) => {
+                        if i == last || seg.keep_until.is_none() {
+                            self.damage.get_or_insert(format!("{e}"));
+                        }
+                        break;
                     }
-                    info.first_seq.get_or_insert(seq);
-                    info.last_seq = Some(seq);
+                };
+                if seg.keep_until.is_some_and(|keep| !kept(&m.channel.topic, &m.data, keep)) {
+                    continue;
                 }
+                let id = *ids.entry(m.channel.id).or_insert_with(|| match channels.iter().find(|(_, c)| c.topic == m.channel.topic) {
+                    Some((id, _)) => *id,
+                    None if !channels.contains_key(&m.channel.id) => m.channel.id,
+                    None => channels.keys().max().map_or(0, |k| k.saturating_add(1)),
+                });
+                let info = channels.entry(id).or_insert_with(|| ChannelInfo {
+                    topic: m.channel.topic.clone(),
+                    type_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    schema: m.channel.schema.as_ref().filter(|s| s.encoding == crate::SCHEMA_ENCODING).and_then(|s| Schema::parse(&s.data).ok()),
+                    first_ns: m.log_time,
+                    ..ChannelInfo::default()
+                });
+                info.count += 1;
+                info.bytes += m.data.len() as u64;
+                info.last_ns = m.log_time;
+                if info.topic != GAP_TOPIC {
+                    if let Some(seq) = seq_of(&m.data) {
+                        if let Some(last) = info.last_seq {
+                            info.missing += seq.saturating_sub(last + 1);
+                        }
+                        info.first_seq.get_or_insert(seq);
+                        info.last_seq = Some(seq);
+                    }
+                }
+                visit(Message { channel: info, log_time: m.log_time, publish_time: m.publish_time, data: &m.data });
             }
-            visit(Message { channel: info, log_time: m.log_time, publish_time: m.publish_time, data: &m.data });
         }
         channels
     }

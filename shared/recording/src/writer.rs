@@ -13,7 +13,7 @@ use rivals_contract::TopicInfo;
 use rivals_contract::layout::schema_json;
 
 use crate::RecordingError;
-use crate::{GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_ENCODING, SUMMARY_NAME};
+use crate::{BOUNDARY_NAME, GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_ENCODING, SUMMARY_NAME};
 
 /// One received sample, ready to be written.
 #[derive(Debug, Clone)]
@@ -34,6 +34,7 @@ enum Msg {
     Sample(Sample),
     Gap { at_ns: u64, json: String },
     Finish(BTreeMap<String, String>),
+    Boundary { trial: u32, frame: u64, done: Sender<Result<(), String>> },
 }
 
 /// What the writer thread wrote.
@@ -105,6 +106,13 @@ impl Writer {
                             w.write_to_known_channel(&header, json.as_bytes()).map_err(|e| mcap_err(&out, e))?;
                             stats.messages += 1;
                         }
+                        Msg::Boundary { trial, frame, done } => {
+                            let mut metadata = BTreeMap::new();
+                            metadata.insert("trial".to_string(), trial.to_string());
+                            metadata.insert("frame".to_string(), frame.to_string());
+                            let written = w.write_metadata(&Metadata { name: BOUNDARY_NAME.into(), metadata }).and_then(|_| w.flush());
+                            let _ = done.send(written.map_err(|e| e.to_string()));
+                        }
                         Msg::Finish(summary) => {
                             w.write_metadata(&Metadata { name: SUMMARY_NAME.into(), metadata: summary }).map_err(|e| mcap_err(&out, e))?;
                             w.finish().map_err(|e| mcap_err(&out, e))?;
@@ -130,6 +138,20 @@ impl Writer {
     pub fn gap(&self, at_ns: u64, topic: &str, first_missing_seq: u64, missing: u64) -> Result<(), RecordingError> {
         let json = format!("{{\"topic\":\"{topic}\",\"first_missing_seq\":{first_missing_seq},\"missing\":{missing}}}");
         self.tx.send(Msg::Gap { at_ns, json }).map_err(|_| stopped(&self.path, "stopped"))
+    }
+
+    /// Marks trial boundary `trial`: every sample of its trials (frames before `frame`, and the
+    /// trial events up to the end of trial `trial`) was written before this call. Writes the
+    /// marker ([`BOUNDARY_NAME`]), finishes the current chunk and flushes the file; returns once
+    /// that is in the file, so a recorder killed after it loses nothing of those trials.
+    pub fn boundary(&self, trial: u32, frame: u64) -> Result<(), RecordingError> {
+        let (done, written) = crossbeam_channel::bounded(1);
+        self.tx.send(Msg::Boundary { trial, frame, done }).map_err(|_| stopped(&self.path, "stopped"))?;
+        match written.recv() {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(e)) => Err(stopped(&self.path, &format!("cannot write boundary {trial}: {e}"))),
+            Err(_) => Err(stopped(&self.path, "stopped")),
+        }
     }
 
     /// Writes the summary record and the MCAP footer; waits for the thread.

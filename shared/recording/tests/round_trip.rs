@@ -54,3 +54,58 @@ fn what_is_written_is_read_back_and_decoded() {
     assert!(!r.complete());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The frames `r` holds of `command/passer`, in reading order.
+fn frames(r: &mut Recording) -> Vec<u64> {
+    let mut frames = Vec::new();
+    r.scan(|m| {
+        if m.channel.topic == "command/passer" {
+            frames.push(u64::from_le_bytes(m.data[..8].try_into().unwrap()));
+        }
+    });
+    frames
+}
+
+#[test]
+fn a_restarted_runs_segments_read_as_one_and_a_gap_between_them_is_reported() {
+    let dir = std::env::temp_dir().join(format!("rivals-rec-segments-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let info = topics::find("command/passer").unwrap();
+    // The first segment: frames 0..8, boundary 1 made durable at frame 5, then its recorder
+    // dies (no summary) after frames 5..8 that the restarted run repeats.
+    let first = dir.join("recording.mcap");
+    let (w, ids) = Writer::create(&first, &[info], true).unwrap();
+    for f in 0..5 {
+        w.write(sample(ids[0], f, 0.0)).unwrap();
+    }
+    w.boundary(1, 5).unwrap();
+    for f in 5..8 {
+        w.write(sample(ids[0], f, 0.0)).unwrap();
+    }
+    // In the file before the recorder "dies" (a flush; this boundary is of no later segment).
+    w.boundary(9, 8).unwrap();
+    drop(w);
+    let mut alone = Recording::open(&first).unwrap();
+    assert_eq!(frames(&mut alone), (0..8).collect::<Vec<_>>());
+    assert!(!alone.complete(), "a recorder that died leaves no summary");
+    // The restarted run records frames 5..12 after trial 1, and finishes.
+    let (w, ids) = Writer::create(&dir.join("recording.after-trial-000001.mcap"), &[info], true).unwrap();
+    for f in 5..12 {
+        w.write(sample(ids[0], f, 0.0)).unwrap();
+    }
+    w.finish(BTreeMap::new()).unwrap();
+    let mut joined = Recording::open(&first).unwrap();
+    assert_eq!(joined.segments.len(), 2);
+    assert_eq!(frames(&mut joined), (0..12).collect::<Vec<_>>(), "nothing lost, nothing repeated");
+    assert!(joined.complete(), "{:?}", joined.damage);
+
+    // A later segment after a boundary the first never made durable, with the first cut short:
+    // whatever lay between may be lost, and the reader says so.
+    std::fs::rename(dir.join("recording.after-trial-000001.mcap"), dir.join("recording.after-trial-000002.mcap")).unwrap();
+    let bytes = std::fs::read(&first).unwrap();
+    std::fs::write(&first, &bytes[..bytes.len() - 10]).unwrap();
+    let r = Recording::open(&first).unwrap();
+    let damage = r.damage.clone().unwrap_or_default();
+    assert!(damage.contains("no durable trial-2 boundary"), "{damage}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
