@@ -165,7 +165,7 @@ impl Bus {
             .listener_builder()
             .create()
             .map_err(|e| BusError::new(topic.name, format!("cannot create listener: {e:?}")))?;
-        Ok(Subscriber { topic: topic.name, subscriber, listener, last_seq: Cell::new(None), gaps: Cell::new(0), received: Cell::new(0) })
+        Ok(Subscriber { topic: topic.name, subscriber, listener, last_seq: std::cell::RefCell::new(Vec::new()), gaps: Cell::new(0), received: Cell::new(0) })
     }
 
     /// Blocks (sleeping, not spinning) until `publisher` has at least the subscriber count the
@@ -282,7 +282,9 @@ pub struct Subscriber<T: Sample> {
     topic: &'static str,
     subscriber: IoxSubscriber<ipc::Service, Wire<T>, Wire<Header>>,
     listener: Listener<ipc::Service>,
-    last_seq: Cell<Option<u64>>,
+    /// The last sequence number seen of each publisher (a restarted or second publisher counts
+    /// from 0 on its own).
+    last_seq: std::cell::RefCell<Vec<(iceoryx2::identifiers::UniquePublisherId, u64)>>,
     gaps: Cell<u64>,
     received: Cell<u64>,
 }
@@ -301,12 +303,17 @@ impl<T: Sample> Subscriber<T> {
             .map_err(|e| BusError::new(self.topic, format!("cannot receive: {e:?}")))?;
         if let Some(s) = &sample {
             let seq = s.user_header().0.seq;
-            if let Some(last) = self.last_seq.get() {
-                if seq > last + 1 {
-                    self.gaps.set(self.gaps.get() + (seq - last - 1));
+            let origin = s.origin();
+            let mut seen = self.last_seq.borrow_mut();
+            match seen.iter_mut().find(|(id, _)| *id == origin) {
+                Some((_, last)) => {
+                    if seq > *last + 1 {
+                        self.gaps.set(self.gaps.get() + (seq - *last - 1));
+                    }
+                    *last = seq;
                 }
+                None => seen.push((origin, seq)),
             }
-            self.last_seq.set(Some(seq));
             self.received.set(self.received.get() + 1);
         }
         Ok(sample.map(Received))

@@ -204,7 +204,7 @@ fn report(io: &Wired<IoxTransport>, settings: &Settings, ended: Ended, wall: Dur
         frames_per_s: round(frames as f64 / wall_s.max(1e-9), 1),
         deadline_misses: realtime_source.then_some(stats.deadlines),
         latency: stats.latencies.report(),
-        inputs: io.inputs().iter().map(|p| (p.topic().to_string(), InputReport { received: p.received(), lost: p.gaps() })).collect(),
+        inputs: io.inputs().iter().map(|p| (p.topic().to_string(), InputReport { received: p.received(), lost: p.gaps(), rejected: p.rejected() })).collect(),
     }
 }
 
@@ -359,13 +359,18 @@ fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut 
     s
 }
 
-/// The barrier inputs that have not delivered `frame` yet (older samples are dropped).
+/// The barrier inputs that have not delivered `frame` yet (older samples are dropped; a sample
+/// of a frame not yet published cannot be an answer: it is refused and counted).
 fn barrier_missing(io: &mut Wired<IoxTransport>, frame: u64) -> Result<Vec<&'static str>, NodeError> {
     let mut missing = Vec::new();
     for port in io.inputs_mut().iter_mut().filter(|p| p.role() == Role::Barrier) {
         loop {
             match port.peek()? {
                 Some(h) if h.frame < frame => port.discard(),
+                Some(h) if h.frame > frame => {
+                    port.discard();
+                    port.count_rejected();
+                }
                 Some(_) => break,
                 None => {
                     missing.push(port.topic());

@@ -45,6 +45,14 @@ pub enum WireError {
         /// Height asked for.
         height: u16,
     },
+    /// A field whose value no honest publisher sends (NaN, infinite, out of its range).
+    #[error("field {field}: {why}")]
+    BadField {
+        /// The field.
+        field: &'static str,
+        /// What is wrong with it.
+        why: String,
+    },
 }
 
 /// Reads the system-wide monotonic clock (`CLOCK_MONOTONIC`) in nanoseconds.

@@ -430,6 +430,20 @@ pub trait Sample: Pod + Layout + core::fmt::Debug + Send + 'static {
     fn ends_run(&self) -> bool {
         false
     }
+    /// Checks what no honest publisher sends: unknown enum values, non-finite numbers, sizes
+    /// out of range. Receivers drop (and count) a sample that fails it, so garbage from a broken
+    /// or hostile publisher never reaches a node.
+    fn check(&self) -> Result<(), WireError> {
+        Ok(())
+    }
+}
+
+/// `Err` naming `field` unless every value is finite.
+fn finite(field: &'static str, values: &[f32]) -> Result<(), WireError> {
+    match values.iter().find(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(v) => Err(WireError::BadField { field, why: format!("{v} is not a finite number") }),
+    }
 }
 
 /// Implements [`Sample`] with the type's versioned name.
@@ -443,21 +457,66 @@ macro_rules! sample {
 }
 
 sample!(Header, "rivals/Header/v1");
-sample!(Percept, "rivals/Percept/v1");
-sample!(Command, "rivals/Command/v1");
-sample!(GroundTruth, "rivals/GroundTruth/v1");
 sample!(Ack, "rivals/Ack/v1");
+
+impl Sample for Percept {
+    const TYPE_NAME: &'static str = "rivals/Percept/v1";
+    fn check(&self) -> Result<(), WireError> {
+        Agent::try_from(self.agent)?;
+        let f = &self.features;
+        let values = [f.ball_front_x, f.ball_front_y, f.opponent_front_x, f.opponent_front_y, f.ball_omni_angle, f.ball_omni_dist, f.opponent_omni_angle, f.receiver_left_omni_angle, f.receiver_right_omni_angle];
+        finite("features", &values)
+    }
+}
+
+impl Sample for Command {
+    const TYPE_NAME: &'static str = "rivals/Command/v1";
+    fn check(&self) -> Result<(), WireError> {
+        Agent::try_from(self.agent)?;
+        finite("vx, vy, w", &[self.vx, self.vy, self.w])?;
+        if self.n_modules as usize > MAX_MODULES {
+            return Err(WireError::BadField { field: "n_modules", why: format!("{} is more than {MAX_MODULES}", self.n_modules) });
+        }
+        if self.is_macro > 1 {
+            return Err(WireError::BadField { field: "is_macro", why: format!("{} is not 0 or 1", self.is_macro) });
+        }
+        Ok(())
+    }
+}
+
+impl Sample for GroundTruth {
+    const TYPE_NAME: &'static str = "rivals/GroundTruth/v1";
+    fn check(&self) -> Result<(), WireError> {
+        finite("ball", &self.ball)?;
+        finite("robots", self.robots.as_flattened())
+    }
+}
 
 impl Sample for CameraFrame {
     const TYPE_NAME: &'static str = "rivals/CameraFrame/v2";
     fn used_bytes(&self) -> usize {
         CameraFrame::used_bytes(self)
     }
+    fn check(&self) -> Result<(), WireError> {
+        self.meta()?;
+        if self.width as usize > MAX_IMAGE_WIDTH || self.height as usize > MAX_IMAGE_HEIGHT {
+            return Err(WireError::ImageTooLarge { width: self.width, height: self.height });
+        }
+        Ok(())
+    }
 }
 impl Sample for TrialEvent {
     const TYPE_NAME: &'static str = "rivals/TrialEvent/v1";
     fn ends_run(&self) -> bool {
         self.kind() == Ok(TrialEventKind::RunEnd)
+    }
+    fn check(&self) -> Result<(), WireError> {
+        self.kind()?;
+        self.outcome()?;
+        if !matches!(self.receiver, 0 | 1 | 255) {
+            return Err(WireError::BadField { field: "receiver", why: format!("{} is not 0, 1 or 255", self.receiver) });
+        }
+        Ok(())
     }
 }
 

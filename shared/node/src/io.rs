@@ -4,7 +4,7 @@
 use core::any::Any;
 use core::marker::PhantomData;
 
-use rivals_contract::{Header, Sample, Topic, TopicVisitor, topics};
+use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, TopicVisitor, topics};
 
 use crate::NodeError;
 use crate::ports::{AnyInput, AnyOutput, Input, Output, Ports, Role};
@@ -63,6 +63,14 @@ pub trait Io {
 
     /// Samples received on `input` so far.
     fn received(&self, input: AnyInput) -> u64;
+
+    /// Counts a sample of `input` the node refused (a stale frame, a state out of its space):
+    /// it shows in the input's report next to those the ports refused themselves.
+    fn reject(&mut self, input: AnyInput);
+
+    /// Samples of `input` refused so far: by the port (failed [`Sample::check`], another layout
+    /// version), by the runtime (a frame from the future at a barrier) or by the node.
+    fn rejected(&self, input: AnyInput) -> u64;
 }
 
 /// A transport's typed receive end.
@@ -116,6 +124,10 @@ pub trait InputPort {
     fn gaps(&self) -> u64;
     /// Samples received.
     fn received(&self) -> u64;
+    /// Counts one refused sample.
+    fn count_rejected(&mut self);
+    /// Samples refused so far (see [`Io::rejected`]).
+    fn rejected(&self) -> u64;
     /// Takes the next sample as bytes.
     fn recv_bytes(&mut self, f: &mut dyn FnMut(&Header, &[u8])) -> Result<bool, NodeError>;
     /// For the typed access.
@@ -139,6 +151,7 @@ struct InPort<T: Sample, R: RawInput<T>> {
     role: Role,
     raw: R,
     held: Option<R::Msg>,
+    rejected: u64,
     _t: PhantomData<fn() -> T>,
 }
 
@@ -146,7 +159,17 @@ impl<T: Sample, R: RawInput<T>> InPort<T, R> {
     fn take(&mut self) -> Result<Option<R::Msg>, NodeError> {
         match self.held.take() {
             Some(m) => Ok(Some(m)),
-            None => self.raw.receive(),
+            None => self.receive_checked(),
+        }
+    }
+
+    /// The next queued sample that passes its checks; the others are dropped and counted.
+    fn receive_checked(&mut self) -> Result<Option<R::Msg>, NodeError> {
+        loop {
+            match self.raw.receive()? {
+                Some(m) if m.header().layout_version != LAYOUT_VERSION || m.payload().check().is_err() => self.rejected += 1,
+                other => return Ok(other),
+            }
         }
     }
 }
@@ -163,7 +186,7 @@ impl<T: Sample, R: RawInput<T>> InputPort for InPort<T, R> {
     }
     fn peek(&mut self) -> Result<Option<Header>, NodeError> {
         if self.held.is_none() {
-            self.held = self.raw.receive()?;
+            self.held = self.receive_checked()?;
         }
         Ok(self.held.as_ref().map(|m| *m.header()))
     }
@@ -175,6 +198,12 @@ impl<T: Sample, R: RawInput<T>> InputPort for InPort<T, R> {
     }
     fn received(&self) -> u64 {
         self.raw.received()
+    }
+    fn count_rejected(&mut self) {
+        self.rejected += 1;
+    }
+    fn rejected(&self) -> u64 {
+        self.rejected
     }
     fn recv_bytes(&mut self, f: &mut dyn FnMut(&Header, &[u8])) -> Result<bool, NodeError> {
         match self.take()? {
@@ -223,7 +252,7 @@ impl<X: Transport> TopicVisitor for OpenInput<'_, X> {
     type Output = Result<Box<dyn InputPort>, NodeError>;
     fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output {
         let raw = self.0.open_input(topic, self.1)?;
-        Ok(Box::new(InPort::<T, X::In<T>> { topic: topic.name, role: self.1, raw, held: None, _t: PhantomData }))
+        Ok(Box::new(InPort::<T, X::In<T>> { topic: topic.name, role: self.1, raw, held: None, rejected: 0, _t: PhantomData }))
     }
 }
 
@@ -354,5 +383,15 @@ impl<X: Transport> Io for Wired<X> {
 
     fn received(&self, input: AnyInput) -> u64 {
         self.inputs.get(input.0).map_or(0, |p| p.received())
+    }
+
+    fn reject(&mut self, input: AnyInput) {
+        if let Some(p) = self.inputs.get_mut(input.0) {
+            p.count_rejected();
+        }
+    }
+
+    fn rejected(&self, input: AnyInput) -> u64 {
+        self.inputs.get(input.0).map_or(0, |p| p.rejected())
     }
 }

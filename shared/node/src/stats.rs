@@ -94,6 +94,10 @@ pub struct InputReport {
     pub received: u64,
     /// Samples lost (sequence gaps).
     pub lost: u64,
+    /// Samples refused: garbage (failed checks, another layout version), frames from the
+    /// future at a barrier, or refused by the node (see `rivals_node::Io::rejected`).
+    #[serde(default)]
+    pub rejected: u64,
 }
 
 /// What a node's run measured, written by its runtime when it stops (`stats/<process>.toml`

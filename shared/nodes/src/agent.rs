@@ -87,6 +87,8 @@ pub struct AgentNode {
     outcomes: [u32; 4],
     run_over: bool,
     boundaries: Option<Boundaries>,
+    /// The frame of the last percept answered.
+    last_frame: Option<u64>,
 }
 
 impl AgentNode {
@@ -96,7 +98,7 @@ impl AgentNode {
         let percepts = ports.input(&topics::percept(options.agent));
         let events = ports.input(&topics::TRIAL_EVENTS);
         let commands = ports.output(&topics::command(options.agent));
-        AgentNode { ports, percepts, events, commands, options, brain: None, records: None, checkpoint: None, frames: 0, trials: 0, outcomes: [0; 4], run_over: false, boundaries: None }
+        AgentNode { ports, percepts, events, commands, options, brain: None, records: None, checkpoint: None, frames: 0, trials: 0, outcomes: [0; 4], run_over: false, boundaries: None, last_frame: None }
     }
 
     /// An agent driven by `brain` as it is (the in-process pipeline builds brains itself).
@@ -238,6 +240,14 @@ impl Node for AgentNode {
         while let Some(sample) = io.recv(self.percepts)? {
             let (p, header) = (*sample.payload(), *sample.header());
             drop(sample);
+            // A percept of a frame already answered, of the other agent, or of a state this
+            // brain does not have comes from a broken or hostile publisher: counted, dropped.
+            let stale = self.last_frame.is_some_and(|last| header.frame <= last);
+            if stale || self.brain_or_err()?.refuses(&p).is_some() {
+                io.reject(self.percepts.any());
+                continue;
+            }
+            self.last_frame = Some(header.frame);
             if p.trial != self.brain_or_err()?.trial() {
                 self.handle_events(io)?;
             }

@@ -218,7 +218,11 @@ impl Node for SimNode {
             // The commands of the frame published last (a late one of an older frame is stale).
             for i in 0..2 {
                 while let Some(c) = io.recv(self.commands[i])? {
-                    if c.header().frame == last {
+                    // A command naming the other agent is not this agent's (garbage): refused.
+                    if c.payload().agent as usize != i {
+                        drop(c);
+                        io.reject(self.commands[i].any());
+                    } else if c.header().frame == last {
                         self.last_cmd[i] = velocity(c.payload());
                     }
                 }

@@ -251,6 +251,15 @@ impl Brain {
         self.last.as_ref()
     }
 
+    /// Why this brain cannot act on `p`, if it cannot: another agent's percept, or a state its
+    /// learner does not have. A node drops such a percept instead of failing on it.
+    pub fn refuses(&self, p: &Percept) -> Option<String> {
+        if p.agent != self.agent as u8 {
+            return Some(format!("a percept of agent {} sent to the {}", p.agent, self.agent.name()));
+        }
+        self.learner.as_ref().and_then(|l| l.refuses(p))
+    }
+
     /// Answers one percept with this frame's command.
     pub fn command(&mut self, p: &Percept) -> Result<Command, PolicyError> {
         fnv(&mut self.digest, &percept_bytes(p));

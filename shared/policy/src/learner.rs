@@ -94,6 +94,12 @@ impl Learner {
         self.decisions
     }
 
+    /// Why `p` cannot be learned from, if it cannot: its state is outside the state space.
+    pub fn refuses(&self, p: &Percept) -> Option<String> {
+        let (s, n) = (self.state_of(p), self.system.n_states());
+        (s >= n).then(|| format!("state {s} is outside the {n} states"))
+    }
+
     fn state_of(&self, p: &Percept) -> u32 {
         if self.macro_actions { p.state_macro } else { p.state_primitive }
     }
