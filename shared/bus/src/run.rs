@@ -248,6 +248,14 @@ impl Drop for RunGuard {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_run_id_cannot_name_a_path_outside_the_runs() {
+        for bad in ["../x", "a/b", "..", ".", "x.y", "A", "", &"x".repeat(33)] {
+            assert!(matches!(super::RunContext::new(bad), Err(super::RunError::InvalidRunId(_))), "{bad:?}");
+        }
+        assert!(super::RunContext::new("run-1").is_ok());
+    }
+
     use super::*;
 
     #[test]

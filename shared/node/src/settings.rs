@@ -235,9 +235,15 @@ impl Settings {
             Some(v) if rivals_contract::topics::find(&v).is_some() => Some(v),
             Some(v) => return Err(SettingsError::Invalid { var: Self::FLOW_CONTROL, value: v, reason: "not a topic of the contract".into() }),
         };
+        // The process name builds paths in the run directory (logs, heartbeats, states): letters,
+        // digits, '-' and '_' only, so no name reaches outside it.
+        let process = get(Self::PROCESS).unwrap_or_default();
+        if !process.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') || process.len() > 64 {
+            return Err(SettingsError::Invalid { var: Self::PROCESS, value: process, reason: "use letters, digits, '-' and '_' (at most 64)".into() });
+        }
         Ok(Settings {
             run_id,
-            process: get(Self::PROCESS).unwrap_or_default(),
+            process,
             mode,
             seed: parse(Self::SEED, get(Self::SEED), d.seed, "an unsigned integer")?,
             trials: parse(Self::TRIALS, get(Self::TRIALS), d.trials, "an unsigned integer")?,
@@ -332,6 +338,15 @@ mod tests {
         let env: Vec<(String, String)> = s.to_env().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         let m: HashMap<String, String> = env.into_iter().collect();
         assert_eq!(Settings::from_vars(|k| m.get(k).cloned()).unwrap(), s);
+    }
+
+    #[test]
+    fn a_process_name_cannot_reach_outside_the_run_directory() {
+        for bad in ["../x", "a/b", "..", "x.y", "a b"] {
+            let e = read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_PROCESS_NAME", bad)]).unwrap_err().to_string();
+            assert!(e.contains("RIVALS_PROCESS_NAME"), "{bad}: {e}");
+        }
+        assert_eq!(read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_PROCESS_NAME", "passer_2-b")]).unwrap().process, "passer_2-b");
     }
 
     #[test]
