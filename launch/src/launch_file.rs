@@ -8,6 +8,7 @@
 //! trials = 1500
 //! stop_timeout_ms = 2000 # SIGTERM -> SIGKILL grace per process
 //! recovery_every = 10    # stateful processes save a recovery state every N trials (0: off)
+//! external = []          # topics published from outside this file (a replay, another host)
 //!
 //! [[process]]
 //! name = "sim"
@@ -77,6 +78,11 @@ pub struct RunSettings {
     /// process rewinds the run only to the last such boundary (0: recovery off).
     #[serde(default = "default_recovery_every")]
     pub recovery_every: u32,
+    /// Topics that come from outside this file's processes (a replay, a bridge from another
+    /// host): processes may subscribe to them, and `rivals replay --into` replays them when no
+    /// `--topics` are given.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub external: Vec<String>,
 }
 
 fn default_mode() -> String {
@@ -116,6 +122,7 @@ impl Default for RunSettings {
             trials: default_trials(),
             stop_timeout_ms: default_stop_timeout(),
             recovery_every: default_recovery_every(),
+            external: Vec::new(),
         }
     }
 }
@@ -406,14 +413,13 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
             )
         })?;
         let (publishes, subscribes) = match (&p.publishes, &p.subscribes) {
-            (None, None) => query_ports(&exe, &p.args).map(|d| (d.outputs.into_iter().map(|p| p.topic).collect(), d.inputs.into_iter().map(|p| p.topic).collect())).map_err(|m| {
-                src.error_at(
-                    span_of(i, |p| p.exe.span()),
-                    format!(
-                        "process {:?}: {m}; declare `publishes` and `subscribes` for executables that do not answer --ports",
-                        p.name.get_ref()
-                    ),
-                )
+            (None, None) => query_ports(&exe, &p.args).map(|d| (d.outputs.into_iter().map(|p| p.topic).collect(), d.inputs.into_iter().map(|p| p.topic).collect())).map_err(|e| {
+                let message = match e {
+                    // The process refused its arguments: its own words are the whole story.
+                    PortsError::Refused(m) => m,
+                    PortsError::NoDeclaration(m) => format!("{m}; declare `publishes` and `subscribes` for executables that do not answer --ports"),
+                };
+                src.error_at(span_of(i, |p| p.exe.span()), format!("process {:?}: {message}", p.name.get_ref()))
             })?,
             (pubs, subs) => (
                 pubs.iter().flatten().map(|s| s.get_ref().clone()).collect(),
@@ -423,9 +429,12 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
         processes.push(ResolvedProcess { spec: p.clone(), exe, publishes, subscribes });
     }
 
+    if let Some(t) = parsed.run.external.iter().find(|t| rivals_contract::topics::find(t).is_none()) {
+        return Err(src.error_at(locate_key(src.text, "external"), format!("run.external: {t:?} is not a topic of the contract")));
+    }
     for (i, p) in processes.iter().enumerate() {
         for (j, topic) in p.subscribes.iter().enumerate() {
-            let published = processes.iter().any(|q| q.publishes.contains(topic));
+            let published = processes.iter().any(|q| q.publishes.contains(topic)) || parsed.run.external.contains(topic);
             if !published {
                 let span = original
                     .process
@@ -434,7 +443,7 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
                 return Err(src.error_at(
                     span,
                     format!(
-                        "process {:?} subscribes to {topic:?}, but no process in this launch file publishes it",
+                        "process {:?} subscribes to {topic:?}, but no process in this launch file publishes it (list topics that come from elsewhere in `[run] external`)",
                         p.spec.name.get_ref()
                     ),
                 ));
@@ -485,21 +494,41 @@ pub fn resolve_exe(base: &Path, exe: &str) -> Option<PathBuf> {
     dirs.into_iter().map(|d| d.join(exe)).find(|p| is_exec(p))
 }
 
+/// Why a process's `--ports` answer could not be used.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum PortsError {
+    /// The process ran and refused (its arguments, most often): its own error, verbatim.
+    Refused(String),
+    /// It could not be run, or it printed no port declaration (not a rivals process).
+    NoDeclaration(String),
+}
+
 /// Asks a rivals process which topics it publishes and subscribes to, given its arguments:
 /// `exe args... --ports` prints its port declaration as JSON ([`rivals_node::PortsDecl`]).
 /// A failure shows the process's own error message verbatim.
-pub(crate) fn query_ports(exe: &Path, args: &[String]) -> Result<rivals_node::PortsDecl, String> {
+pub(crate) fn query_ports(exe: &Path, args: &[String]) -> Result<rivals_node::PortsDecl, PortsError> {
     let out = Command::new(exe)
         .args(args)
         .arg("--ports")
         .output()
-        .map_err(|e| format!("cannot run {} --ports: {e}", exe.display()))?;
+        .map_err(|e| PortsError::NoDeclaration(format!("cannot run {} --ports: {e}", exe.display())))?;
+    let name = exe.file_name().map_or_else(|| exe.display().to_string(), |n| n.to_string_lossy().to_string());
     if !out.status.success() {
         let err = String::from_utf8_lossy(&out.stderr);
-        return Err(format!("`{} {} --ports` failed:\n{}", exe.display(), args.join(" "), err.trim_end()));
+        let said = err.trim_end().lines().filter(|l| !l.trim().is_empty()).map(|l| format!("  {name}: {l}")).collect::<Vec<_>>().join("\n");
+        return Err(PortsError::Refused(format!("`{name} {}` refused its arguments ({}):\n{said}", args.join(" "), describe_exit(out.status))));
     }
     rivals_node::PortsDecl::from_json(&String::from_utf8_lossy(&out.stdout))
-        .map_err(|e| format!("`{} --ports` did not print a port declaration: {e}", exe.display()))
+        .map_err(|e| PortsError::NoDeclaration(format!("`{} --ports` did not print a port declaration: {e}", exe.display())))
+}
+
+fn describe_exit(status: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("signal {s}"),
+        _ => "failed".into(),
+    }
 }
 
 #[cfg(test)]

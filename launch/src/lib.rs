@@ -4,6 +4,7 @@
 //! (`rivals-experiments`) build launch files with [`launch_file::LaunchFile`] and read runs
 //! back through [`run_dir`] and [`results`].
 
+pub mod console;
 pub mod launch_file;
 pub mod monitor;
 pub mod plot;

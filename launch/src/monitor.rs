@@ -178,6 +178,9 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, journal: Option<PathBu
     );
     let mut total = total_trials;
     bar.set_position(log.trials.len() as u64);
+    if terminal {
+        crate::console::attach_bar(&bar);
+    }
     loop {
         let request = match control.try_recv() {
             Ok(c) => Some(c),
@@ -205,7 +208,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, journal: Option<PathBu
                 bar.set_position(log.trials.len() as u64);
                 bar.set_message(rates_message(&log));
                 if show && !terminal && (log.trials.len() as u32) % (total / 10).max(1) == 0 {
-                    eprintln!("[rivals] {}/{} trials, {}", log.trials.len(), total, rates_message(&log));
+                    crate::console::eline(&format!("[rivals] {}/{} trials, {}", log.trials.len(), total, rates_message(&log)));
                 }
             } else if kind == TrialEventKind::RunEnd {
                 log.run_ended = true;
@@ -222,6 +225,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, journal: Option<PathBu
             break;
         }
     }
+    crate::console::detach_bar();
     bar.finish_and_clear();
     log.lost_events = events.gaps();
     Ok(log)

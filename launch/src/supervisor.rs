@@ -72,8 +72,6 @@ struct Slot {
 /// How often the launcher reads the heartbeats.
 const HEALTH_POLL: Duration = Duration::from_millis(250);
 
-/// Writes prefixed lines to the terminal; one lock so lines never interleave.
-static STDOUT_LOCK: Mutex<()> = Mutex::new(());
 
 fn describe(status: ExitStatus) -> String {
     match (status.code(), status.signal()) {
@@ -238,7 +236,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     let mut outcome = outcome.expect("loop ends with an outcome");
     if !quiet {
         if let RunOutcome::Interrupted(_) = outcome {
-            eprintln!("[rivals] stop requested: tearing down");
+            crate::console::eline("[rivals] stop requested: tearing down");
         }
     }
     let _ = teardown(&mut slots, &rx, stop_timeout);
@@ -284,7 +282,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
 /// it.
 fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeout: Duration, trial: u32, run_dir: &std::path::Path, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<Rewind> {
     let failed: Vec<String> = slots.iter().filter(|s| matches!(s.state, State::Backoff(_))).map(|s| s.proc.spec.name.get_ref().clone()).collect();
-    eprintln!("[rivals] {}: rewinding the run to the end of trial {trial}", failed.join(", "));
+    crate::console::eline(&format!("[rivals] {}: rewinding the run to the end of trial {trial}", failed.join(", ")));
     let started = Instant::now();
     if let Some(s) = teardown(slots, rx, stop_timeout) {
         return Err(std::io::Error::other(format!("stopped by signal {s} while rewinding")));
@@ -296,7 +294,7 @@ fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeo
         spawn(slot, env, run_dir)?;
     }
     let restart_ms = started.elapsed().as_secs_f64() * 1e3;
-    eprintln!("[rivals] run restarted from the end of trial {trial} in {restart_ms:.0} ms");
+    crate::console::eline(&format!("[rivals] run restarted from the end of trial {trial} in {restart_ms:.0} ms"));
     Ok(Rewind { after_trial: trial, failed, restart_ms: (restart_ms * 10.0).round() / 10.0 })
 }
 
@@ -319,7 +317,7 @@ fn restart_with_group(slots: &mut [Slot], failed: usize, rx: &Receiver<i32>, sto
         if j == failed || slot.proc.spec.restart_group.as_ref() != Some(&group) || slot.child.is_none() {
             continue;
         }
-        eprintln!("[rivals] process {:?} {cause}", slot.proc.spec.name.get_ref());
+        crate::console::eline(&format!("[rivals] process {:?} {cause}", slot.proc.spec.name.get_ref()));
         stop(slot, rx, stop_timeout, interrupted);
         slot.restarts += 1;
         slot.restart_causes.push(cause.clone());
@@ -349,7 +347,7 @@ fn check_health(slots: &mut [Slot], run_dir: &std::path::Path) -> bool {
         }
         if slot.heartbeat_moved.elapsed().as_secs_f64() >= timeout {
             let why = format!("hung: no progress (heartbeat) for {timeout} s, killed");
-            eprintln!("[rivals] process {name:?} {why}");
+            crate::console::eline(&format!("[rivals] process {name:?} {why}"));
             slot.hung = Some(why);
             // SAFETY: kill(2) on our own child; SIGKILL also ends a stopped (SIGSTOP) process.
             unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGKILL) };
@@ -420,8 +418,9 @@ fn forward_lines(stream: Box<dyn std::io::Read + Send>, name: &str, log: &Mutex<
             let _ = writeln!(f, "{text}");
         }
         if !quiet {
-            let _guard = STDOUT_LOCK.lock();
-            println!("[{name}] {text}");
+            // "[sim] sim: 3 trials" says the name twice: the process's own prefix goes.
+            let shown = text.strip_prefix(name).and_then(|t| t.strip_prefix(": ")).unwrap_or(&text);
+            crate::console::line(&format!("[{name}] {shown}"));
         }
     }
 }
@@ -454,12 +453,7 @@ fn reap(slot: &mut Slot, finishing: &mut Option<Instant>, stop_timeout: Duration
         let backoff = Duration::from_millis(spec.backoff_ms.saturating_mul(1 << slot.restarts.min(16)));
         slot.restarts += 1;
         slot.restart_causes.push(how.clone());
-        eprintln!(
-            "[rivals] process {name:?} {how}; restart {}/{} in {} ms",
-            slot.restarts,
-            spec.max_restarts,
-            backoff.as_millis()
-        );
+        crate::console::eline(&format!("[rivals] process {name:?} {how}; restart {}/{} in {} ms", slot.restarts, spec.max_restarts, backoff.as_millis()));
         slot.state = State::Backoff(Instant::now() + backoff);
     } else {
         let detail = match (spec.restart, spec.restart_window_s) {

@@ -93,3 +93,19 @@ fn wrong_cli_arguments() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nope.toml: cannot read launch file"));
 }
+
+/// A child that refuses its arguments: its own error, verbatim and named, and no advice that
+/// does not apply.
+#[test]
+fn a_childs_argument_error_is_shown_verbatim() {
+    let s = Scratch::new("bad-args");
+    let main = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml")).unwrap();
+    let file = s.write("sim.toml", &main);
+    let out = rivals(&s, &["check", file.to_str().unwrap(), "--set", r#"process.passer.args=["--role","passer","--policy","lern"]"#]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("process \"passer\": `rivals-agent --role passer --policy lern` refused its arguments (exit code 2)"), "{stderr}");
+    assert!(stderr.contains("rivals-agent: error: invalid value 'lern' for '--policy <POLICY>'"), "{stderr}");
+    assert!(stderr.contains("a similar value exists: 'learn'"), "{stderr}");
+    assert!(!stderr.contains("declare `publishes`"), "advice for executables without --ports does not apply: {stderr}");
+}

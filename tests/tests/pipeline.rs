@@ -34,6 +34,13 @@ fn digests(s: &Scratch, file: &str, sets: &[&str]) -> Vec<String> {
     }
     let losses: Vec<&str> = summary.lines().filter(|l| l.starts_with("lost = ")).collect();
     assert!(losses.len() >= 8 && losses.iter().all(|l| *l == "lost = 0"), "lockstep loses nothing: {summary}");
+    // Clean output: one prefix per line on the terminal, and a normal end logs no error.
+    let doubled: Vec<&str> = stdout.lines().filter(|l| l.strip_prefix('[').and_then(|r| r.split_once("] ")).is_some_and(|(name, rest)| rest.starts_with(&format!("{name}: ")))).collect();
+    assert!(doubled.is_empty(), "doubled prefixes: {doubled:?}");
+    for log in std::fs::read_dir(s.path.join("runs").join(&id).join("logs")).unwrap().flatten() {
+        let text = std::fs::read_to_string(log.path()).unwrap();
+        assert!(!text.contains("ERROR") && !text.contains('\x1b'), "{}: {text}", log.path().display());
+    }
     assert_nothing_left(&id, &logged_pids(&s.path.join("runs").join(&id)));
     lines
 }
@@ -87,6 +94,27 @@ fn the_multi_process_run_equals_the_in_process_pipeline() {
     assert_eq!(field(&lines[1]), format!("{:016x}", digests[0]), "passer: {}", lines[1]);
     let outcomes = format!("passer {} interceptor {} draw {}", tally[1], tally[2], tally[3]);
     assert!(lines.iter().all(|l| l.contains(&outcomes)), "{outcomes} vs {lines:?}");
+}
+
+/// `rivals check launch/*.toml` checks every launch file and skips the Cargo manifest there.
+#[test]
+fn check_takes_the_whole_launch_directory() {
+    let s = Scratch::new("check-all");
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch");
+    let mut files: Vec<String> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).map(|p| p.display().to_string()).collect();
+    files.sort();
+    let mut args = vec!["check"];
+    args.extend(files.iter().map(String::as_str));
+    let out = rivals(&s, &args);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("Cargo.toml: a Cargo manifest, not a launch file: skipped"), "{stdout}");
+    assert_eq!(stdout.matches(": ok").count(), files.len() - 1, "{stdout}");
+    // A bad file among good ones fails the check, and the good ones are still checked.
+    let bad = s.write("bad.toml", "[run]\nsped = 1\n");
+    let out = rivals(&s, &["check", &files[files.len() - 1], bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(": ok") && String::from_utf8_lossy(&out.stderr).contains("unknown field `sped`"));
 }
 
 #[test]

@@ -53,8 +53,9 @@ enum Cmd {
 
 #[derive(clap::Args, Debug)]
 struct CheckArgs {
-    /// The launch file (TOML).
-    file: PathBuf,
+    /// The launch files (TOML); `launch/*.toml` skips the Cargo manifest that lives there.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
     /// Override a setting: `run.seed=3`, `process.sim.args=["--x"]` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -110,7 +111,8 @@ struct ReplayArgs {
     /// added to it as the process `replay`.
     #[arg(long)]
     into: PathBuf,
-    /// Services to replay (comma-separated; default: all in the file).
+    /// Services to replay (comma-separated; default: the launch file's `[run] external`
+    /// topics, else all in the recording).
     #[arg(long)]
     topics: Option<String>,
     /// Follow the recorded clock, X times faster.
@@ -159,18 +161,39 @@ pub fn run(cli: Cli) -> ExitCode {
 
 /// `rivals check FILE`: the graph as the launcher sees it.
 fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
-    let plan = session::check(&args.file, &args.set)?;
-    for p in &plan.processes {
-        println!("{} ({})", p.spec.name.get_ref(), p.exe.display());
-        for t in &p.publishes {
-            println!("  pub {t}");
+    let mut failed = 0;
+    for file in &args.files {
+        if is_cargo_manifest(file) {
+            println!("{}: a Cargo manifest, not a launch file: skipped", file.display());
+            continue;
         }
-        for t in &p.subscribes {
-            println!("  sub {t}");
+        match session::check(file, &args.set) {
+            Ok(plan) => {
+                for p in &plan.processes {
+                    println!("{} ({})", p.spec.name.get_ref(), p.exe.display());
+                    for t in &p.publishes {
+                        println!("  pub {t}");
+                    }
+                    for t in &p.subscribes {
+                        println!("  sub {t}");
+                    }
+                }
+                println!("{}: ok", file.display());
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                failed += 1;
+            }
         }
     }
-    println!("{}: ok", args.file.display());
-    Ok(ExitCode::SUCCESS)
+    Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(2) })
+}
+
+/// True for a Cargo manifest (`[package]` or `[workspace]`), which sits among the launch files.
+fn is_cargo_manifest(file: &std::path::Path) -> bool {
+    let text = std::fs::read_to_string(file).unwrap_or_default();
+    let table: toml::Table = toml::from_str(&text).unwrap_or_default();
+    file.file_name().is_some_and(|n| n == "Cargo.toml") && (table.contains_key("package") || table.contains_key("workspace"))
 }
 
 /// `rivals launch FILE`: one run, reported on the terminal.
@@ -203,8 +226,11 @@ fn replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     let mut graph: LaunchFile = toml::from_str(&text).with_context(|| format!("--into {}", args.into.display()))?;
     let file = std::fs::canonicalize(&args.file).unwrap_or(args.file.clone());
     let mut replay_args = vec!["--file".to_string(), file.display().to_string()];
-    if let Some(t) = &args.topics {
-        replay_args.extend(["--topics".into(), t.clone()]);
+    // The services to replay: as given, else the ones the consumers expect from outside.
+    match (&args.topics, graph.run.external.is_empty()) {
+        (Some(t), _) => replay_args.extend(["--topics".into(), t.clone()]),
+        (None, false) => replay_args.extend(["--topics".into(), graph.run.external.join(",")]),
+        (None, true) => {}
     }
     match (args.speed, args.as_fast_as_possible, &args.pace_on) {
         (Some(x), _, _) => replay_args.extend(["--speed".into(), x.to_string()]),

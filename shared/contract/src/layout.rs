@@ -186,10 +186,17 @@ pub fn fields(type_name: &str) -> Option<Vec<Field>> {
     crate::topics::ALL_TOPICS.iter().find(|t| t.type_name == type_name).map(|t| (t.fields)())
 }
 
-fn fields_json(fields: &[Field]) -> String {
+fn fields_json(type_name: &str, fields: &[Field]) -> String {
     let items: Vec<String> = fields
         .iter()
-        .map(|f| format!("{{\"name\":\"{}\",\"offset\":{},\"type\":\"{}\",\"count\":{}}}", f.name, f.offset, f.scalar.name(), f.count))
+        .map(|f| {
+            // A field holding an enum carries its value names: `"enum":{"1":"passer",...}`.
+            let names = crate::samples::field_enum(type_name, &f.name).map_or(String::new(), |names| {
+                let pairs: Vec<String> = names.iter().map(|(v, n)| format!("\"{v}\":\"{n}\"")).collect();
+                format!(",\"enum\":{{{}}}", pairs.join(","))
+            });
+            format!("{{\"name\":\"{}\",\"offset\":{},\"type\":\"{}\",\"count\":{}{names}}}", f.name, f.offset, f.scalar.name(), f.count)
+        })
         .collect();
     format!("[{}]", items.join(","))
 }
@@ -203,8 +210,8 @@ pub fn schema_json(type_name: &str, size: usize) -> Option<String> {
         "{{\"type\":\"{type_name}\",\"layout_version\":{},\"size\":{size},\"header_size\":{},\"header\":{},\"fields\":{}}}",
         crate::LAYOUT_VERSION,
         core::mem::size_of::<Header>(),
-        fields_json(&Header::fields()),
-        fields_json(&f)
+        fields_json(<Header as crate::Sample>::TYPE_NAME, &Header::fields()),
+        fields_json(type_name, &f)
     ))
 }
 

@@ -55,6 +55,9 @@ macro_rules! wire_enum {
             /// Every value, in wire order.
             pub const ALL: &'static [$name] = &[$($name::$variant),*];
 
+            /// Every wire value with its name (decoders print names).
+            pub const NAMES: &'static [(u8, &'static str)] = &[$(($value, $text)),*];
+
             /// Lower-case name (service names, CLI arguments, CSV files).
             pub fn name(self) -> &'static str {
                 match self { $($name::$variant => $text),* }
@@ -436,6 +439,22 @@ pub trait Sample: Pod + Layout + core::fmt::Debug + Send + 'static {
     fn check(&self) -> Result<(), WireError> {
         Ok(())
     }
+}
+
+/// The fields that hold a wire enum, by sample type and field name: one table, so schemas and
+/// decoders can name the values (`outcome=passer`, not `outcome=1`).
+const ENUM_FIELDS: &[(&str, &str, &[(u8, &str)])] = &[
+    (TrialEvent::TYPE_NAME, "kind", TrialEventKind::NAMES),
+    (TrialEvent::TYPE_NAME, "outcome", Outcome::NAMES),
+    (CameraFrame::TYPE_NAME, "agent", Agent::NAMES),
+    (CameraFrame::TYPE_NAME, "camera", CameraKind::NAMES),
+    (Percept::TYPE_NAME, "agent", Agent::NAMES),
+    (Command::TYPE_NAME, "agent", Agent::NAMES),
+];
+
+/// The names of the values of field `field` of sample type `type_name`, if it holds an enum.
+pub fn field_enum(type_name: &str, field: &str) -> Option<&'static [(u8, &'static str)]> {
+    ENUM_FIELDS.iter().find(|(t, f, _)| *t == type_name && *f == field).map(|(_, _, names)| *names)
 }
 
 /// `Err` naming `field` unless every value is finite.

@@ -17,6 +17,8 @@ pub struct SchemaField {
     pub scalar: Scalar,
     /// Elements; 0 = variable tail.
     pub count: usize,
+    /// The value names of an enum field (`1` -> `passer`), if the schema gives them.
+    pub names: Option<std::collections::BTreeMap<u64, String>>,
 }
 
 /// A sample type's schema, parsed from a recording.
@@ -42,6 +44,8 @@ pub struct Decoded {
     pub fields: Vec<(String, Vec<Number>)>,
     /// Bytes of a variable tail, if the type has one.
     pub tail_bytes: Option<usize>,
+    /// Value names of the enum fields, by field.
+    pub names: std::collections::BTreeMap<String, std::collections::BTreeMap<u64, String>>,
 }
 
 fn scalar(name: &str) -> Option<Scalar> {
@@ -67,7 +71,8 @@ fn fields_in(v: &Value, what: &str) -> Result<Vec<SchemaField>, String> {
             let offset = f.get("offset").and_then(Value::as_u64).ok_or_else(|| format!("schema field {name}: no offset"))? as usize;
             let ty = f.get("type").and_then(Value::as_str).ok_or_else(|| format!("schema field {name}: no type"))?;
             let count = f.get("count").and_then(Value::as_u64).ok_or_else(|| format!("schema field {name}: no count"))? as usize;
-            Ok(SchemaField { name: name.to_string(), offset, scalar: scalar(ty).ok_or_else(|| format!("schema field {name}: unknown type {ty:?}"))?, count })
+            let names = f.get("enum").and_then(Value::as_object).map(|m| m.iter().filter_map(|(k, v)| Some((k.parse().ok()?, v.as_str()?.to_string()))).collect());
+            Ok(SchemaField { name: name.to_string(), offset, scalar: scalar(ty).ok_or_else(|| format!("schema field {name}: unknown type {ty:?}"))?, count, names })
         })
         .collect()
 }
@@ -107,7 +112,8 @@ impl Schema {
         let mut tail = None;
         let header = read(&self.header, &data[..self.header_size], &mut tail)?;
         let fields = read(&self.fields, &data[self.header_size..], &mut tail)?;
-        Ok(Decoded { header, fields, tail_bytes: tail })
+        let names = self.header.iter().chain(&self.fields).filter_map(|f| Some((f.name.clone(), f.names.clone()?))).collect();
+        Ok(Decoded { header, fields, tail_bytes: tail, names })
     }
 }
 
@@ -128,11 +134,16 @@ impl Decoded {
         self.value(name).and_then(Number::as_u64)
     }
 
-    /// One line: `name=value ...` (arrays as `[a, b]`).
+    /// One line: `name=value ...` (arrays as `[a, b]`, an enum value by its name).
     pub fn to_line(&self) -> String {
         let mut parts = Vec::new();
         for (n, v) in self.header.iter().chain(&self.fields) {
-            let text = if v.len() == 1 { v[0].to_string() } else { format!("[{}]", v.iter().map(Number::to_string).collect::<Vec<_>>().join(", ")) };
+            let named = self.names.get(n).zip(v.first().and_then(|x| x.as_u64())).and_then(|(names, x)| names.get(&x));
+            let text = match named {
+                Some(name) if v.len() == 1 => name.clone(),
+                _ if v.len() == 1 => v[0].to_string(),
+                _ => format!("[{}]", v.iter().map(Number::to_string).collect::<Vec<_>>().join(", ")),
+            };
             parts.push(format!("{n}={text}"));
         }
         if let Some(t) = self.tail_bytes {
@@ -173,5 +184,23 @@ impl Decoded {
             m.insert("image_bytes".into(), serde_json::json!(t));
         }
         serde_json::json!({ "header": obj(&self.header), "payload": payload })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rivals_contract::{Header, Outcome, Sample, TrialEvent, TrialEventKind};
+
+    #[test]
+    fn an_enum_field_is_printed_by_name_and_an_unknown_value_as_a_number() {
+        let schema = Schema::parse(rivals_contract::layout::schema_json(TrialEvent::TYPE_NAME, core::mem::size_of::<TrialEvent>()).unwrap().as_bytes()).unwrap();
+        let event = TrialEvent { kind: TrialEventKind::End.into(), outcome: Outcome::PasserSuccess.into(), receiver: 0, reserved: 0, trial: 4, frames: 90, total_trials: 10 };
+        let mut data = bytemuck::bytes_of(&Header::default()).to_vec();
+        data.extend_from_slice(bytemuck::bytes_of(&event));
+        let line = schema.decode(&data).unwrap().to_line();
+        assert!(line.contains("kind=end") && line.contains("outcome=passer") && line.contains("trial=4"), "{line}");
+        data[core::mem::size_of::<Header>() + 1] = 77;
+        assert!(schema.decode(&data).unwrap().to_line().contains("outcome=77"));
     }
 }
