@@ -210,6 +210,10 @@ impl ProcessSpec {
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct LaunchFile {
+    /// Arguments with their values (defaults, or `--set args.NAME=...`); `${NAME}` in strings
+    /// uses them ([`crate::expand`]). Kept in the resolved file to show what a run used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub args: Option<toml::Table>,
     /// Run settings.
     #[serde(default)]
     pub run: RunSettings,
@@ -294,14 +298,17 @@ pub fn load(file: &Path, overrides: &[String]) -> Result<Plan, LaunchError> {
         message: format!("cannot read launch file: {e}"),
     })?;
     let src = Source { file, text: &text };
+    let table: toml::Table = toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
+    if crate::expand::needed(&table) {
+        return load_expanded(&src, table, overrides);
+    }
     let original: LaunchFile =
         toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
 
     let parsed = if overrides.is_empty() {
         original.clone()
     } else {
-        let mut table: toml::Table =
-            toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
+        let mut table = table;
         for o in overrides {
             apply_override(&mut table, o).map_err(|m| src.error_at(None, format!("--set {o}: {m}")))?;
         }
@@ -309,7 +316,29 @@ pub fn load(file: &Path, overrides: &[String]) -> Result<Plan, LaunchError> {
         toml::from_str::<LaunchFile>(&resolved)
             .map_err(|e| src.error_at(None, format!("after --set overrides: {}", e.message())))?
     };
-    validate(&src, &original, parsed, !overrides.is_empty())
+    validate(&src, Some(&original), parsed, !overrides.is_empty())
+}
+
+/// A launch file with includes or arguments: merged, `--set args.*` applied, substituted, the
+/// other overrides applied, then validated (errors name the keys; the merged file has no lines).
+fn load_expanded(src: &Source, table: toml::Table, overrides: &[String]) -> Result<Plan, LaunchError> {
+    let mut table = crate::expand::merge_includes(src.file, table, &mut Vec::new())?;
+    let (arg_sets, other_sets): (Vec<&String>, Vec<&String>) = overrides.iter().partition(|o| o.trim_start().starts_with("args."));
+    for o in arg_sets {
+        let name = o.trim_start().trim_start_matches("args.").split('=').next().unwrap_or("").trim();
+        let declared = table.get("args").and_then(toml::Value::as_table).is_some_and(|a| a.contains_key(name));
+        if !declared {
+            return Err(src.error_at(None, format!("--set {o}: the launch file declares no argument {name:?} in [args]")));
+        }
+        apply_override(&mut table, o).map_err(|m| src.error_at(None, format!("--set {o}: {m}")))?;
+    }
+    crate::expand::substitute(src.file, &mut table)?;
+    for o in other_sets {
+        apply_override(&mut table, o).map_err(|m| src.error_at(None, format!("--set {o}: {m}")))?;
+    }
+    let resolved = toml::to_string(&table).expect("a TOML table serialises");
+    let parsed = toml::from_str::<LaunchFile>(&resolved).map_err(|e| src.error_at(None, format!("after includes and arguments: {}", e.message())))?;
+    validate(src, None, parsed, true)
 }
 
 /// Applies `key=value` to the document. Keys are dotted paths; `process.<name>.<key>` addresses
@@ -355,7 +384,7 @@ pub(crate) fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), 
     Ok(())
 }
 
-fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden: bool) -> Result<Plan, LaunchError> {
+fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, overridden: bool) -> Result<Plan, LaunchError> {
     if let Err(m) = rivals_bus::ClockMode::parse(&parsed.run.mode, parsed.run.rate_hz) {
         let span = locate_key(src.text, "mode");
         return Err(src.error_at(span, format!("run.mode / run.rate_hz: {m}")));
@@ -365,7 +394,7 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
     }
     // Spans come from the file as written; overrides keep the process list (they address
     // processes by name), so index i of `original` is entry i of `parsed`.
-    let span_of = |i: usize, f: fn(&ProcessSpec) -> std::ops::Range<usize>| original.process.get(i).map(f);
+    let span_of = |i: usize, f: fn(&ProcessSpec) -> std::ops::Range<usize>| original.and_then(|o| o.process.get(i)).map(f);
     let suffix = if overridden { " (after --set overrides)" } else { "" };
 
     let mut seen: HashMap<&str, usize> = HashMap::new();
@@ -437,8 +466,7 @@ fn validate(src: &Source, original: &LaunchFile, parsed: LaunchFile, overridden:
             let published = processes.iter().any(|q| q.publishes.contains(topic)) || parsed.run.external.contains(topic);
             if !published {
                 let span = original
-                    .process
-                    .get(i)
+                    .and_then(|o| o.process.get(i))
                     .and_then(|o| o.subscribes.as_ref().and_then(|s| s.get(j)).map(|s| s.span()).or(Some(o.name.span())));
                 return Err(src.error_at(
                     span,

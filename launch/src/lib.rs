@@ -5,6 +5,7 @@
 //! back through [`run_dir`] and [`results`].
 
 pub mod console;
+pub mod expand;
 pub mod launch_file;
 pub mod monitor;
 pub mod plot;
