@@ -124,6 +124,7 @@ fn new_run(opts: &LaunchOptions) -> Result<Start, SessionError> {
         std::fs::remove_dir_all(&path).map_err(|source| RunDirError::Io { path: path.clone(), source })?;
     }
     let dir = RunDir::create(&opts.runs_dir, &run_id)?;
+    ctx.note_run_dir(&dir.path)?;
     dir.write_manifest(&run_id, &plan, &opts.overrides)?;
     Ok(Start { plan, run_id, dir, resume: None, log: TrialLog::default() })
 }
@@ -132,7 +133,9 @@ fn new_run(opts: &LaunchOptions) -> Result<Start, SessionError> {
 fn resumed_run(path: &Path) -> Result<Start, SessionError> {
     let refuse = |message: String| SessionError::Resume { dir: path.to_path_buf(), message };
     let manifest = Manifest::read(path)?;
-    RunContext::new(&manifest.run_id)?.claim(std::process::id())?;
+    let ctx = RunContext::new(&manifest.run_id)?;
+    ctx.claim(std::process::id())?;
+    ctx.note_run_dir(path)?;
     if RunSummary::read(path).is_ok_and(|s| s.succeeded()) {
         return Err(refuse("the run already finished".into()));
     }

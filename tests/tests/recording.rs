@@ -263,32 +263,55 @@ fn a_running_run_can_be_inspected_without_disturbing_it() {
     let s = Scratch::new("inspect");
     let id = unique_run_id("live");
     let file = launch_file("sim.toml");
+    // A base of its own: `latest` and `ps` see this test's run only (short: iceoryx2's socket
+    // paths under it are limited).
+    let ipc = std::env::temp_dir().join(format!("rvi{}", std::process::id()));
+    let tool = |args: &[&str]| Command::new(rivals_tests::bin("rivals")).args(args).env(rivals_bus::ENV_IPC_BASE, &ipc).current_dir(&s.path).output().unwrap();
     let mut child = Command::new(rivals_tests::bin("rivals"))
         .args(["launch", &file, "--quiet", "--run-id", &id, "--set", "run.mode=\"realtime\"", "--set", "run.trials=100000"])
+        .env(rivals_bus::ENV_IPC_BASE, &ipc)
         .current_dir(&s.path)
         .spawn()
         .unwrap();
     // The run is up once its commands flow.
     let up = wait_until(Duration::from_secs(30), || {
-        let out = rivals(&s, &["hz", "--run", &id, "command/passer", "--seconds", "1"]);
+        let out = tool(&["hz", "--run", &id, "command/passer", "--seconds", "1"]);
         String::from_utf8_lossy(&out.stdout).lines().any(|l| l.contains("command/passer:") && !l.contains(": 0 Hz"))
     });
     assert!(up, "the realtime run publishes commands");
-    let topics = String::from_utf8_lossy(&rivals(&s, &["topics", "--run", &id]).stdout).to_string();
+    let topics = String::from_utf8_lossy(&tool(&["topics", "--run", "latest"]).stdout).to_string();
     let row = topics.lines().find(|l| l.starts_with("command/passer")).unwrap_or_else(|| panic!("{topics}"));
     let cols: Vec<&str> = row.split_whitespace().collect();
     assert_eq!(cols[1], "rivals/Command/v1", "{row}");
     assert_eq!(cols[2], "1", "one publisher: {row}");
     let rate: f64 = cols[4].parse().unwrap();
     assert!((20.0..=40.0).contains(&rate), "about 30 samples/s: {row}");
-    let echo = String::from_utf8_lossy(&rivals(&s, &["echo", "--run", &id, "percept/interceptor", "--count", "2"]).stdout).to_string();
-    assert_eq!(echo.lines().filter(|l| l.contains("frame=") && l.contains("state_macro=")).count(), 2, "{echo}");
-    let lat = String::from_utf8_lossy(&rivals(&s, &["latency", "--run", &id, "--seconds", "1"]).stdout).to_string();
+    assert!(!topics.contains("rivals-test"), "no internal services: {topics}");
+    let echo = String::from_utf8_lossy(&tool(&["echo", "--run", &id, "percept/interceptor", "--count", "2"]).stdout).to_string();
+    assert_eq!(echo.lines().filter(|l| l.contains("frame=") && l.contains("state_macro=") && l.contains("agent=interceptor")).count(), 2, "{echo}");
+    let lat = String::from_utf8_lossy(&tool(&["latency", "--run", &id, "--seconds", "1"]).stdout).to_string();
     assert!(lat.contains("camera frame published -> command published: p50"), "{lat}");
-    let bad = rivals(&s, &["topics", "--run", "no-such-run"]);
+    let ps = String::from_utf8_lossy(&tool(&["ps"]).stdout).to_string();
+    let line = ps.lines().find(|l| l.starts_with(&id)).unwrap_or_else(|| panic!("{ps}"));
+    assert!(line.contains("realtime") && line.contains(&format!("{}", child.id())), "{line}");
+    let bad = tool(&["topics", "--run", "no-such-run"]);
     assert_eq!(bad.status.code(), Some(2));
-    // SAFETY: plain kill(2): Ctrl-C to the launcher.
-    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-    child.wait().unwrap();
+    // Live tools that wait for more than the run gives end with it.
+    let waiting: Vec<std::process::Child> = [vec!["echo", "--run", &id, "world/trial_events", "--count", "1000000"], vec!["hz", "--run", &id, "command/passer", "--seconds", "100000"]]
+        .iter()
+        .map(|a| Command::new(rivals_tests::bin("rivals")).args(a).env(rivals_bus::ENV_IPC_BASE, &ipc).current_dir(&s.path).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap())
+        .collect();
+    let stop = tool(&["stop", "latest"]);
+    assert!(stop.status.success() && String::from_utf8_lossy(&stop.stdout).contains(&format!("run {id} stopped")), "{}", String::from_utf8_lossy(&stop.stderr));
+    assert_eq!(child.wait().unwrap().code(), Some(143), "stopped as by SIGTERM");
+    for w in waiting {
+        let out = w.wait_with_output().unwrap();
+        let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success() && stdout.trim_end().ends_with("run ended"), "{stdout}{stderr}");
+        assert!(!stderr.contains("iceoryx2") && !stdout.contains(": 0 Hz"), "{stdout}{stderr}");
+    }
+    assert!(String::from_utf8_lossy(&tool(&["ps"]).stdout).contains("no live runs"));
     assert_nothing_left(&id, &logged_pids(&s.path.join("runs").join(&id)));
+    assert!(!ipc.join(&id).exists(), "the run's root under its base is gone");
+    let _ = std::fs::remove_dir(&ipc);
 }

@@ -48,6 +48,7 @@ impl Job {
             ProcessSpec::new(role, "rivals-agent").args(&args)
         };
         LaunchFile {
+            args: None,
             run: RunSettings { mode: "lockstep".into(), seed: self.seed, trials: self.trials, ..RunSettings::default() },
             process: vec![
                 ProcessSpec::new("sim", "rivals-sim").ends_run(),

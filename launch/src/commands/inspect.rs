@@ -11,18 +11,18 @@ use rivals_contract::layout::schema_json;
 use rivals_contract::*;
 use rivals_recording::Schema;
 
-/// `rivals topics|echo|hz|latency` arguments.
+/// `rivals topics|echo|hz|latency|ps|stop` arguments. `--run latest` is the newest live run.
 #[derive(clap::Subcommand, Debug)]
 pub enum InspectCmd {
     /// The run's services: type, publishers, subscribers, and rate over one second.
     Topics {
-        /// Run id.
+        /// Run id, or `latest`.
         #[arg(long)]
         run: String,
     },
-    /// Print the samples of one service as they arrive, decoded.
+    /// Print the samples of one service as they arrive, decoded; ends with the run.
     Echo {
-        /// Run id.
+        /// Run id, or `latest`.
         #[arg(long)]
         run: String,
         /// Service name, e.g. `command/passer`.
@@ -31,9 +31,9 @@ pub enum InspectCmd {
         #[arg(long, default_value_t = 10)]
         count: u64,
     },
-    /// Rate of one service, every second.
+    /// Rate of one service, every second; ends with the run.
     Hz {
-        /// Run id.
+        /// Run id, or `latest`.
         #[arg(long)]
         run: String,
         /// Service name.
@@ -44,31 +44,46 @@ pub enum InspectCmd {
     },
     /// End-to-end latency: camera frame published -> command published, p50 / p99 / max.
     Latency {
-        /// Run id.
+        /// Run id, or `latest`.
         #[arg(long)]
         run: String,
         /// Seconds to measure.
         #[arg(long, default_value_t = 5)]
         seconds: u64,
     },
+    /// The live runs: id, mode, processes, trials done, age.
+    Ps,
+    /// Stop a live run as Ctrl-C would (its launcher tears it down in order); waits for it.
+    Stop {
+        /// Run id, or `latest`.
+        run: String,
+    },
 }
 
-fn join(run: &str) -> anyhow::Result<Bus> {
-    let ctx = RunContext::new(run).context("--run")?;
-    if ctx.shm_entries().is_empty() {
-        bail!("--run {run}: no running run with that id");
+/// The run `run` names (`latest`: the newest live one); it must be live.
+pub fn resolve(run: &str) -> anyhow::Result<RunContext> {
+    if run == "latest" {
+        return rivals_bus::live_runs().into_iter().next().ok_or_else(|| anyhow!("--run latest: no run is live"));
     }
-    Ok(Bus::join(&ctx, &format!("inspect-{}", std::process::id()))?)
+    let ctx = RunContext::new(run).context("--run")?;
+    if !ctx.is_live() && ctx.shm_entries().is_empty() {
+        bail!("--run {run}: no running run with that id (`rivals ps` lists them)");
+    }
+    Ok(ctx)
+}
+
+fn join(ctx: &RunContext) -> anyhow::Result<Bus> {
+    Ok(Bus::join(ctx, &format!("inspect-{}", std::process::id()))?)
 }
 
 /// What an inspector does with one typed subscriber.
 trait Visit {
-    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()>;
+    fn visit<T: Sample>(&mut self, run: &Live, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()>;
 }
 
 /// Adapts a [`Visit`] to the contract's by-name dispatch.
 struct ByName<'a, V: Visit> {
-    bus: &'a Bus,
+    run: &'a Live,
     info: &'static TopicInfo,
     v: &'a mut V,
 }
@@ -76,56 +91,135 @@ struct ByName<'a, V: Visit> {
 impl<V: Visit> TopicVisitor for ByName<'_, V> {
     type Output = anyhow::Result<()>;
     fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output {
-        self.v.visit(self.bus, topic, self.info)
+        self.v.visit(self.run, topic, self.info)
+    }
+}
+
+/// A live run being inspected: its bus and whether it still runs.
+pub struct Live {
+    bus: Bus,
+    ctx: RunContext,
+}
+
+impl Live {
+    fn open(run: &str) -> anyhow::Result<Live> {
+        let ctx = resolve(run)?;
+        Ok(Live { bus: join(&ctx)?, ctx })
+    }
+
+    /// True once the run's launcher is gone.
+    fn ended(&self) -> bool {
+        !self.ctx.is_live()
     }
 }
 
 /// Calls `v` with the typed topic of a service name.
-fn dispatch(bus: &Bus, name: &str, v: &mut impl Visit) -> anyhow::Result<()> {
+fn dispatch(run: &Live, name: &str, v: &mut impl Visit) -> anyhow::Result<()> {
     let info = topics::find(name).ok_or_else(|| anyhow!("unknown service {name:?} (known: {})", topics::ALL_TOPICS.iter().map(|t| t.name).collect::<Vec<_>>().join(", ")))?;
-    topics::visit(name, ByName { bus, info, v }).unwrap_or_else(|| Err(anyhow!("unknown service {name:?}")))
+    topics::visit(name, ByName { run, info, v }).unwrap_or_else(|| Err(anyhow!("unknown service {name:?}")))
 }
 
-/// Receives on `sub` for `secs` (or until `stop` says so), calling `f` per sample.
-fn receive<T: Sample>(sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header, &T) -> bool) -> anyhow::Result<()> {
+/// How a receive loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Until {
+    /// The time was up, or the callback had enough.
+    Done,
+    /// The run ended.
+    RunEnded,
+}
+
+/// The longest a live tool waits before it looks whether the run still runs.
+const RUN_CHECK: Duration = Duration::from_millis(200);
+
+/// Receives on `sub` for `secs` (or until `f` says stop, or the run ends), calling `f` per sample.
+fn receive<T: Sample>(run: &Live, sub: &Subscriber<T>, secs: f64, mut f: impl FnMut(&Header, &T) -> bool) -> anyhow::Result<Until> {
     let ws = waitset()?;
     let waiter = Waiter::new(&ws, &[sub])?;
     let end = Instant::now() + Duration::from_secs_f64(secs);
     loop {
-        let left = end.saturating_duration_since(Instant::now());
-        if left.is_zero() || waiter.wait(left)? == Wake::Stop {
-            return Ok(());
-        }
         while let Some(s) = sub.try_recv()? {
             if !f(s.user_header(), s.payload()) {
-                return Ok(());
+                return Ok(Until::Done);
             }
+        }
+        let left = end.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Ok(Until::Done);
+        }
+        if run.ended() {
+            return Ok(Until::RunEnded);
+        }
+        if waiter.wait(left.min(RUN_CHECK))? == Wake::Stop {
+            return Ok(Until::Done);
         }
     }
 }
 
-struct Row(Vec<String>);
-impl Visit for Row {
-    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()> {
-        let Some((pubs, subs)) = bus.peek(topic)? else { return Ok(()) };
-        let sub = bus.subscriber(topic)?;
-        let mut n = 0u64;
-        receive(&sub, 1.0, |_, _| {
+/// A subscriber of any type, counting what arrives (for `topics`).
+trait Counter {
+    fn drain(&self) -> anyhow::Result<u64>;
+    fn waitable(&self) -> &dyn rivals_bus::Waitable;
+}
+
+impl<T: Sample> Counter for Subscriber<T> {
+    fn drain(&self) -> anyhow::Result<u64> {
+        let mut n = 0;
+        while self.try_recv()?.is_some() {
             n += 1;
-            true
-        })?;
-        self.0.push(format!("{:<26} {:<24} {:>10} {:>11} {:>9}", info.name, info.type_name, pubs, subs, n));
+        }
+        Ok(n)
+    }
+    fn waitable(&self) -> &dyn rivals_bus::Waitable {
+        self
+    }
+}
+
+/// Every existing service of the run with its publishers and subscribers, and a subscriber.
+struct Rows(Vec<(&'static TopicInfo, usize, usize, Box<dyn Counter>)>);
+impl Visit for Rows {
+    fn visit<T: Sample>(&mut self, run: &Live, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()> {
+        let Some((pubs, subs)) = run.bus.peek(topic)? else { return Ok(()) };
+        let info = topics::find(info.name).expect("a contract topic");
+        self.0.push((info, pubs, subs, Box::new(run.bus.subscriber(topic)?)));
         Ok(())
     }
 }
 
-struct Echo(u64);
+fn list_topics(run: &Live) -> anyhow::Result<()> {
+    let mut rows = Rows(Vec::new());
+    for t in topics::ALL_TOPICS {
+        dispatch(run, t.name, &mut rows)?;
+    }
+    // One second for all of them together.
+    let ws = waitset()?;
+    let waitables: Vec<&dyn rivals_bus::Waitable> = rows.0.iter().map(|r| r.3.waitable()).collect();
+    let waiter = Waiter::new(&ws, &waitables)?;
+    let mut counts = vec![0u64; rows.0.len()];
+    let end = Instant::now() + Duration::from_secs(1);
+    loop {
+        for (c, r) in counts.iter_mut().zip(&rows.0) {
+            *c += r.3.drain()?;
+        }
+        let left = end.saturating_duration_since(Instant::now());
+        if left.is_zero() || waiter.wait(left)? == Wake::Stop {
+            break;
+        }
+    }
+    println!("{:<26} {:<24} {:>10} {:>11} {:>9}", "service", "type", "publishers", "subscribers", "samples/s");
+    for ((info, pubs, subs, _), n) in rows.0.iter().zip(counts) {
+        // This tool's own subscriber is not one of the run's.
+        println!("{:<26} {:<24} {:>10} {:>11} {:>9}", info.name, info.type_name, pubs, subs, n);
+    }
+    Ok(())
+}
+
+struct Echo(u64, Until);
 impl Visit for Echo {
-    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()> {
+    fn visit<T: Sample>(&mut self, run: &Live, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()> {
         let schema = Schema::parse(schema_json(info.type_name, info.size).context("no layout")?.as_bytes())?;
-        let sub = bus.subscriber(topic)?;
+        let sub = run.bus.subscriber(topic)?;
         let mut left = self.0;
-        receive(&sub, 3600.0, |h, p| {
+        self.1 = receive(run, &sub, 3600.0 * 24.0, |h, p| {
             let mut data = bytemuck::bytes_of(h).to_vec();
             data.extend_from_slice(bytemuck::bytes_of(p));
             match schema.decode(&data) {
@@ -134,43 +228,98 @@ impl Visit for Echo {
             }
             left -= 1;
             left > 0
-        })
+        })?;
+        Ok(())
     }
 }
 
-struct Hz(u64);
+struct Hz(u64, Until);
 impl Visit for Hz {
-    fn visit<T: Sample>(&mut self, bus: &Bus, topic: &Topic<T>, _: &TopicInfo) -> anyhow::Result<()> {
-        let sub = bus.subscriber(topic)?;
+    fn visit<T: Sample>(&mut self, run: &Live, topic: &Topic<T>, _: &TopicInfo) -> anyhow::Result<()> {
+        let sub = run.bus.subscriber(topic)?;
         for _ in 0..self.0 {
             let mut n = 0u64;
-            receive(&sub, 1.0, |_, _| {
+            let until = receive(run, &sub, 1.0, |_, _| {
                 n += 1;
                 true
             })?;
+            if until == Until::RunEnded {
+                self.1 = until;
+                return Ok(());
+            }
             println!("{}: {n} Hz, {} lost so far", topic.name, sub.gaps());
         }
         Ok(())
     }
 }
 
+fn ended_note(until: Until) {
+    if until == Until::RunEnded {
+        println!("run ended");
+    }
+}
+
+/// `rivals ps`: the live runs.
+fn ps() -> anyhow::Result<()> {
+    let runs = rivals_bus::live_runs();
+    if runs.is_empty() {
+        println!("no live runs");
+        return Ok(());
+    }
+    println!("{:<34} {:<9} {:>9} {:>11} {:>8} {:>8}  {}", "run", "mode", "processes", "trials", "age", "pid", "directory");
+    for ctx in runs {
+        let dir = ctx.run_dir();
+        let manifest = dir.as_deref().and_then(|d| rivals::run_dir::Manifest::read(d).ok());
+        let (mode, processes, total) = manifest.as_ref().map_or(("?".to_string(), "?".to_string(), "?".to_string()), |m| (m.launch.run.mode.clone(), m.launch.process.len().to_string(), m.launch.run.trials.to_string()));
+        let done = dir.as_deref().and_then(|d| std::fs::read_to_string(d.join("trials.csv")).ok()).map_or(0, |t| t.lines().count().saturating_sub(1));
+        let age = ctx.claimed_at().and_then(|t| t.elapsed().ok()).map_or("?".to_string(), |a| format!("{}s", a.as_secs()));
+        let pid = ctx.owner().map_or("?".to_string(), |p| p.to_string());
+        println!("{:<34} {:<9} {:>9} {:>11} {:>8} {:>8}  {}", ctx.run_id(), mode, processes, format!("{done}/{total}"), age, pid, dir.map_or(String::new(), |d| d.display().to_string()));
+    }
+    Ok(())
+}
+
+/// `rivals stop RUN`: SIGTERM to its launcher, which tears the run down in order; waits.
+fn stop(run: &str) -> anyhow::Result<()> {
+    let ctx = resolve(run)?;
+    let pid = ctx.owner().filter(|p| rivals_bus::process_alive(*p)).ok_or_else(|| anyhow!("run {}: its launcher is gone (`rivals clean` removes what it left)", ctx.run_id()))?;
+    // SAFETY: kill(2) with a pid read from the run's owner file, checked alive just above.
+    if unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) } != 0 {
+        bail!("run {}: cannot signal its launcher (pid {pid}): {}", ctx.run_id(), std::io::Error::last_os_error());
+    }
+    let end = Instant::now() + Duration::from_secs(60);
+    while rivals_bus::process_alive(pid) {
+        if Instant::now() > end {
+            bail!("run {}: its launcher (pid {pid}) did not stop within 60 s", ctx.run_id());
+        }
+        // Polls the launcher's pid: there is nothing to wait on for another process's exit.
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    println!("run {} stopped", ctx.run_id());
+    Ok(())
+}
+
 /// Runs an inspection command.
 pub fn main(cmd: InspectCmd) -> ExitCode {
+    // iceoryx2 explains a vanishing run in multi-line warnings; these tools say it in one line.
+    rivals_bus::quiet_iceoryx();
     let r = match cmd {
-        InspectCmd::Topics { run } => join(&run).and_then(|bus| {
-            let mut rows = Row(Vec::new());
-            for t in topics::ALL_TOPICS {
-                dispatch(&bus, t.name, &mut rows)?;
-            }
-            println!("{:<26} {:<24} {:>10} {:>11} {:>9}", "service", "type", "publishers", "subscribers", "samples/s");
-            for r in rows.0 {
-                println!("{r}");
-            }
+        InspectCmd::Topics { run } => Live::open(&run).and_then(|live| list_topics(&live)),
+        InspectCmd::Echo { run, topic, count } => Live::open(&run).and_then(|live| {
+            let mut e = Echo(count.max(1), Until::Done);
+            dispatch(&live, &topic, &mut e)?;
+            ended_note(e.1);
             Ok(())
         }),
-        InspectCmd::Echo { run, topic, count } => join(&run).and_then(|bus| dispatch(&bus, &topic, &mut Echo(count.max(1)))),
-        InspectCmd::Hz { run, topic, seconds } => join(&run).and_then(|bus| dispatch(&bus, &topic, &mut Hz(seconds.max(1)))),
-        InspectCmd::Latency { run, seconds } => join(&run).and_then(|bus| latency(&bus, seconds)),
+        InspectCmd::Hz { run, topic, seconds } => Live::open(&run).and_then(|live| {
+            let mut h = Hz(seconds.max(1), Until::Done);
+            dispatch(&live, &topic, &mut h)?;
+            ended_note(h.1);
+            Ok(())
+        }),
+        InspectCmd::Latency { run, seconds } => Live::open(&run).and_then(|live| latency(&live.bus, seconds)),
+        InspectCmd::Ps => ps(),
+        InspectCmd::Stop { run } => stop(&run),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -258,13 +258,11 @@ fn sibling(name: &str) -> anyhow::Result<PathBuf> {
 
 /// `rivals record --run ID`: starts `rivals-logger --attach` on that run's services.
 fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
-    let ctx = rivals_bus::RunContext::new(&args.run).context("--run")?;
-    if ctx.shm_entries().is_empty() {
-        bail!("--run {}: no running run with that id (no shared memory of it)", args.run);
-    }
-    let out = args.out.unwrap_or_else(|| args.runs_dir.join(&args.run).join("recording.mcap"));
+    let ctx = inspect::resolve(&args.run)?;
+    let run = ctx.run_id().to_string();
+    let out = args.out.unwrap_or_else(|| ctx.run_dir().unwrap_or_else(|| args.runs_dir.join(&run)).join("recording.mcap"));
     let mut cmd = std::process::Command::new(sibling("rivals-logger")?);
-    cmd.arg("--attach").arg("--out").arg(&out).env(rivals_bus::Settings::RUN_ID, &args.run);
+    cmd.arg("--attach").arg("--out").arg(&out).env(rivals_bus::Settings::RUN_ID, &run);
     if let Some(t) = &args.topics {
         cmd.arg("--topics").arg(t);
     }

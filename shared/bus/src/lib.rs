@@ -21,7 +21,7 @@ mod wait;
 pub use error::BusError;
 pub use ports::{Bus, CONNECT_TIMEOUT, Publisher, Received, Subscriber, Waitable, Wire};
 pub use rivals_node::{ClockMode, Settings};
-pub use run::{DEFAULT_IPC_BASE, ENV_IPC_BASE, OWNER_FILE, RunContext, RunError, RunGuard, clean_stale_runs, process_alive};
+pub use run::{DEFAULT_IPC_BASE, ENV_IPC_BASE, OWNER_FILE, RUN_DIR_FILE, RunContext, RunError, RunGuard, clean_stale_runs, live_runs, process_alive};
 pub use runner::{RunnerArgs, run};
 pub use wait::{DEFAULT_SPIN, Wake, Waiter, waitset};
 
@@ -34,6 +34,12 @@ pub fn init_logging() {
     // Colour only on a terminal: a launched process's stderr is a pipe into its log file.
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).with_target(false).try_init();
+}
+
+/// Silences iceoryx2's warnings (errors still show): for tools that attach to a run which may
+/// vanish under them and say so themselves in one line.
+pub fn quiet_iceoryx() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
 }
 
 /// The exit code of a process's main work: success, or the error logged and a failure code.

@@ -14,6 +14,12 @@ pub const ENV_IPC_BASE: &str = "RIVALS_IPC_BASE";
 pub const DEFAULT_IPC_BASE: &str = "/tmp/rivals";
 /// Name of the file, in a run's root path, holding the pid of the process that owns the run.
 pub const OWNER_FILE: &str = "owner.pid";
+/// File in a run's root path holding its run directory (for `rivals ps`).
+pub const RUN_DIR_FILE: &str = "run_dir";
+
+/// The longest root path (IPC base + run id) iceoryx2 0.10 can create its sockets under (found
+/// by trying: 47 works, 52 fails; the default base with a 32-character id is 44).
+pub const MAX_ROOT_PATH: usize = 48;
 
 /// Errors about a run's identity.
 #[derive(Debug, thiserror::Error)]
@@ -21,6 +27,9 @@ pub enum RunError {
     /// The run id has characters other than `[a-z0-9-]` or is empty / longer than 32.
     #[error("invalid run id {0:?}: use 1 to 32 characters of a-z, 0-9 and '-'")]
     InvalidRunId(String),
+    /// The run's root path is too long for iceoryx2's socket paths (`RIVALS_IPC_BASE` too deep).
+    #[error("the run's iceoryx2 root {0} is longer than {MAX_ROOT_PATH} characters (iceoryx2 puts socket paths under it, and those are short): set {ENV_IPC_BASE} to a shorter directory")]
+    RootTooLong(String),
     /// `RIVALS_RUN_ID` is not set.
     #[error("{} is not set: start this process through `rivals launch`, or pass --run-id", rivals_node::Settings::RUN_ID)]
     MissingRunId,
@@ -45,18 +54,27 @@ pub struct RunContext {
 }
 
 impl RunContext {
-    /// A run with an explicit id (`[a-z0-9-]{1,32}`).
+    /// A run with an explicit id (`[a-z0-9-]{1,32}`), under the IPC base of `RIVALS_IPC_BASE`
+    /// (default [`DEFAULT_IPC_BASE`]).
     pub fn new(run_id: &str) -> Result<Self, RunError> {
+        let ipc_base = std::env::var_os(ENV_IPC_BASE).map(PathBuf::from).unwrap_or_else(|| PathBuf::from(DEFAULT_IPC_BASE));
+        RunContext::with_base(run_id, ipc_base)
+    }
+
+    /// A run with an explicit id under the IPC base `ipc_base`.
+    pub fn with_base(run_id: &str, ipc_base: PathBuf) -> Result<Self, RunError> {
         let valid = !run_id.is_empty()
             && run_id.len() <= 32
             && run_id.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
         if !valid {
             return Err(RunError::InvalidRunId(run_id.to_string()));
         }
-        let ipc_base = std::env::var_os(ENV_IPC_BASE)
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(DEFAULT_IPC_BASE));
-        Ok(RunContext { run_id: run_id.to_string(), ipc_base })
+        let ctx = RunContext { run_id: run_id.to_string(), ipc_base };
+        let root = ctx.root_path().display().to_string();
+        if root.len() > MAX_ROOT_PATH {
+            return Err(RunError::RootTooLong(root));
+        }
+        Ok(ctx)
     }
 
     /// A fresh run with a unique id (time + pid + counter), for tests and tools.
@@ -140,6 +158,33 @@ impl RunContext {
         }
     }
 
+    /// The pid of the process that claimed this run (its launcher), if any.
+    pub fn owner(&self) -> Option<u32> {
+        read_owner(&self.root_path())
+    }
+
+    /// True while the run's launcher is alive.
+    pub fn is_live(&self) -> bool {
+        self.owner().is_some_and(process_alive)
+    }
+
+    /// Notes where the run writes its results (read back by [`RunContext::run_dir`]).
+    pub fn note_run_dir(&self, dir: &Path) -> Result<(), RunError> {
+        let file = self.root_path().join(RUN_DIR_FILE);
+        let abs = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+        fs::write(&file, abs.display().to_string()).map_err(|e| RunError::Io(file, e))
+    }
+
+    /// The run directory its launcher noted, if any.
+    pub fn run_dir(&self) -> Option<PathBuf> {
+        fs::read_to_string(self.root_path().join(RUN_DIR_FILE)).ok().map(|s| PathBuf::from(s.trim()))
+    }
+
+    /// When the run was claimed (its owner file's time).
+    pub fn claimed_at(&self) -> Option<std::time::SystemTime> {
+        fs::metadata(self.root_path().join(OWNER_FILE)).and_then(|m| m.modified()).ok()
+    }
+
     /// Takes group and other permissions off the run's shared-memory segments. iceoryx2 0.10
     /// creates its global management segment world-writable whatever the umask; every other
     /// segment is already `0600`, and the root path is a `0700` directory.
@@ -184,6 +229,15 @@ fn shm_entries_with_prefix(prefix: &str) -> Vec<PathBuf> {
         .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
         .map(|e| e.path())
         .collect()
+}
+
+/// Every run under the IPC base whose launcher is alive, newest first.
+pub fn live_runs() -> Vec<RunContext> {
+    let base = std::env::var_os(ENV_IPC_BASE).map(PathBuf::from).unwrap_or_else(|| PathBuf::from(DEFAULT_IPC_BASE));
+    let Ok(dir) = fs::read_dir(&base) else { return Vec::new() };
+    let mut runs: Vec<RunContext> = dir.flatten().filter_map(|e| RunContext::new(&e.file_name().to_string_lossy()).ok()).filter(RunContext::is_live).collect();
+    runs.sort_by_key(|r| std::cmp::Reverse(r.claimed_at()));
+    runs
 }
 
 /// Removes the resources of every run under the IPC base whose owner process is gone
@@ -254,6 +308,14 @@ mod tests {
             assert!(matches!(super::RunContext::new(bad), Err(super::RunError::InvalidRunId(_))), "{bad:?}");
         }
         assert!(super::RunContext::new("run-1").is_ok());
+    }
+
+    #[test]
+    fn an_ipc_base_too_deep_for_iceoryx2_is_refused_with_the_reason() {
+        let id = "x".repeat(32);
+        assert!(super::RunContext::with_base(&id, super::DEFAULT_IPC_BASE.into()).is_ok(), "the default base takes the longest id");
+        let e = super::RunContext::with_base(&id, "/tmp/a/much/deeper/directory".into()).unwrap_err().to_string();
+        assert!(e.contains("RIVALS_IPC_BASE") && e.contains("longer than 48"), "{e}");
     }
 
     use super::*;
