@@ -26,7 +26,7 @@ fn run_sim(s: &Scratch, sets: &[String]) -> (bool, String, std::path::PathBuf) {
 
 /// Total experiences the passer's final line reports.
 fn passer_experiences(output: &str) -> u64 {
-    let line = output.lines().find(|l| l.contains("[passer] passer:")).unwrap_or_else(|| panic!("no passer line in {output}"));
+    let line = output.lines().find(|l| l.starts_with("[passer] ") && l.contains("experiences per module")).unwrap_or_else(|| panic!("no passer line in {output}"));
     let list = line.rsplit('[').next().unwrap().trim_end_matches(']');
     list.split(',').map(|v| v.trim().parse::<u64>().unwrap()).sum()
 }

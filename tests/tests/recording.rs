@@ -50,16 +50,17 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     assert_eq!(code, Some(0), "complete file: {info}");
     assert_eq!(info["complete"], true);
     // The publishers' own counters, from their final lines.
-    let frames = number_after(&out, "[sim] sim:", "trials, ");
-    let percepts = number_after(&out, "[perception] perception:", "perception: ");
-    let trials = number_after(&out, "[sim] sim:", "sim: ");
+    let frames = number_after(&out, "frames in", "trials, ");
+    let percepts = number_after(&out, "percepts published", "[perception] ");
+    let trials = number_after(&out, "frames in", "[sim] ");
     for cam in ["camera/passer/front", "camera/passer/omni", "camera/interceptor/front", "camera/interceptor/omni"] {
         assert_eq!(count(&info, cam), frames, "{cam}");
     }
     assert_eq!(count(&info, "world/ground_truth"), frames);
     assert_eq!(count(&info, "percept/passer") + count(&info, "percept/interceptor"), percepts);
     for agent in ["passer", "interceptor"] {
-        let answered = number_after(&out, &format!("[{agent}] {agent}:"), "trials, ");
+        let line = out.lines().find(|l| l.starts_with(&format!("[{agent}] ")) && l.contains("percepts lost")).unwrap_or_else(|| panic!("no final line of {agent} in {out}"));
+        let answered = number_after(line, "percepts lost", "trials, ");
         assert_eq!(count(&info, &format!("command/{agent}")), answered, "command/{agent}");
     }
     assert_eq!(count(&info, "world/trial_events"), 2 * trials + 1, "start + end per trial, and the run end");
@@ -75,7 +76,7 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     // Decoding with the schema in the file.
     let echo = rivals(&s, &["log", "echo", file.to_str().unwrap(), "--topic", "world/trial_events", "--limit", "1"]);
     let line = String::from_utf8_lossy(&echo.stdout);
-    assert!(line.contains("kind=0") && line.contains("trial=1") && line.contains("seq=0"), "{line}");
+    assert!(line.contains("kind=start") && line.contains("outcome=none") && line.contains("trial=1") && line.contains("seq=0"), "{line}");
     let export = rivals(&s, &["log", "export", file.to_str().unwrap(), "--format", "csv", "--out", s.path.join("csv").to_str().unwrap()]);
     assert!(export.status.success());
     let csv = std::fs::read_to_string(s.path.join("csv").join("command_passer.csv")).unwrap();
@@ -116,6 +117,15 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     let counts: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(counts["camera/passer/omni"].as_u64().unwrap(), frames);
     assert_eq!(counts["command/interceptor"].as_u64(), Some(count(&info, "command/interceptor")));
+    // The log tools read any valid MCAP file, the export too: channels listed, rivals-only checks
+    // skipped with a note, nothing absurd, and a plot that has nothing to draw says so.
+    let info = rivals(&s, &["log", "info", fox.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert_eq!(info.status.code(), Some(0), "{text}{}", String::from_utf8_lossy(&info.stderr));
+    assert!(text.contains("another tool") && text.contains("camera/passer/omni") && text.contains("gaps: none"), "{text}");
+    let plot = rivals(&s, &["log", "plot", fox.to_str().unwrap(), "--out", s.path.join("fox-plots").to_str().unwrap()]);
+    assert_eq!(plot.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&plot.stderr).contains("nothing to plot"), "{}", String::from_utf8_lossy(&plot.stderr));
 }
 
 /// `python3` with the independent MCAP reader, a test prerequisite the README names and

@@ -1,6 +1,7 @@
 //! `rivals log export FILE --format foxglove --out OUT.mcap`: the recording re-encoded for
 //! Foxglove: telemetry as JSON messages with JSON Schemas (plottable fields), camera frames
-//! as `foxglove.RawImage` (rgb8), on the same topics and log times.
+//! as `foxglove.RawImage` (rgb8), on the same topics, with log times dated by the recording's
+//! clock offset (wall-clock epoch nanoseconds).
 
 use anyhow::Context as _;
 use std::collections::BTreeMap;
@@ -40,6 +41,12 @@ fn flat(d: &Decoded) -> Value {
 /// Writes the Foxglove recording; returns the number of messages.
 pub fn export(file: &Path, out: &Path) -> anyhow::Result<u64> {
     let mut rec = Recording::open(file)?;
+    // Foxglove shows wall-clock dates: log times are monotonic, the recording says how to date them.
+    let offset = rec.clock_offset_ns();
+    if offset.is_none() {
+        eprintln!("note: {} records no clock offset (an older recording): times stay monotonic (dates near 1970)", file.display());
+    }
+    let wall = |ns: u64| offset.map_or(ns, |o| ns.saturating_add_signed(o));
     let err = |e: mcap::McapError| anyhow::Error::new(e).context(out.display().to_string());
     let f = File::create(out).with_context(|| out.display().to_string())?;
     let mut w = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).create(BufWriter::new(f)).map_err(err)?;
@@ -69,7 +76,7 @@ pub fn export(file: &Path, out: &Path) -> anyhow::Result<u64> {
                 let height = d.get_u64("height").unwrap_or(0);
                 let pixels_at = schema.header_size + schema.fields.iter().find(|f| f.count == 0).map_or(0, |f| f.offset);
                 let pixels = m.data.get(pixels_at..).unwrap_or(&[]);
-                let ns = d.get_u64("publish_ns").unwrap_or(0);
+                let ns = wall(d.get_u64("publish_ns").unwrap_or(0));
                 json!({
                     "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
                     "frame_id": m.channel.topic,
@@ -79,7 +86,7 @@ pub fn export(file: &Path, out: &Path) -> anyhow::Result<u64> {
             } else {
                 flat(&d)
             };
-            let header = mcap::records::MessageHeader { channel_id: id, sequence: written as u32, log_time: m.log_time, publish_time: m.publish_time };
+            let header = mcap::records::MessageHeader { channel_id: id, sequence: written as u32, log_time: wall(m.log_time), publish_time: wall(m.publish_time) };
             w.write_to_known_channel(&header, body.to_string().as_bytes()).map_err(err)?;
             written += 1;
             Ok(())

@@ -66,6 +66,7 @@ fn open(file: &Path) -> anyhow::Result<Recording> {
 fn damage_note(r: &Recording) -> String {
     match (&r.damage, &r.summary) {
         (Some(d), _) => format!("damaged or cut short: reading stopped at: {d}; everything before it was read"),
+        (None, None) if !r.is_rivals() => "complete MCAP file of another tool (not a rivals recording): its channels are listed; the recorder's checks (summary, sequence gaps) do not apply".into(),
         (None, None) => "cut short: the recorder did not finish the file (killed?); everything in it was read".into(),
         (None, Some(_)) => "complete".into(),
     }
@@ -126,7 +127,8 @@ fn info(file: &Path, json: bool) -> anyhow::Result<ExitCode> {
         println!("duration {duration:.3} s, {} channels, {} messages", channels.len(), channels.values().map(|c| c.count).sum::<u64>());
         println!("{:<26} {:<24} {:>9} {:>11} {:>10} {:>8}", "topic", "type", "messages", "bytes", "rate Hz", "missing");
         for c in channels.values() {
-            println!("{:<26} {:<24} {:>9} {:>11} {:>10.1} {:>8}", c.topic, c.type_name, c.count, c.bytes, c.rate_hz(), c.missing);
+            let missing = if c.is_rivals() { c.missing.to_string() } else { "-".into() };
+            println!("{:<26} {:<24} {:>9} {:>11} {:>10.1} {:>8}", c.topic, c.type_name, c.count, c.bytes, c.rate_hz(), missing);
         }
         if gaps.is_empty() && recorded_missing == 0 {
             println!("gaps: none (every sequence number from the first recorded one is there)");
@@ -294,6 +296,9 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
         let path = out.join("latency.png");
         line_chart(&path, &Chart { title: "Latency per hop from the camera frame's publish time (sorted)", x_label: "percentile", y_label: "us", y_range: None, markers: Vec::new() }, &series)?;
         made.push(path);
+    }
+    if made.is_empty() {
+        anyhow::bail!("nothing to plot: {} holds none of the rivals channels this plots (trial events, commands, percepts){}", file.display(), if r.is_rivals() { "" } else { "; it is not a rivals recording" });
     }
     for p in &made {
         println!("wrote {}", p.display());

@@ -37,6 +37,9 @@ pub const SCHEMA_ENCODING: &str = "rivals-layout+json";
 pub const GAP_TOPIC: &str = "rivals/gaps";
 /// Name of the metadata record a finished recording ends with.
 pub const SUMMARY_NAME: &str = "rivals.recording";
+/// Name of the metadata record with the clocks when the recorder started (`realtime_ns`,
+/// `monotonic_ns`): log times are monotonic; their difference dates them.
+pub const CLOCK_NAME: &str = "rivals.clock";
 /// Name of the metadata records that mark a trial boundary made durable.
 pub const BOUNDARY_NAME: &str = "rivals.boundary";
 /// Infix of the later segments of a recording: `<stem>.after-trial-<k:06>.mcap`.

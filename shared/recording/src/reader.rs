@@ -20,6 +20,8 @@ pub struct ChannelInfo {
     pub type_name: String,
     /// Parsed schema (sample channels).
     pub schema: Option<Schema>,
+    /// Message encoding (`rivals-raw` for the recorder's sample channels).
+    pub encoding: String,
     /// Messages.
     pub count: u64,
     /// Message bytes.
@@ -34,6 +36,14 @@ pub struct ChannelInfo {
     pub last_seq: Option<u64>,
     /// Samples missing between recorded ones (sequence gaps).
     pub missing: u64,
+}
+
+impl ChannelInfo {
+    /// True for a channel of the recorder's own conventions (header + payload samples); other
+    /// channels (another tool's, a Foxglove export's) are listed but not checked for gaps.
+    pub fn is_rivals(&self) -> bool {
+        self.encoding == crate::MESSAGE_ENCODING
+    }
 }
 
 impl ChannelInfo {
@@ -82,6 +92,10 @@ pub struct Segment {
     pub damage: Option<String>,
     /// The trial boundaries the recorder marked as durable: trial -> first frame after it.
     pub boundaries: BTreeMap<u32, u64>,
+    /// The MCAP profile of the file (`rivals` for the recorder's files).
+    pub profile: Option<String>,
+    /// Wall clock minus monotonic clock when the recorder started, ns (`rivals.clock`).
+    pub clock_offset_ns: Option<i64>,
     /// The trial the run was restarted after when this segment began (`None`: the first).
     pub after_trial: Option<u32>,
     /// What a joined reading keeps of this segment: the samples of trials up to and including
@@ -218,6 +232,8 @@ impl Segment {
         let mut summary = None;
         let mut damage = None;
         let mut boundaries = BTreeMap::new();
+        let mut profile = None;
+        let mut clock_offset_ns = None;
         // Only the well-framed records before the first damaged one are handed on.
         if let Err((at, why)) = check_framing(&bytes) {
             bytes.truncate(at);
@@ -227,7 +243,12 @@ impl Segment {
             Ok(reader) => {
                 for r in reader {
                     match r {
+                        Ok(Record::Header(h)) => profile = Some(h.profile),
                         Ok(Record::Metadata(m)) if m.name == SUMMARY_NAME => summary = Some(m.metadata),
+                        Ok(Record::Metadata(m)) if m.name == crate::CLOCK_NAME => {
+                            let get = |k: &str| m.metadata.get(k).and_then(|v| v.parse::<i128>().ok());
+                            clock_offset_ns = get("realtime_ns").zip(get("monotonic_ns")).and_then(|(r, m)| i64::try_from(r - m).ok());
+                        }
                         Ok(Record::Metadata(m)) if m.name == crate::BOUNDARY_NAME => {
                             if let (Some(Ok(t)), Some(Ok(f))) = (m.metadata.get("trial").map(|v| v.parse::<u32>()), m.metadata.get("frame").map(|v| v.parse::<u64>())) {
                                 boundaries.insert(t, f);
@@ -245,7 +266,7 @@ impl Segment {
                 damage.get_or_insert(format!("{e}"));
             }
         }
-        Ok(Segment { path: path.to_path_buf(), bytes, summary, damage, boundaries, after_trial, keep_until: None, join: None })
+        Ok(Segment { path: path.to_path_buf(), bytes, summary, damage, boundaries, profile, clock_offset_ns, after_trial, keep_until: None, join: None })
     }
 }
 
@@ -288,9 +309,21 @@ impl Recording {
         Ok(Recording { path: path.to_path_buf(), segments, summary, damage })
     }
 
-    /// True if the recorder finished the file (summary written, nothing damaged).
+    /// True if the recorder finished the file (summary written, nothing damaged). A file of
+    /// another tool (no `rivals` profile) has no recorder summary: whole if undamaged.
     pub fn complete(&self) -> bool {
-        self.summary.is_some() && self.damage.is_none()
+        self.damage.is_none() && (self.summary.is_some() || !self.is_rivals())
+    }
+
+    /// True if the recorder of this project wrote it (MCAP profile `rivals`).
+    pub fn is_rivals(&self) -> bool {
+        self.segments.first().and_then(|s| s.profile.as_deref()) == Some("rivals")
+    }
+
+    /// Wall clock minus monotonic clock of the recording, ns: add it to a log time for the
+    /// wall-clock time (`None` for recordings made before the offset was recorded).
+    pub fn clock_offset_ns(&self) -> Option<i64> {
+        self.segments.first().and_then(|s| s.clock_offset_ns)
     }
 
     /// Visits every readable message in order (segment by segment; in each, in file order, and
@@ -336,13 +369,14 @@ impl Recording {
                     topic: m.channel.topic.clone(),
                     type_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
                     schema: m.channel.schema.as_ref().filter(|s| s.encoding == crate::SCHEMA_ENCODING).and_then(|s| Schema::parse(&s.data).ok()),
+                    encoding: m.channel.message_encoding.clone(),
                     first_ns: m.log_time,
                     ..ChannelInfo::default()
                 });
                 info.count += 1;
                 info.bytes += m.data.len() as u64;
                 info.last_ns = m.log_time;
-                if info.topic != GAP_TOPIC {
+                if info.is_rivals() {
                     if let Some(seq) = seq_of(&m.data) {
                         if let Some(last) = info.last_seq {
                             info.missing += seq.saturating_sub(last + 1);

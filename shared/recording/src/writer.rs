@@ -85,6 +85,11 @@ impl Writer {
         }
         let gap_schema = w.add_schema("rivals/Gap", "jsonschema", br#"{"type":"object","properties":{"topic":{"type":"string"},"first_missing_seq":{"type":"integer"},"missing":{"type":"integer"}}}"#).map_err(|e| mcap_err(path, e))?;
         let gap_channel = w.add_channel(gap_schema, GAP_TOPIC, "json", &BTreeMap::new()).map_err(|e| mcap_err(path, e))?;
+        // The two clocks together: log times are monotonic, this dates them.
+        let realtime_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+        let monotonic_ns = rivals_contract::monotonic_ns();
+        let clock = BTreeMap::from([("realtime_ns".to_string(), realtime_ns.to_string()), ("monotonic_ns".to_string(), monotonic_ns.to_string())]);
+        w.write_metadata(&Metadata { name: crate::CLOCK_NAME.into(), metadata: clock }).map_err(|e| mcap_err(path, e))?;
         let (tx, rx) = unbounded::<Msg>();
         let out = path.to_path_buf();
         let thread = std::thread::Builder::new()
