@@ -61,7 +61,7 @@ fn the_main_job_runs_end_to_end_and_repeats() {
     let s = Scratch::new("main");
     let file = launch_file("sim.toml");
     let a = digests(&s, &file, &["run.trials=3"]);
-    assert!(a.iter().all(|l| l.contains(": 3 trials")), "{a:?}");
+    assert!(a.iter().all(|l| l.contains("] 3 trials")), "{a:?}");
     assert!(a.iter().any(|l| l.contains("experiences per module")), "{a:?}");
     assert_eq!(a, digests(&s, &file, &["run.trials=3"]), "learning agents are deterministic too");
 }
