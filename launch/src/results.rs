@@ -118,8 +118,9 @@ pub fn write(dir: &Path, log: &TrialLog, title: &str) -> Result<RunResults, Resu
     write_csv(&dir.join("learning_curve.csv"), &curve)?;
     if !curve.is_empty() {
         let series = |label: &str, y: fn(&CurveRow) -> f64| Series::line(label, curve.iter().map(|c| (c.trial as f64, y(c))).collect());
-        let caption = format!("{title}: success rates over the last {WINDOW} trials");
-        let chart = Chart { title: &caption, x_label: "trial", y_label: "rate", y_range: Some((0.0, 1.0)), markers: Vec::new() };
+        let window = if curve.len() < WINDOW { format!("all trials so far (the window is {WINDOW}; this run has {})", curve.len()) } else { format!("the last {WINDOW} trials") };
+        let caption = format!("{title}: success rates over {window}");
+        let chart = Chart { title: &caption, x_label: "trial", y_label: "success rate", y_range: Some((0.0, 1.0)), markers: Vec::new() };
         line_chart(&dir.join("learning_curve.png"), &chart, &[series("passer", |c| c.passer), series("interceptor", |c| c.interceptor), series("draw", |c| c.draw)])?;
     }
     let n = log.trials.len();

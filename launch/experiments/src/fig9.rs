@@ -74,7 +74,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     }
     csv.flush().map_err(|e| csv_error(e.into()))?;
     let series: Vec<Series> = lines.into_iter().enumerate().map(|(i, l)| Series::line(format!("LM{i}: log g_exec"), l)).collect();
-    line_chart(&cx.out().join("fig9.png"), &Chart { title: "Fig. 9: reliabilities of the passer's modules (dashed: the interceptor changes side)", x_label: "time [s]", y_label: "log g_exec", y_range: None, markers: markers.clone() }, &series)?;
+    line_chart(&cx.out().join("fig9.png"), &Chart { title: "Fig. 9: reliabilities of the passer's modules (dashed: the interceptor changes side)", x_label: "time [s]", y_label: "module reliability (log g)", y_range: None, markers: markers.clone() }, &series)?;
 
     // Which module acts in each stretch of one side, and how soon the leader changes after a change.
     let mut md = String::new();

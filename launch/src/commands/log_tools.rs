@@ -232,17 +232,21 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
     let mut r = open(file)?;
     let mut outcomes: Vec<(f64, u8)> = Vec::new();
-    let mut reliability: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
+    // Reliabilities by frame, placed on a trial axis afterwards from the trial events.
+    let mut reliability: BTreeMap<String, Vec<Vec<(u64, f64)>>> = BTreeMap::new();
+    let mut starts: Vec<(u64, f64)> = Vec::new();
     let mut hops: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
-    let mut t0 = None;
+    let mut last_frame = 0u64;
     r.scan(|m| {
         let Some(schema) = &m.channel.schema else { return };
         let Ok(d) = schema.decode(m.data) else { return };
-        let t = (m.log_time - *t0.get_or_insert(m.log_time)) as f64 / 1e9;
+        let frame = d.get_u64("frame").unwrap_or(0);
+        last_frame = last_frame.max(frame);
         let (publish, origin) = (d.get_u64("publish_ns").unwrap_or(0), d.get_u64("origin_ns").unwrap_or(0));
         let hop_us = publish.saturating_sub(origin) as f64 / 1e3;
         match m.channel.type_name.as_str() {
             "rivals/TrialEvent/v1" if d.get("kind") == Some(1.0) => outcomes.push((d.get("trial").unwrap_or(0.0), d.get("outcome").unwrap_or(0.0) as u8)),
+            "rivals/TrialEvent/v1" if d.get("kind") == Some(0.0) => starts.push((frame, d.get("trial").unwrap_or(0.0))),
             "rivals/Command/v1" => {
                 hops.entry("camera -> command").or_default().push(hop_us);
                 let n = d.get("n_modules").unwrap_or(0.0) as usize;
@@ -250,7 +254,7 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
                     let lines = reliability.entry(m.channel.topic.clone()).or_default();
                     lines.resize(n.max(lines.len()), Vec::new());
                     for (i, g) in rel.iter().take(n).enumerate() {
-                        lines[i].push((t, g.as_f64()));
+                        lines[i].push((frame, g.as_f64()));
                     }
                 }
             }
@@ -258,6 +262,17 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
             _ => {}
         }
     });
+    starts.sort_by_key(|s| s.0);
+    // A frame's place in trial time: its trial, plus how far into it (trial k spans k-1..k).
+    let trial_time = |frame: u64| -> f64 {
+        let i = starts.partition_point(|s| s.0 <= frame);
+        if i == 0 {
+            return 0.0;
+        }
+        let (start, trial) = starts[i - 1];
+        let end = starts.get(i).map_or(last_frame + 1, |s| s.0).max(start + 1);
+        trial - 1.0 + (frame - start) as f64 / (end - start) as f64
+    };
     let mut made = Vec::new();
     if !outcomes.is_empty() {
         let window = 50usize;
@@ -267,17 +282,18 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
         };
         let series: Vec<Series> = [("passer", 1u8), ("interceptor", 2), ("draw", 3)].iter().map(|(l, w)| Series::line(*l, (0..outcomes.len()).map(|k| (outcomes[k].0, rate(k, *w))).collect())).collect();
         let path = out.join("success_rates.png");
-        line_chart(&path, &Chart { title: "Success rates over the last 50 trials", x_label: "trial", y_label: "rate", y_range: Some((0.0, 1.0)), markers: Vec::new() }, &series)?;
+        line_chart(&path, &Chart { title: "Success rates over the last 50 trials (fewer at the start)", x_label: "trial", y_label: "success rate", y_range: Some((0.0, 1.0)), markers: Vec::new() }, &series)?;
         made.push(path);
     }
     for (topic, lines) in &reliability {
         if lines.is_empty() {
             continue;
         }
-        let series: Vec<Series> = lines.iter().enumerate().map(|(i, l)| Series::line(format!("LM{i}"), l.clone())).collect();
+        let series: Vec<Series> = lines.iter().enumerate().map(|(i, l)| Series::line(format!("LM{i}"), l.iter().map(|&(f, g)| (trial_time(f), g)).collect())).collect();
         let path = out.join(format!("reliability_{}.png", topic.replace('/', "_")));
-        let title = format!("{topic}: log reliability of each module");
-        line_chart(&path, &Chart { title: &title, x_label: "time [s]", y_label: "log g_exec", y_range: None, markers: Vec::new() }, &series)?;
+        let title = format!("{topic}: reliability of each learning module while it acts");
+        let x_label = if starts.is_empty() { "trial (no trial events recorded: all at 0)" } else { "trial (with the time into it)" };
+        line_chart(&path, &Chart { title: &title, x_label, y_label: "module reliability (log g)", y_range: None, markers: Vec::new() }, &series)?;
         made.push(path);
     }
     if !hops.is_empty() {
@@ -294,7 +310,7 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
         // Latency distributions: sorted values per hop (a CDF).
         let series: Vec<Series> = hops.iter().map(|(hop, v)| Series::line(*hop, v.iter().enumerate().map(|(i, x)| (100.0 * i as f64 / v.len().max(1) as f64, *x)).collect())).collect();
         let path = out.join("latency.png");
-        line_chart(&path, &Chart { title: "Latency per hop from the camera frame's publish time (sorted)", x_label: "percentile", y_label: "us", y_range: None, markers: Vec::new() }, &series)?;
+        line_chart(&path, &Chart { title: "Latency from the camera frame's publish time, per hop (sorted)", x_label: "percentile of the samples", y_label: "latency (microseconds)", y_range: None, markers: Vec::new() }, &series)?;
         made.push(path);
     }
     if made.is_empty() {
