@@ -458,6 +458,17 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
         processes.push(ResolvedProcess { spec: p.clone(), exe, publishes, subscribes });
     }
 
+    // Single-writer topics (the contract's QoS says so): one publisher in the whole graph.
+    for info in rivals_contract::topics::ALL_TOPICS.iter().filter(|t| t.qos.single_writer()) {
+        let writers: Vec<(usize, &str)> = processes.iter().enumerate().filter(|(_, p)| p.publishes.iter().any(|t| t == info.name)).map(|(i, p)| (i, p.spec.name.get_ref().as_str())).collect();
+        if let [(_, first), (i, second), ..] = writers.as_slice() {
+            let also_external = if parsed.run.external.iter().any(|t| t == info.name) { " (and it is listed as external)" } else { "" };
+            return Err(src.error_at(span_of(*i, |p| p.name.span()), format!("topic {:?} has one writer per run, but processes {first:?} and {second:?} both publish it{also_external}", info.name)));
+        }
+        if let ([(i, only)], true) = (writers.as_slice(), parsed.run.external.iter().any(|t| t == info.name)) {
+            return Err(src.error_at(span_of(*i, |p| p.name.span()), format!("topic {:?} has one writer per run: process {only:?} publishes it, so it cannot also be external", info.name)));
+        }
+    }
     if let Some(t) = parsed.run.external.iter().find(|t| rivals_contract::topics::find(t).is_none()) {
         return Err(src.error_at(locate_key(src.text, "external"), format!("run.external: {t:?} is not a topic of the contract")));
     }

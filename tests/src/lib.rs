@@ -149,6 +149,6 @@ pub mod fixtures {
 
     /// Clock ticks of the runtime tests and benchmarks.
     pub const TEST_TICK: Topic<Tick> = Topic::new("test/tick", Qos::STATE);
-    /// Acknowledgements of the runtime tests and benchmarks.
-    pub const TEST_ACK: Topic<Tick> = Topic::new("test/ack", Qos::STATE);
+    /// Acknowledgements of the runtime tests and benchmarks (every follower sends its own).
+    pub const TEST_ACK: Topic<Tick> = Topic::new("test/ack", Qos::ACKS);
 }

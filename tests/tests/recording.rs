@@ -306,6 +306,30 @@ fn a_running_run_can_be_inspected_without_disturbing_it() {
     assert!(line.contains("realtime") && line.contains(&format!("{}", child.id())), "{line}");
     let bad = tool(&["topics", "--run", "no-such-run"]);
     assert_eq!(bad.status.code(), Some(2));
+    // Publishing by hand: a single-writer topic of the graph is refused, even forced while its
+    // writer holds it; another topic goes out and is received.
+    let refused = tool(&["pub", "--run", "latest", "command/passer", "vx=0.1", "agent=passer"]);
+    assert!(refused.status.code() == Some(2) && String::from_utf8_lossy(&refused.stderr).contains("process \"passer\" of run"), "{}", String::from_utf8_lossy(&refused.stderr));
+    let forced = tool(&["pub", "--run", "latest", "command/passer", "vx=0.1", "agent=passer", "--force"]);
+    assert!(forced.status.code() == Some(2) && String::from_utf8_lossy(&forced.stderr).contains("another process of this run already publishes it"), "{}", String::from_utf8_lossy(&forced.stderr));
+    let unknown = tool(&["pub", "--run", "latest", "log/ack", "nope=1"]);
+    assert!(String::from_utf8_lossy(&unknown.stderr).contains("rivals/Ack/v1 has no field \"nope\" (fields: frame, samples)"), "{}", String::from_utf8_lossy(&unknown.stderr));
+    let mut listener = Command::new(rivals_tests::bin("rivals")).args(["echo", "--run", &id, "log/ack", "--count", "1"]).env(rivals_bus::ENV_IPC_BASE, &ipc).current_dir(&s.path).stdout(std::process::Stdio::piped()).spawn().unwrap();
+    let listening = wait_until(Duration::from_secs(20), || {
+        let t = String::from_utf8_lossy(&tool(&["topics", "--run", &id]).stdout).to_string();
+        t.lines().any(|l| l.starts_with("log/ack") && l.split_whitespace().nth(3).is_some_and(|n| n != "0"))
+    });
+    assert!(listening, "the echo subscribed to log/ack");
+    let sent = tool(&["pub", "--run", "latest", "log/ack", "samples=3", "--frame", "9"]);
+    assert!(sent.status.success(), "{}", String::from_utf8_lossy(&sent.stderr));
+    // Bounded: a sample that never arrives fails the test instead of hanging it.
+    let done = wait_until(Duration::from_secs(30), || listener.try_wait().is_ok_and(|s| s.is_some()));
+    if !done {
+        let _ = listener.kill();
+    }
+    let heard = String::from_utf8_lossy(&listener.wait_with_output().unwrap().stdout).to_string();
+    assert!(done, "the echo never received the published sample: {heard}");
+    assert!(heard.contains("frame=9") && heard.contains("samples=3"), "{heard}");
     // Live tools that wait for more than the run gives end with it.
     let waiting: Vec<std::process::Child> = [vec!["echo", "--run", &id, "world/trial_events", "--count", "1000000"], vec!["hz", "--run", &id, "command/passer", "--seconds", "100000"]]
         .iter()

@@ -222,9 +222,15 @@ impl Visit for Echo {
         self.1 = receive(run, &sub, 3600.0 * 24.0, |h, p| {
             let mut data = bytemuck::bytes_of(h).to_vec();
             data.extend_from_slice(bytemuck::bytes_of(p));
-            match schema.decode(&data) {
-                Ok(d) => println!("{}", d.to_line()),
-                Err(e) => eprintln!("cannot decode: {e}"),
+            let line = match schema.decode(&data) {
+                Ok(d) => d.to_line(),
+                Err(e) => format!("cannot decode: {e}"),
+            };
+            // A reader that went away (`rivals echo ... | head`) ends the echo.
+            use std::io::Write as _;
+            let mut out = std::io::stdout().lock();
+            if writeln!(out, "{line}").and_then(|_| out.flush()).is_err() {
+                return false;
             }
             left -= 1;
             left > 0

@@ -4,6 +4,7 @@
 mod foxglove;
 mod inspect;
 mod log_tools;
+mod publish;
 
 use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
@@ -39,6 +40,8 @@ enum Cmd {
     /// Live introspection of a running run: topics, echo, hz, latency.
     #[command(flatten)]
     Inspect(inspect::InspectCmd),
+    /// Publish samples by hand on a service of a live run (`field=value` ...).
+    Pub(publish::PubArgs),
     /// Record a running run: attach the recorder to its services until the run ends.
     Record(RecordArgs),
     /// Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report
@@ -145,6 +148,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Cmd::Replay(args) => replay(args),
         Cmd::Log(cmd) => return log_tools::main(cmd),
         Cmd::Inspect(cmd) => return inspect::main(cmd),
+        Cmd::Pub(args) => return publish::main(args),
         Cmd::Record(args) => record(args),
         Cmd::Experiment { args } => experiment(&args),
         Cmd::Clean => {
@@ -232,6 +236,8 @@ fn replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         (None, false) => replay_args.extend(["--topics".into(), graph.run.external.join(",")]),
         (None, true) => {}
     }
+    // The replayer now publishes what came from outside.
+    graph.run.external.clear();
     match (args.speed, args.as_fast_as_possible, &args.pace_on) {
         (Some(x), _, _) => replay_args.extend(["--speed".into(), x.to_string()]),
         (None, true, _) => {}

@@ -144,7 +144,13 @@ impl Bus {
             .publisher_builder()
             .max_loaned_samples(2)
             .create()
-            .map_err(|e| BusError::new(topic.name, format!("cannot create publisher: {e:?}")))?;
+            .map_err(|e| match e {
+                iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers if topic.qos.single_writer() => BusError::new(
+                    topic.name,
+                    "has one writer per run and another process of this run already publishes it: a second publisher is refused".to_string(),
+                ),
+                other => BusError::new(topic.name, format!("cannot create publisher: {other:?}")),
+            })?;
         let notifier = self
             .open_event(topic.name)?
             .notifier_builder()

@@ -15,7 +15,8 @@ pub struct Qos {
     pub history: usize,
     /// Subscribers the service admits (memory is preallocated for all of them).
     pub max_subscribers: usize,
-    /// Publishers the service admits.
+    /// Publishers the service admits. 1 makes the topic single-writer: one process of a run
+    /// publishes it, and the bus refuses a second publisher (iceoryx2's own limit).
     pub max_publishers: usize,
     /// Samples a subscriber may hold at once.
     pub max_borrowed: usize,
@@ -27,7 +28,7 @@ impl Qos {
         subscriber_buffer: 4,
         history: 0,
         max_subscribers: 4,
-        max_publishers: 2,
+        max_publishers: 1,
         max_borrowed: 2,
     };
     /// Small per-frame state samples.
@@ -35,15 +36,17 @@ impl Qos {
         subscriber_buffer: 16,
         history: 0,
         max_subscribers: 8,
-        max_publishers: 2,
+        max_publishers: 1,
         max_borrowed: 2,
     };
+    /// Acknowledgements: small, and every recorder of a run may send its own.
+    pub const ACKS: Qos = Qos { max_publishers: 4, ..Qos::STATE };
     /// Rare events that must not be missed by a consumer that drains once per frame.
     pub const EVENTS: Qos = Qos {
         subscriber_buffer: 64,
         history: 0,
         max_subscribers: 8,
-        max_publishers: 2,
+        max_publishers: 1,
         max_borrowed: 2,
     };
 }
@@ -85,6 +88,13 @@ pub struct TopicInfo {
     pub qos: Qos,
     /// The payload's layout.
     pub fields: fn() -> Vec<Field>,
+}
+
+impl Qos {
+    /// True if one process of a run publishes the topic (see [`Qos::max_publishers`]).
+    pub const fn single_writer(&self) -> bool {
+        self.max_publishers == 1
+    }
 }
 
 impl PartialEq for TopicInfo {
@@ -151,7 +161,7 @@ topics! {
     /// Trial start / end and run end.
     TRIAL_EVENTS: TrialEvent = "world/trial_events", EVENTS;
     /// Flow control of a recorder: a lockstep source waits for it (see [`Ack`]).
-    LOG_ACK: Ack = "log/ack", STATE;
+    LOG_ACK: Ack = "log/ack", ACKS;
 }
 
 /// The camera topic of an agent's camera.

@@ -158,6 +158,12 @@ impl Ports {
         Ok(AnyOutput(self.add_output(info.name, info.type_name)))
     }
 
+    /// The output already declared on `topic`, if any (a wrapper node reuses its inner node's
+    /// outputs: a process opens each of its topics once).
+    pub fn output_of<T: Sample>(&self, topic: &Topic<T>) -> Option<Output<T>> {
+        self.decl.outputs.iter().position(|o| o.topic == topic.name && o.type_name == T::TYPE_NAME).map(|index| Output { index, _t: PhantomData })
+    }
+
     /// The declaration.
     pub fn decl(&self) -> &PortsDecl {
         &self.decl

@@ -219,7 +219,8 @@ impl Node for SimNode {
             for i in 0..2 {
                 while let Some(c) = io.recv(self.commands[i])? {
                     // A command naming the other agent is not this agent's (garbage): refused.
-                    if c.payload().agent as usize != i {
+                    if c.payload().agent as usize != i || c.header().frame > last {
+                        // Another agent's command, or one of a frame not published yet: garbage.
                         drop(c);
                         io.reject(self.commands[i].any());
                     } else if c.header().frame == last {
