@@ -42,6 +42,8 @@ enum Cmd {
     Inspect(inspect::InspectCmd),
     /// Publish samples by hand on a service of a live run (`field=value` ...).
     Pub(publish::PubArgs),
+    /// Serve a running run to the Foxglove app (WebSocket; "Open connection" in Foxglove).
+    View(ViewArgs),
     /// Record a running run: attach the recorder to its services until the run ends.
     Record(RecordArgs),
     /// Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report
@@ -107,6 +109,22 @@ struct RecordArgs {
 }
 
 #[derive(clap::Args, Debug)]
+struct ViewArgs {
+    /// Run id, or `latest`.
+    #[arg(long)]
+    run: String,
+    /// Port to serve on (0: any free one).
+    #[arg(long, default_value_t = 8765)]
+    port: u16,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1")]
+    host: String,
+    /// Only these services (comma-separated).
+    #[arg(long)]
+    topics: Option<String>,
+}
+
+#[derive(clap::Args, Debug)]
 struct ReplayArgs {
     /// The recording.
     file: PathBuf,
@@ -150,6 +168,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Cmd::Inspect(cmd) => return inspect::main(cmd),
         Cmd::Pub(args) => return publish::main(args),
         Cmd::Record(args) => record(args),
+        Cmd::View(args) => view(args),
         Cmd::Experiment { args } => experiment(&args),
         Cmd::Clean => {
             let cleaned = rivals_bus::clean_stale_runs();
@@ -273,6 +292,18 @@ fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
         cmd.arg("--topics").arg(t);
     }
     let status = cmd.status().context("cannot start rivals-logger")?;
+    Ok(if status.success() { ExitCode::SUCCESS } else { ExitCode::from(status.code().unwrap_or(1) as u8) })
+}
+
+/// `rivals view --run ID`: the live view attached to a running run, until it ends.
+fn view(args: ViewArgs) -> anyhow::Result<ExitCode> {
+    let ctx = inspect::resolve(&args.run)?;
+    let mut cmd = std::process::Command::new(sibling("rivals-view")?);
+    cmd.arg("--port").arg(args.port.to_string()).arg("--host").arg(&args.host).env(rivals_bus::Settings::RUN_ID, ctx.run_id());
+    if let Some(t) = &args.topics {
+        cmd.arg("--topics").arg(t);
+    }
+    let status = cmd.status().context("cannot start rivals-view")?;
     Ok(if status.success() { ExitCode::SUCCESS } else { ExitCode::from(status.code().unwrap_or(1) as u8) })
 }
 

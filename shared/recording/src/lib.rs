@@ -21,6 +21,7 @@
 
 pub mod decode;
 pub mod error;
+pub mod foxglove;
 pub mod reader;
 pub mod writer;
 
