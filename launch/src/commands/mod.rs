@@ -94,13 +94,13 @@ struct LaunchArgs {
 
 #[derive(clap::Args, Debug)]
 struct RecordArgs {
-    /// The run id (see `runs/`).
+    /// Run id, or `latest`.
     #[arg(long)]
     run: String,
-    /// Output file (default: runs/<run-id>/recording.mcap).
+    /// Output file (default: the run directory's recording.mcap).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Directory holding the run directories.
+    /// Where run directories are, for a run whose launcher did not note its own.
     #[arg(long, default_value = "runs", env = "RIVALS_RUNS_DIR")]
     runs_dir: PathBuf,
     /// Only these services (comma-separated).
