@@ -69,6 +69,9 @@ struct Slot {
     hung: Option<String>,
 }
 
+/// How long the launcher waits for the removal of one dead process's iceoryx2 resources.
+const DEAD_NODE_CLEANUP: Duration = Duration::from_secs(5);
+
 /// How often the launcher reads the heartbeats.
 const HEALTH_POLL: Duration = Duration::from_millis(250);
 
@@ -185,7 +188,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         let due = slots.iter().any(|s| matches!(s.state, State::Backoff(at) if now >= at));
         let resume = if due && lockstep && finishing.is_none() { rivals_node::recovery::resume_point(&dir.path) } else { None };
         if let (true, Some(trial)) = (due, resume) {
-            match rewind(&mut slots, &mut env, &rx, stop_timeout, trial, &dir.path, on_rewind) {
+            match rewind(&mut slots, &mut env, ctx, &rx, stop_timeout, trial, &dir.path, on_rewind) {
                 Ok(r) => rewinds.push(r),
                 Err(e) => outcome = Some(RunOutcome::Failed(format!("cannot restart the run from trial {trial}: {e}"))),
             }
@@ -203,6 +206,10 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         }
         if outcome.is_some() {
             break;
+        }
+        if slots.iter().any(|s| matches!(s.state, State::Backoff(at) if now >= at)) {
+            // What the failed process left in iceoryx2 goes before its successor joins.
+            ctx.remove_dead_nodes(DEAD_NODE_CLEANUP);
         }
         for slot in slots.iter_mut() {
             if matches!(slot.state, State::Backoff(at) if now >= at) {
@@ -280,7 +287,8 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
 
 /// Stops every process, rewinds the run to boundary `trial` and starts every process again from
 /// it.
-fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeout: Duration, trial: u32, run_dir: &std::path::Path, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<Rewind> {
+#[allow(clippy::too_many_arguments)]
+fn rewind(slots: &mut [Slot], env: &mut ChildEnv, ctx: &RunContext, rx: &Receiver<i32>, stop_timeout: Duration, trial: u32, run_dir: &std::path::Path, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<Rewind> {
     let failed: Vec<String> = slots.iter().filter(|s| matches!(s.state, State::Backoff(_))).map(|s| s.proc.spec.name.get_ref().clone()).collect();
     crate::console::eline(&format!("[rivals] {}: rewinding the run to the end of trial {trial}", failed.join(", ")));
     let started = Instant::now();
@@ -289,6 +297,8 @@ fn rewind(slots: &mut [Slot], env: &mut ChildEnv, rx: &Receiver<i32>, stop_timeo
     }
     on_rewind(trial)?;
     rivals_node::recovery::forget_after(run_dir, trial);
+    // Nothing of the run is alive now: remove what the dead left before anyone joins again.
+    ctx.remove_dead_nodes(DEAD_NODE_CLEANUP);
     env.settings.resume = Some(trial);
     for slot in slots.iter_mut() {
         spawn(slot, env, run_dir)?;

@@ -171,7 +171,7 @@ impl Bus {
             .listener_builder()
             .create()
             .map_err(|e| BusError::new(topic.name, format!("cannot create listener: {e:?}")))?;
-        Ok(Subscriber { topic: topic.name, subscriber, listener, last_seq: std::cell::RefCell::new(Vec::new()), gaps: Cell::new(0), received: Cell::new(0) })
+        Ok(Subscriber { topic: topic.name, subscriber, listener, last_seq: std::cell::RefCell::new(Vec::new()), gaps: Cell::new(0), received: Cell::new(0), connection_warned: Cell::new(false) })
     }
 
     /// Blocks (sleeping, not spinning) until `publisher` has at least the subscriber count the
@@ -293,6 +293,7 @@ pub struct Subscriber<T: Sample> {
     last_seq: std::cell::RefCell<Vec<(iceoryx2::identifiers::UniquePublisherId, u64)>>,
     gaps: Cell<u64>,
     received: Cell<u64>,
+    connection_warned: Cell<bool>,
 }
 
 impl<T: Sample> Subscriber<T> {
@@ -325,9 +326,18 @@ impl<T: Sample> Subscriber<T> {
         Ok(sample.map(Received))
     }
 
-    /// True if a sample is queued.
+    /// True if a sample is queued. A subscriber that cannot connect to every publisher of its
+    /// service sees no samples; that is said once in the log (it explains a stall).
     pub fn has_data(&self) -> bool {
-        self.subscriber.has_samples().unwrap_or(false)
+        match self.subscriber.has_samples() {
+            Ok(b) => b,
+            Err(e) => {
+                if !self.connection_warned.replace(true) {
+                    tracing::warn!("{}: cannot connect to every publisher ({e:?}): no samples until it can", self.topic);
+                }
+                false
+            }
+        }
     }
 
     /// Blocks until the publisher notifies new data or `timeout` passes, on this subscriber's

@@ -158,6 +158,27 @@ impl RunContext {
         }
     }
 
+    /// Removes what dead processes of this run left in iceoryx2 (their nodes' ports and
+    /// segments), waiting up to `timeout` for each. Returns how many dead nodes were removed.
+    ///
+    /// A restarted process cleans up dead predecessors when it joins, but the processes of a
+    /// rewound run start together: one that subscribes while another is still removing a dead
+    /// publisher cannot connect to it, and iceoryx2 then reports no samples at all on that
+    /// subscriber. The launcher calls this between stopping and starting the run's processes.
+    pub fn remove_dead_nodes(&self, timeout: std::time::Duration) -> usize {
+        use iceoryx2::node::{Node, NodeState};
+        use iceoryx2::prelude::{CallbackProgression, ipc};
+        let config = self.iceoryx_config();
+        let mut dead = Vec::new();
+        let _ = Node::<ipc::Service>::list(&config, |state| {
+            if let NodeState::Dead(view) = state {
+                dead.push(view);
+            }
+            CallbackProgression::Continue
+        });
+        dead.into_iter().filter(|view| view.clone().blocking_remove_stale_resources(timeout).is_ok()).count()
+    }
+
     /// The pid of the process that claimed this run (its launcher), if any.
     pub fn owner(&self) -> Option<u32> {
         read_owner(&self.root_path())
