@@ -2,7 +2,11 @@
 //! iceoryx2 publish + notify ping-pong measured in the same run; CPU of an idle subscriber; and
 //! the cost of publishing a camera frame written in place.
 //!
-//! `cargo bench -p rivals-benches --bench bus_hop` (env `BUS_HOP_ROUNDS`, `BUS_HOP_IDLE_S`).
+//! The floor is raw iceoryx2 with both ends busy-polling (no events); rounds of the four
+//! variants alternate and the percentiles pool every round.
+//!
+//! `cargo bench -p rivals-benches --bench bus_hop` (env `BUS_HOP_ROUNDS`, `BUS_HOP_IDLE_S`,
+//! `BUS_HOP_ALTERNATIONS`).
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -102,6 +106,46 @@ fn raw_pingpong(rounds: u64) -> Vec<u64> {
     lat
 }
 
+/// The floor: plain iceoryx2 publish and a busy-polling subscriber on both ends (no events).
+fn raw_poll_pingpong(rounds: u64) -> Vec<u64> {
+    let guard = RunGuard(RunContext::unique("benchpoll"));
+    use rivals_benches::raw;
+    let node = raw::node(&guard.0);
+    let open = |name: &str| raw::pubsub(&node, name);
+    let ping_service = open("rawpoll/ping");
+    let publ = ping_service.publisher_builder().create().unwrap();
+    let sub = open("rawpoll/pong").subscriber_builder().create().unwrap();
+    let mut child = spawn_pong("raw-poll", &guard.0, 0);
+    while ping_service.dynamic_config().number_of_subscribers() == 0 {
+        node.wait(Duration::from_millis(1)).unwrap();
+    }
+    let send = |v: u64| {
+        let mut s = publ.loan_uninit().unwrap();
+        *s.user_header_mut() = rivals_bus::Wire(Header { publish_ns: monotonic_ns(), ..Header::default() });
+        s.write_payload(rivals_bus::Wire(Tick { value: v, ..Tick::default() })).send().unwrap();
+    };
+    let mut lat = Vec::with_capacity(2 * rounds as usize);
+    for i in 0..rounds + 200 {
+        send(i);
+        let started = Instant::now();
+        loop {
+            if let Some(s) = sub.receive().unwrap() {
+                let back = monotonic_ns() - s.user_header().0.publish_ns;
+                if i >= 200 {
+                    lat.push(s.payload().0.pad[0]);
+                    lat.push(back);
+                }
+                break;
+            }
+            assert!(started.elapsed() < Duration::from_secs(5), "bench-pong (raw-poll) silent");
+            std::hint::spin_loop();
+        }
+    }
+    send(u64::MAX);
+    child.wait().unwrap();
+    lat
+}
+
 fn idle_cpu(seconds: u64) -> f64 {
     let guard = RunGuard(RunContext::unique("benchidle"));
     let bus = Bus::join(&guard.0, "idlepub").unwrap();
@@ -169,17 +213,27 @@ fn main() {
     let rounds = env_or("BUS_HOP_ROUNDS", 20_000);
     let idle_s = env_or("BUS_HOP_IDLE_S", 10);
     println!("bus hop, two processes, 64-byte sample, {rounds} round trips each (one-way, both legs)");
-    let mut raw = raw_pingpong(rounds);
-    let mut ours = bus_pingpong(rounds, rivals_bus::DEFAULT_SPIN.as_micros() as u64);
-    let mut ours_block = bus_pingpong(rounds, 0);
-    let raw_p = Percentiles::of(&mut raw);
-    let ours_p = Percentiles::of(&mut ours);
-    let block_p = Percentiles::of(&mut ours_block);
+    // Alternating rounds; the figures are medians over rounds, compared in one run.
+    let round_count = env_or("BUS_HOP_ALTERNATIONS", 3);
+    let (mut poll_r, mut raw_r, mut ours_r, mut block_r) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..round_count {
+        poll_r.push(Percentiles::of(&mut raw_poll_pingpong(rounds)));
+        raw_r.push(Percentiles::of(&mut raw_pingpong(rounds)));
+        ours_r.push(Percentiles::of(&mut bus_pingpong(rounds, rivals_bus::DEFAULT_SPIN.as_micros() as u64)));
+        block_r.push(Percentiles::of(&mut bus_pingpong(rounds, 0)));
+    }
+    println!("  (medians over {round_count} alternating rounds)");
+    let poll_p = Percentiles::median_of(&poll_r);
+    let raw_p = Percentiles::median_of(&raw_r);
+    let ours_p = Percentiles::median_of(&ours_r);
+    let block_p = Percentiles::median_of(&block_r);
+    println!("  raw iceoryx2 busy-poll, no events (floor)  {}", poll_p.us());
     println!("  raw iceoryx2 (notify + blocking listener)  {}", raw_p.us());
     println!("  rivals bus (20 us spin, then block)        {}", ours_p.us());
     println!("  rivals bus (block at once)                 {}", block_p.us());
+    println!("  ratio ours/raw busy-poll p50 {:.2}  p99 {:.2}   goal <= 1.2", ours_p.p50 / poll_p.p50, ours_p.p99 / poll_p.p99);
     println!(
-        "  ratio ours/raw p50 {:.2}  p99 {:.2}   (block at once: p50 {:.2}  p99 {:.2})   goal <= 1.2",
+        "  ratio ours/raw notify+block p50 {:.2}  p99 {:.2}   (block at once: p50 {:.2}  p99 {:.2})",
         ours_p.p50 / raw_p.p50,
         ours_p.p99 / raw_p.p99,
         block_p.p50 / raw_p.p50,

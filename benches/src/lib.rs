@@ -23,6 +23,17 @@ impl Percentiles {
         Percentiles { p50: at(0.5), p99: at(0.99), max: *samples.last().unwrap() as f64 }
     }
 
+    /// The median of each figure over rounds (alternating rounds, compared in one run).
+    pub fn median_of(rounds: &[Percentiles]) -> Percentiles {
+        assert!(!rounds.is_empty(), "no rounds");
+        let median = |f: fn(&Percentiles) -> f64| {
+            let mut v: Vec<f64> = rounds.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        Percentiles { p50: median(|p| p.p50), p99: median(|p| p.p99), max: median(|p| p.max) }
+    }
+
     /// `p50 / p99 / max` in microseconds.
     pub fn us(&self) -> String {
         format!("p50 {:8.1} us  p99 {:8.1} us  max {:8.1} us", self.p50 / 1e3, self.p99 / 1e3, self.max / 1e3)

@@ -28,6 +28,7 @@ fn main() {
     match args.mode.as_str() {
         "bus" => bus(&ctx, args.spin_us),
         "raw" => raw(&ctx),
+        "raw-poll" => raw_poll(&ctx),
         "idle" => idle(&ctx),
         m => panic!("unknown mode {m}"),
     }
@@ -49,6 +50,38 @@ fn bus(ctx: &RunContext, spin_us: u64) {
                 return;
             }
             pong.send(0, None, Tick { value: s.payload().value, pad: [one_way, 0, 0, 0, 0, 0, 0] }).unwrap();
+        }
+    }
+}
+
+/// The same exchange with plain iceoryx2 calls and no events at all: both ends busy-poll their
+/// subscriber, the physical floor of a hop (it burns a core on each side).
+fn raw_poll(ctx: &RunContext) {
+    use rivals_benches::raw;
+    let node = raw::node(ctx);
+    let open = |name: &str| raw::pubsub(&node, name);
+    let sub = open("rawpoll/ping").subscriber_builder().create().unwrap();
+    let publ = open("rawpoll/pong").publisher_builder().create().unwrap();
+    let mut idle_since = std::time::Instant::now();
+    loop {
+        match sub.receive().unwrap() {
+            Some(s) => {
+                idle_since = std::time::Instant::now();
+                let one_way = monotonic_ns() - s.user_header().0.publish_ns;
+                if s.payload().0.value == u64::MAX {
+                    return;
+                }
+                let mut out = publ.loan_uninit().unwrap();
+                *out.user_header_mut() = rivals_bus::Wire(Header { publish_ns: monotonic_ns(), ..Header::default() });
+                out.write_payload(rivals_bus::Wire(Tick { value: s.payload().0.value, pad: [one_way, 0, 0, 0, 0, 0, 0] })).send().unwrap();
+            }
+            None => {
+                // The ping side is gone if nothing came for this long.
+                if idle_since.elapsed() > Duration::from_secs(30) {
+                    return;
+                }
+                std::hint::spin_loop();
+            }
         }
     }
 }
