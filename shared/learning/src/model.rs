@@ -35,8 +35,9 @@ pub struct Pair {
     pub outcomes: Vec<Outcome>,
 }
 
-/// One experience: in `state` the agent took `action`, received `reward` (already discounted
-/// within a macro action) and, `tau` frames later, reached `next` (`None`: the trial ended).
+/// One experience: in `state` the agent took `action`, received `reward` (the semi-MDP's: the
+/// reward of frame `k` of the action weighted `gamma^k`, summed over its `tau` frames) and,
+/// `tau` frames later, reached `next` (`None`: the trial ended).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Experience {
     /// State before the action.

@@ -1,6 +1,11 @@
 //! The learning system driven step by step from percepts: a macro action runs until the macro
 //! state changes or `max_macro_frames` pass (one semi-MDP step of `tau` frames); a primitive
 //! action lasts one frame.
+//!
+//! Rewards are the semi-MDP's: the reward of frame `k` of a step counts `gamma^k`, so a step of
+//! `tau` frames brings `sum_k gamma^k r_k`, and the planner discounts what follows by `gamma^tau`
+//! (the learning system's `gamma`). Until 2026-12-15 the frames' rewards were summed
+//! undiscounted; `docs/reproduction.md` has the effect.
 
 use rivals_contract::{Agent, Outcome, Percept};
 use rivals_learning::{Decision, Experience, LearningConfig, LearningError, LearningSystem};
@@ -108,9 +113,11 @@ impl Learner {
     /// action to run now and whether it was newly chosen.
     pub fn step(&mut self, p: &Percept) -> Result<(u32, bool), LearningError> {
         let s = self.state_of(p);
+        let gamma = self.system.config().gamma;
         if let Some(r) = &mut self.running {
+            // This frame is frame `r.frames` of the step: its reward counts gamma^frames.
+            r.reward += gamma.powi(r.frames as i32) * STEP_REWARD;
             r.frames += 1;
-            r.reward += STEP_REWARD;
             let done = !self.macro_actions || s != r.state || r.frames >= self.max_macro_frames;
             if !done {
                 return Ok((r.action, false));
@@ -129,10 +136,37 @@ impl Learner {
     /// Ends the trial: the running step ends in the terminal state with `reward`.
     pub fn end_trial(&mut self, reward: f64) -> Result<(), LearningError> {
         if let Some(r) = self.running.take() {
-            let e = Experience { state: r.state, action: r.action, reward: r.reward + reward, next: None, tau: r.frames + 1 };
+            // The outcome arrives on frame `r.frames` of the step.
+            let gamma = self.system.config().gamma;
+            let e = Experience { state: r.state, action: r.action, reward: r.reward + gamma.powi(r.frames as i32) * reward, next: None, tau: r.frames + 1 };
             self.system.observe(e)?;
         }
         self.system.end_trial();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod discount_tests {
+    use super::*;
+    use rivals_contract::Percept;
+
+    #[test]
+    fn a_macro_steps_rewards_are_discounted_frame_by_frame() {
+        let config = LearningConfig { initial_modules: 1, max_modules: 1, ..LearningConfig::default() };
+        let gamma = config.gamma;
+        let system = LearningSystem::new(config, 4, 2, 1).unwrap();
+        let mut l = Learner::new(system, true, 60);
+        let p = |s: u32| Percept { state_macro: s, ..Percept::default() };
+        l.step(&p(0)).unwrap();
+        for _ in 0..2 {
+            l.step(&p(0)).unwrap();
+        }
+        // The action started on the first percept; two frames passed in state 0, and the trial
+        // ends with +1 on frame 2 of the step.
+        l.end_trial(1.0).unwrap();
+        let pair = l.system().modules()[0].model.pair(0, l.last_decision().unwrap().action).unwrap();
+        let expected = STEP_REWARD * (1.0 + gamma) + gamma.powi(2);
+        assert!((pair.outcomes[0].reward_sum - expected).abs() < 1e-12, "{} vs {expected}", pair.outcomes[0].reward_sum);
     }
 }
