@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::*;
 use rivals_benches::{Percentiles, cpu_time, helper};
 use rivals_bus::{Bus, RunContext, RunGuard, Wake, Waiter, waitset};
-use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Header, monotonic_ns, topics};
+use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, monotonic_ns, topics};
 use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 
 fn env_or(name: &str, default: u64) -> u64 {
@@ -79,9 +79,7 @@ fn raw_pingpong(rounds: u64) -> Vec<u64> {
         node.wait(Duration::from_millis(1)).unwrap();
     }
     let send = |v: u64| {
-        let mut s = publ.loan_uninit().unwrap();
-        *s.user_header_mut() = rivals_bus::Wire(Header { publish_ns: monotonic_ns(), ..Header::default() });
-        s.write_payload(rivals_bus::Wire(Tick { value: v, ..Tick::default() })).send().unwrap();
+        raw::send(&publ, Tick { value: v, ..Tick::default() });
         notifier.notify().unwrap();
     };
     let mut lat = Vec::with_capacity(2 * rounds as usize);
@@ -119,11 +117,7 @@ fn raw_poll_pingpong(rounds: u64) -> Vec<u64> {
     while ping_service.dynamic_config().number_of_subscribers() == 0 {
         node.wait(Duration::from_millis(1)).unwrap();
     }
-    let send = |v: u64| {
-        let mut s = publ.loan_uninit().unwrap();
-        *s.user_header_mut() = rivals_bus::Wire(Header { publish_ns: monotonic_ns(), ..Header::default() });
-        s.write_payload(rivals_bus::Wire(Tick { value: v, ..Tick::default() })).send().unwrap();
-    };
+    let send = |v: u64| raw::send(&publ, Tick { value: v, ..Tick::default() });
     let mut lat = Vec::with_capacity(2 * rounds as usize);
     for i in 0..rounds + 200 {
         send(i);

@@ -86,6 +86,13 @@ pub mod raw {
             .expect("raw pubsub service")
     }
 
+    /// Publishes `tick` on `publisher`, its header stamped with the publish time.
+    pub fn send(publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, Wire<Tick>, Wire<Header>>, tick: Tick) {
+        let mut s = publisher.loan_uninit().expect("raw loan");
+        *s.user_header_mut() = Wire(Header { publish_ns: rivals_contract::monotonic_ns(), ..Header::default() });
+        s.write_payload(Wire(tick)).send().expect("raw send");
+    }
+
     /// The event service `name`.
     pub fn event(node: &Node<ipc::Service>, name: &str) -> event::PortFactory<ipc::Service> {
         node.service_builder(&ServiceName::new(name).expect("service name")).event().open_or_create().expect("raw event service")

@@ -7,7 +7,7 @@ use std::time::Duration;
 use clap::Parser;
 use iceoryx2::prelude::*;
 use rivals_bus::{Bus, RunContext, Wake, Waiter, waitset};
-use rivals_contract::{Header, monotonic_ns};
+use rivals_contract::monotonic_ns;
 use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 
 #[derive(Parser)]
@@ -71,9 +71,7 @@ fn raw_poll(ctx: &RunContext) {
                 if s.payload().0.value == u64::MAX {
                     return;
                 }
-                let mut out = publ.loan_uninit().unwrap();
-                *out.user_header_mut() = rivals_bus::Wire(Header { publish_ns: monotonic_ns(), ..Header::default() });
-                out.write_payload(rivals_bus::Wire(Tick { value: s.payload().0.value, pad: [one_way, 0, 0, 0, 0, 0, 0] })).send().unwrap();
+                raw::send(&publ, Tick { value: s.payload().0.value, pad: [one_way, 0, 0, 0, 0, 0, 0] });
             }
             None => {
                 // The ping side is gone if nothing came for this long.
@@ -104,9 +102,7 @@ fn raw(ctx: &RunContext) {
             if s.payload().0.value == u64::MAX {
                 return;
             }
-            let mut out = publ.loan_uninit().unwrap();
-            *out.user_header_mut() = rivals_bus::Wire(Header { publish_ns: monotonic_ns(), ..Header::default() });
-            out.write_payload(rivals_bus::Wire(Tick { value: s.payload().0.value, pad: [one_way, 0, 0, 0, 0, 0, 0] })).send().unwrap();
+            raw::send(&publ, Tick { value: s.payload().0.value, pad: [one_way, 0, 0, 0, 0, 0, 0] });
             notifier.notify().unwrap();
         }
     }
