@@ -141,7 +141,7 @@ impl Node for ViewNode {
                         return;
                     }
                     let mut data = Vec::with_capacity(core::mem::size_of_val(h) + payload.len());
-                    data.extend_from_slice(bytemuck_bytes(h));
+                    data.extend_from_slice(bytemuck::bytes_of(h));
                     data.extend_from_slice(payload);
                     match message_json(&s.schema, s.info.name, &data, wall) {
                         Ok(body) => {
@@ -177,10 +177,4 @@ impl Node for ViewNode {
         let served: BTreeMap<&str, ()> = self.served.iter().map(|s| (s.info.name, ())).collect();
         Ok(format!("view: {} messages served on {} channels", self.sent, served.len()))
     }
-}
-
-/// The header's bytes (plain data).
-fn bytemuck_bytes(h: &rivals_contract::Header) -> &[u8] {
-    // SAFETY: `Header` is `#[repr(C)]` plain data without padding (a `Pod` of the contract).
-    unsafe { std::slice::from_raw_parts((h as *const rivals_contract::Header).cast::<u8>(), core::mem::size_of::<rivals_contract::Header>()) }
 }
