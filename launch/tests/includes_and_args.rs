@@ -98,3 +98,25 @@ fn bad_includes_and_arguments_are_named() {
     assert!(e.contains("declares no argument \"x\""), "{e}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// Every key a launch file can hold is documented in docs/launch-files.md.
+#[test]
+fn every_launch_file_key_is_in_the_reference() {
+    use rivals::launch_file::{LaunchFile, ProcessSpec, RunSettings};
+    let mut p = ProcessSpec::new("a", "b").args(&["x"]).ends_run();
+    p.env.insert("K".into(), "v".into());
+    p.restart_window_s = Some(1.0);
+    p.restart_group = Some("g".into());
+    p.publishes = Some(Vec::new());
+    p.subscribes = Some(Vec::new());
+    let run = RunSettings { external: vec!["world/trial_events".into()], ..RunSettings::default() };
+    let file = LaunchFile { args: Some(toml::Table::new()), run, process: vec![p] };
+    let table: toml::Table = toml::from_str(&file.to_toml()).unwrap();
+    let mut keys: Vec<String> = table.keys().cloned().collect();
+    keys.extend(table["run"].as_table().unwrap().keys().cloned());
+    keys.extend(table["process"].as_array().unwrap()[0].as_table().unwrap().keys().cloned());
+    keys.push("include".into());
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/launch-files.md")).unwrap();
+    let missing: Vec<&String> = keys.iter().filter(|k| !doc.contains(&format!("`{k}`")) && !doc.contains(&format!("[{k}]")) && !doc.contains(&format!("{k} ="))).collect();
+    assert!(missing.is_empty(), "keys missing from docs/launch-files.md: {missing:?}");
+}

@@ -109,3 +109,13 @@ fn a_childs_argument_error_is_shown_verbatim() {
     assert!(stderr.contains("a similar value exists: 'learn'"), "{stderr}");
     assert!(!stderr.contains("declare `publishes`"), "advice for executables without --ports does not apply: {stderr}");
 }
+
+/// Subcommands offer no flags that do nothing: `check` takes no run id.
+#[test]
+fn check_has_no_run_id_flag() {
+    let s = Scratch::new("no-flag");
+    let file = s.write("ok.toml", OK_HEAD);
+    let out = rivals(&s, &["check", file.to_str().unwrap(), "--run-id", "x"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unexpected argument '--run-id'"), "{}", String::from_utf8_lossy(&out.stderr));
+}
