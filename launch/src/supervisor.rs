@@ -148,6 +148,8 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         resume,
         kill_at_frame: None,
         stop_at_frame: None,
+        // One epoch for the whole run, restarts included, so realtime frame numbers agree.
+        epoch_ns: Some(rivals_contract::monotonic_ns()),
     };
     let mut env = ChildEnv { settings, quiet };
     let lockstep = env.settings.mode.is_lockstep();

@@ -392,6 +392,116 @@ wire! {
     }
 }
 
+wire_enum! {
+    /// What a motor driver is doing with one robot's wheels.
+    pub enum DriveState {
+        /// Commands are executed.
+        Running = 0 => "running",
+        /// No command arrived within the watchdog time: the wheels are held at zero.
+        Watchdog = 1 => "watchdog",
+        /// The e-stop is engaged (latched until re-armed): the wheels are held at zero.
+        EStopped = 2 => "estop",
+        /// The driver is shutting down: the wheels were set to zero.
+        Stopped = 3 => "stopped",
+    }
+}
+
+wire_enum! {
+    /// What an [`EStop`] sample asks for.
+    pub enum EStopAction {
+        /// Stop every motor now and keep it stopped (latched).
+        Engage = 0 => "engage",
+        /// Release a latched e-stop (an explicit operator action).
+        Rearm = 1 => "rearm",
+    }
+}
+
+wire_enum! {
+    /// What an operator asks the referee for ([`TrialRequest`]).
+    pub enum TrialAction {
+        /// Start the next trial.
+        Start = 0 => "start",
+        /// End the running trial: the passer succeeded.
+        Passer = 1 => "passer",
+        /// End the running trial: the interceptor succeeded.
+        Interceptor = 2 => "interceptor",
+        /// End the running trial as a draw.
+        Draw = 3 => "draw",
+        /// Pause the referee's automatic decisions (the running trial stays open).
+        Pause = 4 => "pause",
+        /// Resume the referee's automatic decisions.
+        Resume = 5 => "resume",
+    }
+}
+
+/// Most wheels a [`WheelSpeeds`] sample carries.
+pub const MAX_WHEELS: usize = 4;
+
+wire! {
+    /// What a motor driver sent to one robot's wheels for one command (or watchdog tick).
+    pub struct WheelSpeeds {
+        /// [`Agent`] as u8.
+        pub agent: u8,
+        /// [`DriveState`] as u8.
+        pub state: u8,
+        /// Wheels in use (first `n_wheels` of `speeds`).
+        pub n_wheels: u8,
+        /// Reserved, zero.
+        pub reserved: u8,
+        /// Wheel angular speeds sent to the board (rad/s, positive drives the robot forward).
+        pub speeds: [f32; MAX_WHEELS],
+        /// Commands clamped so far (not executable as asked: a wheel over its limit, vy on a
+        /// differential drive).
+        pub clamped: u32,
+        /// Commands rejected so far (non-finite values); they never reached a motor.
+        pub rejected: u32,
+        /// Watchdog stops so far (no command within the watchdog time).
+        pub watchdog_stops: u32,
+    }
+
+    /// A software e-stop: engage latches every motor driver of the run at zero until a re-arm.
+    pub struct EStop {
+        /// [`EStopAction`] as u8.
+        pub action: u8,
+        /// Reserved, zero.
+        pub reserved: u8,
+        /// Reserved, zero.
+        pub reserved2: u16,
+        /// Process id of the sender (for the log).
+        pub sender_pid: u32,
+    }
+
+    /// An operator's request to the referee.
+    pub struct TrialRequest {
+        /// [`TrialAction`] as u8.
+        pub action: u8,
+        /// Reserved, zero.
+        pub reserved: u8,
+        /// Reserved, zero.
+        pub reserved2: u16,
+        /// Process id of the sender (for the log).
+        pub sender_pid: u32,
+    }
+
+    /// The referee's state, republished on every change (history 1: a late operator sees it).
+    pub struct RefereeState {
+        /// 1 while a trial runs.
+        pub running: u8,
+        /// 1 while automatic decisions are paused.
+        pub paused: u8,
+        /// Reserved, zero.
+        pub reserved: u16,
+        /// The running trial, or the last one (0: none yet).
+        pub trial: u32,
+        /// Trials ended so far.
+        pub ended: u32,
+        /// Operator requests refused so far (they did not fit the state).
+        pub refused: u32,
+        /// Operator requests applied so far.
+        pub applied: u32,
+    }
+}
+
 impl Default for Percept {
     fn default() -> Self {
         Zeroable::zeroed()
@@ -450,6 +560,10 @@ const ENUM_FIELDS: &[(&str, &str, &[(u8, &str)])] = &[
     (CameraFrame::TYPE_NAME, "camera", CameraKind::NAMES),
     (Percept::TYPE_NAME, "agent", Agent::NAMES),
     (Command::TYPE_NAME, "agent", Agent::NAMES),
+    (WheelSpeeds::TYPE_NAME, "agent", Agent::NAMES),
+    (WheelSpeeds::TYPE_NAME, "state", DriveState::NAMES),
+    (EStop::TYPE_NAME, "action", EStopAction::NAMES),
+    (TrialRequest::TYPE_NAME, "action", TrialAction::NAMES),
 ];
 
 /// The names of the values of field `field` of sample type `type_name`, if it holds an enum.
@@ -539,6 +653,56 @@ impl Sample for TrialEvent {
     }
 }
 
+impl Sample for WheelSpeeds {
+    const TYPE_NAME: &'static str = "rivals/WheelSpeeds/v1";
+    fn check(&self) -> Result<(), WireError> {
+        Agent::try_from(self.agent)?;
+        DriveState::try_from(self.state)?;
+        if self.n_wheels as usize > MAX_WHEELS {
+            return Err(WireError::BadField { field: "n_wheels", why: format!("{} is more than {MAX_WHEELS}", self.n_wheels) });
+        }
+        finite("speeds", &self.speeds)
+    }
+}
+
+impl Sample for EStop {
+    const TYPE_NAME: &'static str = "rivals/EStop/v1";
+    fn check(&self) -> Result<(), WireError> {
+        EStopAction::try_from(self.action).map(|_| ())
+    }
+}
+
+impl Sample for TrialRequest {
+    const TYPE_NAME: &'static str = "rivals/TrialRequest/v1";
+    fn check(&self) -> Result<(), WireError> {
+        TrialAction::try_from(self.action).map(|_| ())
+    }
+}
+
+impl Sample for RefereeState {
+    const TYPE_NAME: &'static str = "rivals/RefereeState/v1";
+    fn check(&self) -> Result<(), WireError> {
+        if self.running > 1 || self.paused > 1 {
+            return Err(WireError::BadField { field: "running, paused", why: "not 0 or 1".into() });
+        }
+        Ok(())
+    }
+}
+
+impl EStop {
+    /// The action; an error for an unknown byte.
+    pub fn action(&self) -> Result<EStopAction, WireError> {
+        EStopAction::try_from(self.action)
+    }
+}
+
+impl TrialRequest {
+    /// The action; an error for an unknown byte.
+    pub fn action(&self) -> Result<TrialAction, WireError> {
+        TrialAction::try_from(self.action)
+    }
+}
+
 macro_rules! assert_layout {
     ($t:ty, $size:expr, $align:expr) => {
         const _: () = assert!(size_of::<$t>() == $size, concat!("size of ", stringify!($t)));
@@ -554,3 +718,7 @@ assert_layout!(Command, 20 + 4 * MAX_MODULES, 4);
 assert_layout!(GroundTruth, 8 + 16 + 48, 4);
 assert_layout!(TrialEvent, 16, 4);
 assert_layout!(Ack, 16, 8);
+assert_layout!(WheelSpeeds, 4 + 16 + 12, 4);
+assert_layout!(EStop, 8, 4);
+assert_layout!(TrialRequest, 8, 4);
+assert_layout!(RefereeState, 20, 4);

@@ -41,6 +41,10 @@ impl Qos {
     };
     /// Acknowledgements: small, and every recorder of a run may send its own.
     pub const ACKS: Qos = Qos { max_publishers: 4, ..Qos::STATE };
+    /// Requests several operators may send, each one acted on once.
+    pub const REQUESTS: Qos = Qos { max_publishers: 4, ..Qos::EVENTS };
+    /// A state republished at every frame; a late subscriber gets the newest at once.
+    pub const STATUS: Qos = Qos { history: 1, ..Qos::STATE };
     /// Rare events that must not be missed by a consumer that drains once per frame.
     pub const EVENTS: Qos = Qos {
         subscriber_buffer: 64,
@@ -160,6 +164,17 @@ topics! {
     GROUND_TRUTH: GroundTruth = "world/ground_truth", STATE;
     /// Trial start / end and run end.
     TRIAL_EVENTS: TrialEvent = "world/trial_events", EVENTS;
+    /// What the passer's motor driver sent to its wheels.
+    WHEELS_PASSER: WheelSpeeds = "motors/passer", STATE;
+    /// What the interceptor's motor driver sent to its wheels.
+    WHEELS_INTERCEPTOR: WheelSpeeds = "motors/interceptor", STATE;
+    /// The software e-stop of the run: any operator may send it, every motor driver obeys and
+    /// latches it (in the run directory, so it survives a restart of the driver).
+    ESTOP: EStop = "robot/estop", REQUESTS;
+    /// Operator requests to the referee (`rivals trial ...`).
+    TRIAL_REQUESTS: TrialRequest = "referee/requests", REQUESTS;
+    /// The referee's state, republished at every frame it sees.
+    REFEREE_STATE: RefereeState = "referee/state", STATUS;
     /// Flow control of a recorder: a lockstep source waits for it (see [`Ack`]).
     LOG_ACK: Ack = "log/ack", ACKS;
 }
@@ -187,6 +202,14 @@ pub fn command(agent: Agent) -> Topic<Command> {
     match agent {
         Agent::Passer => COMMAND_PASSER,
         Agent::Interceptor => COMMAND_INTERCEPTOR,
+    }
+}
+
+/// The wheel-speed topic of an agent's motor driver.
+pub fn wheels(agent: Agent) -> Topic<WheelSpeeds> {
+    match agent {
+        Agent::Passer => WHEELS_PASSER,
+        Agent::Interceptor => WHEELS_INTERCEPTOR,
     }
 }
 

@@ -138,6 +138,9 @@ pub struct Settings {
     /// Fault injection for tests: the process freezes itself with SIGSTOP once it has published
     /// this frame (only when it is not resuming), as a hung process would hang.
     pub stop_at_frame: Option<u64>,
+    /// The run's epoch, `CLOCK_MONOTONIC` ns, the same for every process: realtime sources
+    /// (cameras) number frames by the period since it, so frames of one instant agree.
+    pub epoch_ns: Option<u64>,
 }
 
 impl Default for Settings {
@@ -156,6 +159,7 @@ impl Default for Settings {
             resume: None,
             kill_at_frame: None,
             stop_at_frame: None,
+            epoch_ns: None,
         }
     }
 }
@@ -176,6 +180,7 @@ pub const VARIABLES: &[(&str, &str)] = &[
     (Settings::RESUME, "trial boundary to resume from"),
     (Settings::KILL_AT_FRAME, "fault injection: SIGKILL self after this frame"),
     (Settings::STOP_AT_FRAME, "fault injection: SIGSTOP self after this frame"),
+    (Settings::EPOCH_NS, "the run's epoch, CLOCK_MONOTONIC ns (realtime frame numbers)"),
 ];
 
 impl Settings {
@@ -207,6 +212,8 @@ impl Settings {
     pub const KILL_AT_FRAME: &'static str = "RIVALS_FAULT_KILL_AT_FRAME";
     /// Variable of [`Settings::stop_at_frame`].
     pub const STOP_AT_FRAME: &'static str = "RIVALS_FAULT_STOP_AT_FRAME";
+    /// Variable of [`Settings::epoch_ns`].
+    pub const EPOCH_NS: &'static str = "RIVALS_EPOCH_NS";
 
     /// Reads the settings from this process's environment.
     pub fn from_env() -> Result<Settings, SettingsError> {
@@ -255,6 +262,7 @@ impl Settings {
             resume: get(Self::RESUME).map(|v| parse(Self::RESUME, Some(v), 0, "a trial number")).transpose()?,
             kill_at_frame: get(Self::KILL_AT_FRAME).map(|v| parse(Self::KILL_AT_FRAME, Some(v), 0, "a frame number")).transpose()?,
             stop_at_frame: get(Self::STOP_AT_FRAME).map(|v| parse(Self::STOP_AT_FRAME, Some(v), 0, "a frame number")).transpose()?,
+            epoch_ns: get(Self::EPOCH_NS).map(|v| parse(Self::EPOCH_NS, Some(v), 0, "CLOCK_MONOTONIC nanoseconds")).transpose()?,
         })
     }
 
@@ -285,6 +293,9 @@ impl Settings {
         }
         if let Some(f) = self.stop_at_frame {
             env.push((Self::STOP_AT_FRAME, f.to_string()));
+        }
+        if let Some(t) = self.epoch_ns {
+            env.push((Self::EPOCH_NS, t.to_string()));
         }
         env
     }
@@ -335,6 +346,7 @@ mod tests {
         s.resume = Some(20);
         s.kill_at_frame = Some(77);
         s.stop_at_frame = Some(78);
+        s.epoch_ns = Some(123_456_789);
         let env: Vec<(String, String)> = s.to_env().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         let m: HashMap<String, String> = env.into_iter().collect();
         assert_eq!(Settings::from_vars(|k| m.get(k).cloned()).unwrap(), s);

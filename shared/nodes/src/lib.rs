@@ -4,6 +4,7 @@
 
 pub mod agent;
 mod boundary;
+pub mod camera;
 pub mod logger;
 pub mod perception;
 pub mod pipeline;
@@ -12,6 +13,7 @@ pub mod replay;
 pub mod sim;
 
 pub use agent::{AgentNode, AgentOptions};
+pub use camera::{CameraNode, CameraOptions};
 pub use logger::{LoggerNode, LoggerOptions};
 pub use perception::PerceptionNode;
 pub use pipeline::{Pipeline, Trial};

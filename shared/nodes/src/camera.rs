@@ -1,0 +1,184 @@
+//! A real camera as a source node: raw frames from a [`FrameSource`] (a V4L2 device or a
+//! directory of raw frames, the same decode path) are converted straight into the loaned
+//! [`CameraFrame`] (decode + resize, or the omni mirror's unwarp), one write per frame.
+//!
+//! Frame numbers: in lockstep a camera counts its frames, and its barrier on its agent's
+//! percept holds it until perception has used the frame (a file source then never outruns the
+//! graph). In realtime a frame's number is its capture time's period since the run's epoch,
+//! the same in every camera process, so a robot's front and omni frames of one instant pair up
+//! in perception; a late percept is a deadline miss.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use rivals_capture::{Converter, FrameSource, Geometry, Next, RawDirWriter, SourceSpec};
+use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Percept, topics};
+use rivals_node::{Ended, Flow, Input, Io, Kind, Node, NodeError, Output, Ports, Settings};
+
+/// How a camera node runs.
+#[derive(Debug, Clone)]
+pub struct CameraOptions {
+    /// Whose camera.
+    pub agent: Agent,
+    /// Which of its cameras.
+    pub camera: CameraKind,
+    /// A frame must arrive within this long, else the node fails (a silent camera is reported,
+    /// not waited on forever).
+    pub timeout: Duration,
+    /// Also store every raw frame here (`--record-raw`).
+    pub record_raw: Option<PathBuf>,
+}
+
+/// Numbers frames (see the module docs).
+#[derive(Debug, Default)]
+struct FrameClock {
+    lockstep: bool,
+    epoch_ns: Option<u64>,
+    period_ns: u64,
+    last: Option<u64>,
+    /// Frames whose capture slot was taken already (two captures in one period), numbered on.
+    renumbered: u64,
+}
+
+impl FrameClock {
+    fn number(&mut self, capture_ns: u64) -> u64 {
+        let next = self.last.map_or(0, |f| f + 1);
+        let frame = match (self.lockstep, self.epoch_ns) {
+            (false, Some(epoch)) => {
+                let slot = capture_ns.saturating_sub(epoch) / self.period_ns.max(1);
+                if slot < next {
+                    self.renumbered += 1;
+                }
+                slot.max(next)
+            }
+            _ => next,
+        };
+        self.last = Some(frame);
+        frame
+    }
+}
+
+/// The camera node.
+pub struct CameraNode {
+    ports: Ports,
+    out: Output<CameraFrame>,
+    options: CameraOptions,
+    spec: SourceSpec,
+    geometry: Geometry,
+    opened: Option<(Box<dyn FrameSource>, Converter)>,
+    recorder: Option<RawDirWriter>,
+    clock: FrameClock,
+    published: u64,
+}
+
+impl CameraNode {
+    /// A camera node that will read `spec` and convert its frames to `geometry` (whose output
+    /// size must be the scene's camera model, as perception checks). Nothing is opened before
+    /// [`Node::start`].
+    pub fn new(options: CameraOptions, spec: SourceSpec, geometry: Geometry) -> CameraNode {
+        let mut ports = Ports::new();
+        let out = ports.output(&topics::camera(options.agent, options.camera));
+        let _percepts: Input<Percept> = ports.barrier(&topics::percept(options.agent));
+        CameraNode { ports, out, options, spec, geometry, opened: None, recorder: None, clock: FrameClock::default(), published: 0 }
+    }
+}
+
+impl Node for CameraNode {
+    fn name(&self) -> &str {
+        "camera"
+    }
+
+    fn ports(&self) -> &Ports {
+        &self.ports
+    }
+
+    fn kind(&self) -> Kind {
+        Kind::Source
+    }
+
+    fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
+        let source = self.spec.open().map_err(|e| NodeError::logic(e.to_string()))?;
+        let converter = Converter::new(self.geometry.clone(), source.format()).map_err(|e| NodeError::logic(format!("{}: {e}", source.describe())))?;
+        let fps = source.format().fps;
+        self.clock.period_ns = if fps.is_finite() && fps > 0.0 { (1e9 / fps) as u64 } else { 33_333_333 };
+        self.clock.lockstep = settings.mode.is_lockstep();
+        self.clock.epoch_ns = settings.epoch_ns;
+        if let Some(period) = settings.mode.period() {
+            self.clock.period_ns = period.as_nanos() as u64;
+        }
+        if let Some(dir) = &self.options.record_raw {
+            self.recorder = Some(RawDirWriter::create(dir, source.format()).map_err(|e| NodeError::logic(format!("--record-raw: {e}")))?);
+        }
+        self.opened = Some((source, converter));
+        Ok(())
+    }
+
+    fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
+        let (agent, camera) = (self.options.agent, self.options.camera);
+        let (source, converter) = self.opened.as_mut().ok_or_else(|| NodeError::logic("the camera was not started"))?;
+        let (width, height) = converter.out_size();
+        let (recorder, clock, out) = (&mut self.recorder, &mut self.clock, self.out);
+        let mut failed: Option<NodeError> = None;
+        let next = source.next_frame(self.options.timeout, &mut |raw| {
+            if let Some(r) = recorder.as_mut() {
+                r.write(raw.data)?;
+            }
+            let frame = clock.number(raw.capture_ns);
+            let meta = CameraFrameMeta { agent, camera, width, height, capture_ns: raw.capture_ns };
+            let sent = io.send_with(out, frame, None, |slot| {
+                let image = slot.set_meta(meta).map_err(NodeError::logic)?;
+                converter.convert(raw.data, raw.index, image).map_err(|e| NodeError::logic(e.to_string()))
+            });
+            if let Err(e) = sent {
+                failed = Some(e);
+            }
+            Ok(())
+        });
+        let next = next.map_err(|e| NodeError::logic(format!("{}: {e}", source.describe())))?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        match next {
+            Next::Frame => {
+                self.published += 1;
+                Ok(Flow::Continue)
+            }
+            Next::End => Ok(Flow::Finished),
+            Next::Timeout => Err(NodeError::logic(format!("{}: no frame within {:?} (is the camera streaming?)", source.describe(), self.options.timeout))),
+        }
+    }
+
+    fn stop<I: Io>(&mut self, _io: &mut I, _ended: Ended) -> Result<String, NodeError> {
+        let Some((source, _)) = &self.opened else { return Ok(format!("camera {}/{}: not started", self.options.agent.name(), self.options.camera.name())) };
+        let f = source.format();
+        let raw = self.recorder.as_ref().map_or(String::new(), |r| format!(", {} raw frames recorded", r.written()));
+        Ok(format!(
+            "camera {}/{}: {} frames published from {} ({:?} {}x{}), {} renumbered{raw}",
+            self.options.agent.name(),
+            self.options.camera.name(),
+            self.published,
+            source.describe(),
+            f.format,
+            f.width,
+            f.height,
+            self.clock.renumbered
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn realtime_frames_are_numbered_by_their_period_since_the_epoch() {
+        let mut c = FrameClock { lockstep: false, epoch_ns: Some(1_000), period_ns: 100, ..FrameClock::default() };
+        assert_eq!(c.number(1_050), 0);
+        assert_eq!(c.number(1_160), 1);
+        assert_eq!(c.number(1_420), 4, "a skipped period leaves a gap");
+        assert_eq!(c.number(1_450), 5, "two captures in one period: the second moves on");
+        assert_eq!(c.renumbered, 1);
+        let mut l = FrameClock { lockstep: true, epoch_ns: Some(1_000), period_ns: 100, ..FrameClock::default() };
+        assert_eq!([l.number(9_999), l.number(1), l.number(5)], [0, 1, 2], "lockstep counts");
+    }
+}
