@@ -9,6 +9,10 @@
 //! * A string that is exactly `"${name}"` becomes the argument's value with its type
 //!   (`trials = "${trials}"` is an integer); in a longer string, or inside an array, the value's
 //!   text is spliced in (`args = ["--modules", "${modules}"]`).
+//! * Built in: `${launch_dir}` is the launch file's directory (files next to it, whatever the
+//!   working directory), and `${run_dir}` is left for the launcher, which writes the run's
+//!   directory into a process's `args` and `env` when it starts it (per-run paths: a device
+//!   link, a log).
 
 use std::path::{Path, PathBuf};
 
@@ -86,13 +90,30 @@ fn merge(base: &mut Table, top: Table) -> Result<(), String> {
     Ok(())
 }
 
+/// The built-in argument the launcher fills in when it starts a process.
+pub const RUN_DIR: &str = "run_dir";
+/// How `${run_dir}` stays in a process's arguments until then.
+pub const RUN_DIR_PLACEHOLDER: &str = "${run_dir}";
+
 /// Replaces every `${name}` in `table` (but in `[args]` itself) with the argument's value.
 pub(crate) fn substitute(file: &Path, table: &mut Table) -> Result<(), LaunchError> {
-    let args = match table.get("args") {
+    let mut args = match table.get("args") {
         None => Table::new(),
         Some(Value::Table(t)) => t.clone(),
         Some(other) => return Err(error(file, None, None, format!("args = {other}: expected a table of NAME = default"))),
     };
+    let dir = std::fs::canonicalize(file).ok().and_then(|f| f.parent().map(Path::to_path_buf)).unwrap_or_else(|| file.parent().unwrap_or(Path::new(".")).to_path_buf());
+    args.entry("launch_dir").or_insert_with(|| Value::String(dir.display().to_string()));
+    args.entry(RUN_DIR).or_insert_with(|| Value::String(RUN_DIR_PLACEHOLDER.to_string()));
+    // Defaults may use the built-ins (`drive = "${launch_dir}/drives/x.toml"`).
+    let builtins: Table = [("launch_dir", args["launch_dir"].clone()), (RUN_DIR, args[RUN_DIR].clone())].into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+    for (name, value) in args.iter_mut() {
+        if let Value::String(s) = value {
+            if s.contains("${") {
+                *s = splice(s, &builtins, &format!("args.{name}")).map_err(|m| error(file, None, None, m))?;
+            }
+        }
+    }
     for (key, value) in table.iter_mut().filter(|(k, _)| k.as_str() != "args") {
         substitute_value(value, &args, false, key).map_err(|m| error(file, None, None, m))?;
     }

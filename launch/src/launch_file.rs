@@ -299,7 +299,7 @@ pub fn load(file: &Path, overrides: &[String]) -> Result<Plan, LaunchError> {
     })?;
     let src = Source { file, text: &text };
     let table: toml::Table = toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
-    if crate::expand::needed(&table) {
+    if crate::expand::needed(&table) || text.contains("${launch_dir}") {
         return load_expanded(&src, table, overrides);
     }
     let original: LaunchFile =

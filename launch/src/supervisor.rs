@@ -267,7 +267,8 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     // A run whose processes ended cleanly but one of them never got a sample on a declared
     // input did not do what its graph says (a stand-in that publishes nothing, a wrong topic).
     if outcome == RunOutcome::Succeeded {
-        let starved = processes.iter().find_map(|(name, p)| p.stats.as_ref()?.inputs.iter().find(|(_, i)| i.received == 0).map(|(t, _)| (name, t)));
+        let on_demand = |t: &str| rivals_contract::topics::find(t).is_some_and(|i| i.qos.on_demand);
+        let starved = processes.iter().find_map(|(name, p)| p.stats.as_ref()?.inputs.iter().find(|(t, i)| i.received == 0 && !on_demand(t)).map(|(t, _)| (name, t)));
         if let Some((name, topic)) = starved {
             outcome = RunOutcome::Failed(format!("process {name:?} never received a sample on its input {topic:?}; does its publisher publish?"));
         }
@@ -382,13 +383,15 @@ fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io:
     slot.heartbeat_moved = Instant::now();
     slot.hung = None;
     let mut cmd = Command::new(&slot.proc.exe);
-    cmd.args(&spec.args)
+    let run_dir = run_dir.display().to_string();
+    let fill = |s: &String| s.replace(crate::expand::RUN_DIR_PLACEHOLDER, &run_dir);
+    cmd.args(spec.args.iter().map(fill))
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     let settings = rivals_bus::Settings { process: name.clone(), ..env.settings.clone() };
     cmd.envs(settings.to_env());
-    cmd.envs(&spec.env);
+    cmd.envs(spec.env.iter().map(|(k, v)| (k, fill(v))));
     let launcher = std::process::id() as libc::pid_t;
     // SAFETY: only async-signal-safe calls between fork and exec.
     unsafe {

@@ -10,11 +10,11 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use clap::Parser;
 use rivals_bus::RunnerArgs;
-use rivals_capture::synth::{SynthOptions, synthesize};
+use rivals_capture::synth::{CALIBRATION_FILE, SynthOptions, camera_dir, synthesize};
 use rivals_capture::v4l2::V4l2Options;
-use rivals_capture::{Geometry, OmniCalibration, PixelFormat, SourceSpec};
+use rivals_capture::{Geometry, PixelFormat, SourceSpec};
 use rivals_contract::{Agent, CameraKind};
-use rivals_nodes::{CameraNode, CameraOptions};
+use rivals_nodes::{CameraNode, CameraOptions, GeometrySpec};
 use rivals_vision::SceneConfig;
 
 #[derive(Parser, Debug)]
@@ -35,6 +35,10 @@ struct Args {
     /// Play the directory in a loop.
     #[arg(long = "loop", requires = "dir")]
     looped: bool,
+    /// An emulated robot: play DIR/<agent>-<camera> (looped) with DIR's omni calibration,
+    /// synthesizing DIR first if it is not there (the four cameras share it).
+    #[arg(long, conflicts_with_all = ["device", "dir"])]
+    emulated: Option<PathBuf>,
     /// Device pixel format: yuyv or mjpeg.
     #[arg(long, value_parser = parse_format, default_value = "yuyv")]
     format: PixelFormat,
@@ -59,7 +63,7 @@ struct Args {
     /// Store every raw frame in this directory (a directory --dir can play).
     #[arg(long)]
     record_raw: Option<PathBuf>,
-    /// Outside a run: frames to record with --record-raw, or to synthesize.
+    /// Frames to record with --record-raw outside a run, or to synthesize (--synthesize, --emulated).
     #[arg(long, default_value_t = 300)]
     frames: u64,
     /// Write an emulated robot's four cameras (raw frames of a simulated world) into this
@@ -88,19 +92,22 @@ fn build(args: &Args) -> anyhow::Result<CameraNode> {
     if !(args.timeout_s.is_finite() && args.timeout_s > 0.0) {
         bail!("--timeout-s {}: must be a positive number of seconds", args.timeout_s);
     }
-    let spec = match (&args.device, &args.dir) {
-        (Some(device), None) => SourceSpec::V4l2(V4l2Options { device: device.clone(), format: args.format, width: args.width, height: args.height, fps: args.fps }),
-        (None, Some(dir)) => SourceSpec::Dir { dir: dir.clone(), looped: args.looped },
-        _ => bail!("give the camera: --device /dev/videoN or --dir DIR"),
+    let spec = match (&args.device, &args.dir, &args.emulated) {
+        (Some(device), None, None) => SourceSpec::V4l2(V4l2Options { device: device.clone(), format: args.format, width: args.width, height: args.height, fps: args.fps }),
+        (None, Some(dir), None) => SourceSpec::Dir { dir: dir.clone(), looped: args.looped },
+        (None, None, Some(root)) => SourceSpec::Dir { dir: camera_dir(root, args.agent, args.camera), looped: true },
+        _ => bail!("give the camera: --device /dev/videoN, --dir DIR or --emulated DIR"),
     };
+    let calibration = args.calibration.clone().or_else(|| args.emulated.as_ref().map(|root| root.join(CALIBRATION_FILE)));
     let geometry = match args.camera {
-        CameraKind::Front => Geometry::Resize { width: scene.cameras.front.width, height: scene.cameras.front.height },
+        CameraKind::Front => GeometrySpec::Ready(Geometry::Resize { width: scene.cameras.front.width, height: scene.cameras.front.height }),
         CameraKind::Omni => {
-            let path = args.calibration.as_deref().context("--camera omni needs --calibration FILE (the mirror's centre, radii and radius-to-distance table)")?;
-            Geometry::Omni { camera: scene.cameras.omni.clone(), calibration: OmniCalibration::load(path)? }
+            let calibration = calibration.context("--camera omni needs --calibration FILE (the mirror's centre, radii and radius-to-distance table)")?;
+            GeometrySpec::Omni { camera: scene.cameras.omni.clone(), calibration }
         }
     };
-    let options = CameraOptions { agent: args.agent, camera: args.camera, timeout: Duration::from_secs_f64(args.timeout_s), record_raw: args.record_raw.clone() };
+    let synthesize = args.emulated.as_ref().map(|root| (root.clone(), SynthOptions { frames: u32::try_from(args.frames).unwrap_or(u32::MAX), seed: args.seed, scene: scene.clone(), ..SynthOptions::default() }));
+    let options = CameraOptions { agent: args.agent, camera: args.camera, timeout: Duration::from_secs_f64(args.timeout_s), record_raw: args.record_raw.clone(), synthesize };
     Ok(CameraNode::new(options, spec, geometry))
 }
 

@@ -247,8 +247,9 @@ fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: 
     let refs: Vec<&dyn Waitable> = waking.iter().map(|w| w.as_ref()).collect();
     let ws = waitset()?;
     let waiter = waiter_for(&ws, &refs, settings)?;
+    let timeout = node.poll_interval().unwrap_or(Duration::from_secs(3600));
     loop {
-        if waiter.wait(Duration::from_secs(3600))? == Wake::Stop {
+        if waiter.wait(timeout)? == Wake::Stop {
             return Ok(Ended::Stopped);
         }
         if node.step(io)? == Flow::Finished {
@@ -290,7 +291,10 @@ fn run_source<N: Node>(
     let ws = waitset()?;
     let waiter = match settings.mode.period() {
         None => waiter_for(&ws, &refs, settings)?,
-        Some(p) => waiter_for(&ws, &refs, settings)?.with_interval(p)?,
+        Some(p) => {
+            align_to_epoch(settings.epoch_ns, p);
+            waiter_for(&ws, &refs, settings)?.with_interval(p)?
+        }
     };
     // A recorder in a lockstep run: pace on its acknowledgements, so the recording loses nothing.
     let acks: Option<Subscriber<Ack>> = match &settings.flow_control {
@@ -347,10 +351,28 @@ fn run_source<N: Node>(
     Ok((ended, SourceStats { deadlines, latencies }))
 }
 
+/// Waits for the next period boundary since the run's epoch, so every realtime source of a run
+/// (the cameras of one robot, in separate processes) ticks in phase: frame k of every camera is
+/// taken at the same instant, and perception pairs them at once. A clock alignment, at most
+/// one period, once at start.
+fn align_to_epoch(epoch_ns: Option<u64>, period: Duration) {
+    let (Some(epoch), Ok(period)) = (epoch_ns, u64::try_from(period.as_nanos())) else { return };
+    if period == 0 {
+        return;
+    }
+    let now = rivals_contract::monotonic_ns();
+    let since = now.saturating_sub(epoch);
+    let next = epoch + since.div_ceil(period) * period;
+    std::thread::sleep(Duration::from_nanos(next.saturating_sub(now)));
+}
+
 fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut Latencies, kind: Kind) -> String {
     let mut s = String::new();
     if kind == Kind::Source && !settings.mode.is_lockstep() {
         s.push_str(&format!("; deadline misses {} of {}", deadlines.misses, deadlines.frames));
+        if deadlines.warmup > 0 {
+            s.push_str(&format!(" (after {} warm-up frames)", deadlines.warmup));
+        }
     }
     let n = latencies.len();
     if let Some((p50, p99, max)) = latencies.summary_us() {

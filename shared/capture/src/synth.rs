@@ -154,3 +154,34 @@ fn to_mirror(src: &[u8], omni: &OmniCamera, calibration: &OmniCalibration, to: (
     }
     out
 }
+
+/// The marker a complete synthesized directory holds.
+const COMPLETE: &str = "complete";
+
+/// Synthesizes `root` unless a complete one is there; safe when several processes (the four
+/// cameras of one emulated robot) call it at once: one synthesizes under an exclusive lock
+/// (`flock` on `<root>.lock`), the others wait on the lock and then find it done. Returns
+/// true if this call synthesized it.
+pub fn ensure(root: &Path, options: &SynthOptions) -> Result<bool, CaptureError> {
+    use std::os::fd::AsRawFd;
+    if root.join(COMPLETE).exists() {
+        return Ok(false);
+    }
+    let parent = root.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| CaptureError::io(parent, e))?;
+    let lock_path = PathBuf::from(format!("{}.lock", root.display()));
+    let lock = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path).map_err(|e| CaptureError::io(&lock_path, e))?;
+    // SAFETY: flock on a descriptor we own; released when `lock` is closed.
+    if unsafe { libc::flock(lock.as_raw_fd(), libc::LOCK_EX) } != 0 {
+        return Err(CaptureError::io(&lock_path, std::io::Error::last_os_error()));
+    }
+    if root.join(COMPLETE).exists() {
+        return Ok(false);
+    }
+    if root.exists() {
+        std::fs::remove_dir_all(root).map_err(|e| CaptureError::io(root, e))?;
+    }
+    synthesize(root, options)?;
+    std::fs::write(root.join(COMPLETE), b"").map_err(|e| CaptureError::io(root, e))?;
+    Ok(true)
+}

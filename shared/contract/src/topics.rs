@@ -20,6 +20,9 @@ pub struct Qos {
     pub max_publishers: usize,
     /// Samples a subscriber may hold at once.
     pub max_borrowed: usize,
+    /// Samples come only when someone acts (an operator's request, an e-stop): a run may end
+    /// without one, and nobody waits for them.
+    pub on_demand: bool,
 }
 
 impl Qos {
@@ -30,6 +33,7 @@ impl Qos {
         max_subscribers: 4,
         max_publishers: 1,
         max_borrowed: 2,
+        on_demand: false,
     };
     /// Small per-frame state samples.
     pub const STATE: Qos = Qos {
@@ -38,11 +42,12 @@ impl Qos {
         max_subscribers: 8,
         max_publishers: 1,
         max_borrowed: 2,
+        on_demand: false,
     };
     /// Acknowledgements: small, and every recorder of a run may send its own.
     pub const ACKS: Qos = Qos { max_publishers: 4, ..Qos::STATE };
     /// Requests several operators may send, each one acted on once.
-    pub const REQUESTS: Qos = Qos { max_publishers: 4, ..Qos::EVENTS };
+    pub const REQUESTS: Qos = Qos { max_publishers: 4, on_demand: true, ..Qos::EVENTS };
     /// A state republished at every frame; a late subscriber gets the newest at once.
     pub const STATUS: Qos = Qos { history: 1, ..Qos::STATE };
     /// Rare events that must not be missed by a consumer that drains once per frame.
@@ -52,6 +57,7 @@ impl Qos {
         max_subscribers: 8,
         max_publishers: 1,
         max_borrowed: 2,
+        on_demand: false,
     };
 }
 

@@ -10,6 +10,7 @@ use dynamixel2::Bus;
 use dynamixel2::instructions::SyncWriteData;
 
 use crate::emulator::address;
+use crate::board::EmergencyStop;
 use crate::{DriveError, MotorBoard};
 
 /// Goal-velocity units per rad/s (one unit is 0.229 rpm).
@@ -135,6 +136,19 @@ impl MotorBoard for DynamixelBoard {
             self.bus.write_u32(id, address::GOAL_VELOCITY, 0).map_err(|e| self.servo_error(id, "confirm zero velocity", e))?;
         }
         Ok(())
+    }
+
+    fn emergency_stop(&self) -> Option<EmergencyStop> {
+        use std::os::fd::AsFd;
+        // The same sync write of zeros `stop` sends, framed here once.
+        let mut params = address::GOAL_VELOCITY.to_le_bytes().to_vec();
+        params.extend_from_slice(&4u16.to_le_bytes());
+        for &id in &self.options.ids {
+            params.push(id);
+            params.extend_from_slice(&0i32.to_le_bytes());
+        }
+        let packet = crate::protocol::instruction_packet(crate::protocol::BROADCAST, crate::protocol::instruction::SYNC_WRITE, &params);
+        EmergencyStop::new(self.bus.serial_port().as_fd(), packet).ok()
     }
 
     fn describe(&self) -> String {

@@ -17,7 +17,7 @@ pub mod kinematics;
 pub mod protocol;
 pub mod safety;
 
-pub use board::MotorBoard;
+pub use board::{EmergencyStop, MotorBoard};
 pub use config::DriveConfig;
 pub use error::DriveError;
 pub use kinematics::{Kinematics, WheelSpeeds};

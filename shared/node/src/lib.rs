@@ -71,6 +71,13 @@ pub trait Node {
         Kind::Reactive
     }
 
+    /// A reactive node that must act on time as well as on input (a motor driver's watchdog):
+    /// it is also stepped when this long passed without a waking sample. `None` (the default):
+    /// stepped on input only. The in-process runtime ([`local::Local`]) steps on input only.
+    fn poll_interval(&self) -> Option<std::time::Duration> {
+        None
+    }
+
     /// Called once after the ports are open, before the first step.
     fn start(&mut self, _settings: &Settings) -> Result<(), NodeError> {
         Ok(())

@@ -14,11 +14,20 @@ pub struct DeadlineStats {
     pub frames: u64,
     /// Frames that missed their deadline.
     pub misses: u64,
+    /// Frames published before the barrier inputs first delivered (the graph downstream was
+    /// still starting: a camera of a robot up before its twin); not counted in `frames`.
+    #[serde(default)]
+    pub warmup: u64,
 }
 
 impl DeadlineStats {
     /// Records one frame: `on_time` says whether every input for it arrived before its deadline.
+    /// Until the first frame is on time, frames count as warm-up, not as misses.
     pub fn record(&mut self, on_time: bool) {
+        if self.frames == 0 && self.misses == 0 && !on_time {
+            self.warmup += 1;
+            return;
+        }
         self.frames += 1;
         if !on_time {
             self.misses += 1;

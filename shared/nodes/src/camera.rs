@@ -12,8 +12,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use rivals_capture::{Converter, FrameSource, Geometry, Next, RawDirWriter, SourceSpec};
-use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Percept, topics};
-use rivals_node::{Ended, Flow, Input, Io, Kind, Node, NodeError, Output, Ports, Settings};
+use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Percept, TrialEvent, TrialEventKind, topics};
+use rivals_node::{Delivered, Ended, Flow, Input, Io, Kind, Node, NodeError, Output, Ports, Settings};
 
 /// How a camera node runs.
 #[derive(Debug, Clone)]
@@ -27,6 +27,23 @@ pub struct CameraOptions {
     pub timeout: Duration,
     /// Also store every raw frame here (`--record-raw`).
     pub record_raw: Option<PathBuf>,
+    /// An emulated robot: synthesize its raw frames into this directory first, unless there
+    /// (see [`rivals_capture::synth::ensure`]).
+    pub synthesize: Option<(PathBuf, rivals_capture::synth::SynthOptions)>,
+}
+
+/// The output geometry, or where its calibration will be read when the node starts.
+#[derive(Debug, Clone)]
+pub enum GeometrySpec {
+    /// Known now.
+    Ready(Geometry),
+    /// The omni unwarp, with the mirror calibration in a file.
+    Omni {
+        /// The canonical omni camera.
+        camera: rivals_vision::OmniCamera,
+        /// The calibration file.
+        calibration: PathBuf,
+    },
 }
 
 /// Numbers frames (see the module docs).
@@ -62,9 +79,10 @@ impl FrameClock {
 pub struct CameraNode {
     ports: Ports,
     out: Output<CameraFrame>,
+    events: Input<TrialEvent>,
     options: CameraOptions,
     spec: SourceSpec,
-    geometry: Geometry,
+    geometry: GeometrySpec,
     opened: Option<(Box<dyn FrameSource>, Converter)>,
     recorder: Option<RawDirWriter>,
     clock: FrameClock,
@@ -75,11 +93,13 @@ impl CameraNode {
     /// A camera node that will read `spec` and convert its frames to `geometry` (whose output
     /// size must be the scene's camera model, as perception checks). Nothing is opened before
     /// [`Node::start`].
-    pub fn new(options: CameraOptions, spec: SourceSpec, geometry: Geometry) -> CameraNode {
+    pub fn new(options: CameraOptions, spec: SourceSpec, geometry: GeometrySpec) -> CameraNode {
         let mut ports = Ports::new();
         let out = ports.output(&topics::camera(options.agent, options.camera));
         let _percepts: Input<Percept> = ports.barrier(&topics::percept(options.agent));
-        CameraNode { ports, out, options, spec, geometry, opened: None, recorder: None, clock: FrameClock::default(), published: 0 }
+        // Read, not waited on: a camera stops when the run's referee ends the run.
+        let events = ports.input_with(&topics::TRIAL_EVENTS, rivals_node::Role::Passive);
+        CameraNode { ports, out, events, options, spec, geometry, opened: None, recorder: None, clock: FrameClock::default(), published: 0 }
     }
 }
 
@@ -97,8 +117,17 @@ impl Node for CameraNode {
     }
 
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
+        if let Some((root, options)) = &self.options.synthesize {
+            if rivals_capture::synth::ensure(root, options).map_err(|e| NodeError::logic(format!("synthesizing the emulated cameras: {e}")))? {
+                tracing::info!("synthesized the emulated robot's camera frames into {}", root.display());
+            }
+        }
+        let geometry = match &self.geometry {
+            GeometrySpec::Ready(g) => g.clone(),
+            GeometrySpec::Omni { camera, calibration } => Geometry::Omni { camera: camera.clone(), calibration: rivals_capture::OmniCalibration::load(calibration).map_err(|e| NodeError::logic(e.to_string()))? },
+        };
         let source = self.spec.open().map_err(|e| NodeError::logic(e.to_string()))?;
-        let converter = Converter::new(self.geometry.clone(), source.format()).map_err(|e| NodeError::logic(format!("{}: {e}", source.describe())))?;
+        let converter = Converter::new(geometry, source.format()).map_err(|e| NodeError::logic(format!("{}: {e}", source.describe())))?;
         let fps = source.format().fps;
         self.clock.period_ns = if fps.is_finite() && fps > 0.0 { (1e9 / fps) as u64 } else { 33_333_333 };
         self.clock.lockstep = settings.mode.is_lockstep();
@@ -114,6 +143,11 @@ impl Node for CameraNode {
     }
 
     fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
+        while let Some(e) = io.recv(self.events)? {
+            if e.payload().kind() == Ok(TrialEventKind::RunEnd) {
+                return Ok(Flow::Finished);
+            }
+        }
         let (agent, camera) = (self.options.agent, self.options.camera);
         let (source, converter) = self.opened.as_mut().ok_or_else(|| NodeError::logic("the camera was not started"))?;
         let (width, height) = converter.out_size();

@@ -18,11 +18,32 @@ struct Pipe {
     out: Output<Percept>,
 }
 
-/// The trial a frame belongs to, from the trial events.
-#[derive(Debug, Default, Clone, Copy)]
+/// The trial a frame belongs to, from the trial events: the latest start at or before it.
+/// Frames of different cameras may arrive out of order (realtime cameras in separate
+/// processes), so the recent starts are kept, not only the last one.
+#[derive(Debug, Default, Clone)]
 struct TrialClock {
-    trial: u32,
-    start_frame: u64,
+    /// `(start frame, trial)`, in frame order, the newest [`TrialClock::KEEP`].
+    starts: VecDeque<(u64, u32)>,
+}
+
+impl TrialClock {
+    const KEEP: usize = 16;
+
+    fn started(&mut self, frame: u64, trial: u32) {
+        self.starts.push_back((frame, trial));
+        if self.starts.len() > Self::KEEP {
+            self.starts.pop_front();
+        }
+    }
+
+    /// `(trial, frame in trial)` of `frame`; `(0, 0)` before the first start.
+    fn at(&self, frame: u64) -> (u32, u32) {
+        match self.starts.iter().rev().find(|(start, _)| *start <= frame) {
+            Some((start, trial)) => (*trial, (frame - start) as u32),
+            None => (0, 0),
+        }
+    }
 }
 
 /// The perception node.
@@ -79,7 +100,7 @@ impl PerceptionNode {
             }
             self.pending_events.pop_front();
             if e.kind() == Ok(TrialEventKind::Start) {
-                self.clock = TrialClock { trial: e.trial, start_frame: f };
+                self.clock.started(f, e.trial);
             }
         }
     }
@@ -109,8 +130,8 @@ impl PerceptionNode {
             // queued by now (perhaps not at the start of this step): take them first.
             self.drain_events(io)?;
             self.advance_clock(frame);
-            let trial_frame = if self.clock.trial == 0 { 0 } else { (frame - self.clock.start_frame) as u32 };
-            let percept = to_percept(agent, self.clock.trial, trial_frame, &features);
+            let (trial, trial_frame) = self.clock.at(frame);
+            let percept = to_percept(agent, trial, trial_frame, &features);
             io.send(out, frame, Some(hf.origin_ns), percept)?;
             self.published += 1;
         }
@@ -137,5 +158,21 @@ impl Node for PerceptionNode {
     fn stop<I: Io>(&mut self, io: &mut I, _ended: Ended) -> Result<String, NodeError> {
         let lost: u64 = self.pipes.iter().map(|p| io.gaps(p.front.any()) + io.gaps(p.omni.any())).sum();
         Ok(format!("perception: {} percepts published, {lost} camera frames lost", self.published))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrialClock;
+
+    #[test]
+    fn a_frame_older_than_the_newest_start_belongs_to_the_trial_before() {
+        let mut c = TrialClock::default();
+        assert_eq!(c.at(5), (0, 0));
+        c.started(10, 1);
+        c.started(50, 2);
+        assert_eq!(c.at(60), (2, 10));
+        assert_eq!(c.at(45), (1, 35), "a late frame of another camera process");
+        assert_eq!(c.at(3), (0, 0));
     }
 }
