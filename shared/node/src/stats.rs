@@ -148,7 +148,16 @@ mod tests {
         d.record(true);
         d.record(false);
         d.record(true);
-        assert_eq!(d, DeadlineStats { frames: 3, misses: 1 });
+        assert_eq!(d, DeadlineStats { frames: 3, misses: 1, warmup: 0 });
+    }
+
+    #[test]
+    fn frames_before_the_first_on_time_one_are_warm_up() {
+        let mut d = DeadlineStats::default();
+        for on_time in [false, false, true, false, true] {
+            d.record(on_time);
+        }
+        assert_eq!(d, DeadlineStats { frames: 3, misses: 1, warmup: 2 });
     }
 
     #[test]
