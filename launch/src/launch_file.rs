@@ -240,6 +240,17 @@ pub struct ResolvedProcess {
     pub publishes: Vec<String>,
     /// Topics it subscribes to.
     pub subscribes: Vec<String>,
+    /// Its `--ports` declaration (with payload types), unless the launch file declared the
+    /// topics itself.
+    pub declared: Option<rivals_node::PortsDecl>,
+}
+
+impl ResolvedProcess {
+    /// The payload type of one of its topics: as its `--ports` declared it, else the contract's.
+    pub fn topic_type(&self, topic: &str) -> Option<String> {
+        let declared = self.declared.as_ref().and_then(|d| d.inputs.iter().chain(&d.outputs).find(|p| p.topic == topic).map(|p| p.type_name.clone()));
+        declared.or_else(|| rivals_contract::topics::find(topic).map(|t| t.type_name.to_string()))
+    }
 }
 
 /// A launch file that passed every check.
@@ -441,8 +452,8 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
                 ),
             )
         })?;
-        let (publishes, subscribes) = match (&p.publishes, &p.subscribes) {
-            (None, None) => query_ports(&exe, &p.args).map(|d| (d.outputs.into_iter().map(|p| p.topic).collect(), d.inputs.into_iter().map(|p| p.topic).collect())).map_err(|e| {
+        let (publishes, subscribes, declared) = match (&p.publishes, &p.subscribes) {
+            (None, None) => query_ports(&exe, &p.args).map(|d| (d.outputs.iter().map(|p| p.topic.clone()).collect(), d.inputs.iter().map(|p| p.topic.clone()).collect(), Some(d))).map_err(|e| {
                 let message = match e {
                     // The process refused its arguments: its own words are the whole story.
                     PortsError::Refused(m) => m,
@@ -453,9 +464,10 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
             (pubs, subs) => (
                 pubs.iter().flatten().map(|s| s.get_ref().clone()).collect(),
                 subs.iter().flatten().map(|s| s.get_ref().clone()).collect(),
+                None,
             ),
         };
-        processes.push(ResolvedProcess { spec: p.clone(), exe, publishes, subscribes });
+        processes.push(ResolvedProcess { spec: p.clone(), exe, publishes, subscribes, declared });
     }
 
     // Single-writer topics (the contract's QoS says so): one publisher in the whole graph.

@@ -13,3 +13,4 @@ pub mod results;
 pub mod run_dir;
 pub mod session;
 pub mod supervisor;
+pub mod swap;

@@ -64,6 +64,13 @@ struct CheckArgs {
     /// Override a setting: `run.seed=3`, `process.sim.args=["--x"]` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
+    /// Swap check: the processes both graphs share (or `--processes`) must see the same topics
+    /// with the same types in each FILE and in this one; every difference is named.
+    #[arg(long, value_name = "OTHER")]
+    against: Option<PathBuf>,
+    /// With --against: the processes to compare (default: those named in both graphs).
+    #[arg(long, value_delimiter = ',', requires = "against")]
+    processes: Option<Vec<String>>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -184,6 +191,9 @@ pub fn run(cli: Cli) -> ExitCode {
 
 /// `rivals check FILE`: the graph as the launcher sees it.
 fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
+    if let Some(other) = &args.against {
+        return check_swap(args, other);
+    }
     let mut failed = 0;
     for file in &args.files {
         if is_cargo_manifest(file) {
@@ -210,6 +220,28 @@ fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(2) })
+}
+
+/// `rivals check FILE --against OTHER`: the swap checker ([`rivals::swap`]).
+fn check_swap(args: &CheckArgs, other: &Path) -> anyhow::Result<ExitCode> {
+    let reference = session::check(other, &[]).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut differences = 0;
+    for file in &args.files {
+        let plan = session::check(file, &args.set).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let found = rivals::swap::compare(&plan, &reference, args.processes.as_deref());
+        let shared: Vec<String> = match &args.processes {
+            Some(p) => p.clone(),
+            None => plan.processes.iter().map(|p| p.spec.name.get_ref().clone()).filter(|n| reference.processes.iter().any(|q| q.spec.name.get_ref() == n)).collect(),
+        };
+        for d in &found {
+            println!("{}: {d}", file.display());
+        }
+        if found.is_empty() {
+            println!("{} vs {}: {} see the same topics with the same types", file.display(), other.display(), shared.join(", "));
+        }
+        differences += found.len();
+    }
+    Ok(if differences == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
 /// True for a Cargo manifest (`[package]` or `[workspace]`), which sits among the launch files.
