@@ -4,6 +4,7 @@
 mod foxglove;
 mod inspect;
 mod log_tools;
+mod operator;
 mod publish;
 
 use std::os::unix::process::CommandExt as _;
@@ -42,6 +43,11 @@ enum Cmd {
     Inspect(inspect::InspectCmd),
     /// Publish samples by hand on a service of a live run (`field=value` ...).
     Pub(publish::PubArgs),
+    /// On a real field: ask the run's referee to start or end a trial, or to pause or resume its
+    /// automatic decisions; refused when it does not fit the referee's state.
+    Trial(operator::TrialArgs),
+    /// Engage the software e-stop of a run (every motor driver latches at zero), or re-arm it.
+    Estop(operator::EStopArgs),
     /// Serve a running run to the Foxglove app (WebSocket; "Open connection" in Foxglove).
     View(ViewArgs),
     /// Record a running run: attach the recorder to its services until the run ends.
@@ -174,6 +180,8 @@ pub fn run(cli: Cli) -> ExitCode {
         Cmd::Log(cmd) => return log_tools::main(cmd),
         Cmd::Inspect(cmd) => return inspect::main(cmd),
         Cmd::Pub(args) => return publish::main(args),
+        Cmd::Trial(args) => return operator::trial_main(args),
+        Cmd::Estop(args) => return operator::estop_main(args),
         Cmd::Record(args) => record(args),
         Cmd::View(args) => view(args),
         Cmd::Experiment { args } => experiment(&args),

@@ -12,10 +12,10 @@ use rivals_vision::SceneConfig;
 #[derive(Parser, Debug)]
 #[command(about = "Rivals referee: trials from the percepts and the operator")]
 struct Args {
-    /// Start trials by itself, this many frames after the last one ended (without it, the
-    /// operator starts every trial: `rivals trial start`).
-    #[arg(long)]
-    auto_start_gap: Option<u32>,
+    /// Start trials by itself, this many frames after the last one ended; `off`: the operator
+    /// starts every trial (`rivals trial start`).
+    #[arg(long, value_parser = parse_gap, default_value = "off")]
+    auto_start_gap: Gap,
     /// A trial that runs this many frames ends as a draw.
     #[arg(long, default_value_t = 300)]
     timeout_frames: u32,
@@ -38,6 +38,17 @@ struct Args {
     runner: RunnerArgs,
 }
 
+/// `--auto-start-gap`: frames, or off.
+#[derive(Debug, Clone, Copy)]
+struct Gap(Option<u32>);
+
+fn parse_gap(s: &str) -> Result<Gap, String> {
+    match s {
+        "off" => Ok(Gap(None)),
+        n => n.parse().map(|n| Gap(Some(n))).map_err(|_| format!("{s:?}: a number of frames, or off")),
+    }
+}
+
 fn build(args: &Args) -> anyhow::Result<RefereeNode> {
     let scene = SceneConfig::load(args.scene.as_deref())?;
     for (name, v) in [("--touch-distance", args.touch_distance), ("--pass-distance", args.pass_distance), ("--pass-bearing", args.pass_bearing)] {
@@ -49,7 +60,7 @@ fn build(args: &Args) -> anyhow::Result<RefereeNode> {
         anyhow::bail!("--timeout-frames 0: a trial needs at least one frame");
     }
     Ok(RefereeNode::new(RefereeRules {
-        auto_start_gap: args.auto_start_gap,
+        auto_start_gap: args.auto_start_gap.0,
         timeout_frames: args.timeout_frames,
         touch_distance: args.touch_distance,
         pass_distance: args.pass_distance,
