@@ -41,7 +41,10 @@ pub(crate) fn merge_includes(file: &Path, mut table: Table, stack: &mut Vec<Path
         let chain: Vec<String> = stack.iter().chain([&me]).map(|p| p.display().to_string()).collect();
         return Err(error(file, None, None, format!("include cycle: {}", chain.join(" -> "))));
     }
-    stack.push(me);
+    // `${launch_dir}` is the directory of the file it is written in, also in included files.
+    let dir = me.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+    fill_launch_dir(&mut table, &dir.display().to_string());
+    stack.push(me.clone());
     let includes = match table.remove("include") {
         None => Vec::new(),
         Some(Value::Array(items)) => items
@@ -66,6 +69,22 @@ pub(crate) fn merge_includes(file: &Path, mut table: Table, stack: &mut Vec<Path
     stack.pop();
     Ok(merged)
 }
+
+/// Replaces `${launch_dir}` in every string of `table` with `dir`.
+fn fill_launch_dir(table: &mut Table, dir: &str) {
+    fn fill(v: &mut Value, dir: &str) {
+        match v {
+            Value::String(s) if s.contains(LAUNCH_DIR_REF) => *s = s.replace(LAUNCH_DIR_REF, dir),
+            Value::Array(items) => items.iter_mut().for_each(|v| fill(v, dir)),
+            Value::Table(t) => t.iter_mut().for_each(|(_, v)| fill(v, dir)),
+            _ => {}
+        }
+    }
+    table.iter_mut().for_each(|(_, v)| fill(v, dir));
+}
+
+/// How a launch file names its own directory.
+const LAUNCH_DIR_REF: &str = "${launch_dir}";
 
 /// Merges `top` over `base`.
 fn merge(base: &mut Table, top: Table) -> Result<(), String> {
@@ -102,18 +121,7 @@ pub(crate) fn substitute(file: &Path, table: &mut Table) -> Result<(), LaunchErr
         Some(Value::Table(t)) => t.clone(),
         Some(other) => return Err(error(file, None, None, format!("args = {other}: expected a table of NAME = default"))),
     };
-    let dir = std::fs::canonicalize(file).ok().and_then(|f| f.parent().map(Path::to_path_buf)).unwrap_or_else(|| file.parent().unwrap_or(Path::new(".")).to_path_buf());
-    args.entry("launch_dir").or_insert_with(|| Value::String(dir.display().to_string()));
     args.entry(RUN_DIR).or_insert_with(|| Value::String(RUN_DIR_PLACEHOLDER.to_string()));
-    // Defaults may use the built-ins (`drive = "${launch_dir}/drives/x.toml"`).
-    let builtins: Table = [("launch_dir", args["launch_dir"].clone()), (RUN_DIR, args[RUN_DIR].clone())].into_iter().map(|(k, v)| (k.to_string(), v)).collect();
-    for (name, value) in args.iter_mut() {
-        if let Value::String(s) = value {
-            if s.contains("${") {
-                *s = splice(s, &builtins, &format!("args.{name}")).map_err(|m| error(file, None, None, m))?;
-            }
-        }
-    }
     for (key, value) in table.iter_mut().filter(|(k, _)| k.as_str() != "args") {
         substitute_value(value, &args, false, key).map_err(|m| error(file, None, None, m))?;
     }

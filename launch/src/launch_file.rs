@@ -470,6 +470,14 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
         processes.push(ResolvedProcess { spec: p.clone(), exe, publishes, subscribes, declared });
     }
 
+    // Optional inputs (a recorder's "every service") that nobody in this graph feeds are not
+    // part of the graph.
+    let published: std::collections::HashSet<String> = processes.iter().flat_map(|p| p.publishes.iter().cloned()).chain(parsed.run.external.iter().cloned()).collect();
+    for p in processes.iter_mut() {
+        let optional: Vec<String> = p.declared.iter().flat_map(|d| d.inputs.iter().filter(|i| i.optional).map(|i| i.topic.clone())).collect();
+        p.subscribes.retain(|t| published.contains(t) || !optional.contains(t));
+    }
+
     // Single-writer topics (the contract's QoS says so): one publisher in the whole graph.
     for info in rivals_contract::topics::ALL_TOPICS.iter().filter(|t| t.qos.single_writer()) {
         let writers: Vec<(usize, &str)> = processes.iter().enumerate().filter(|(_, p)| p.publishes.iter().any(|t| t == info.name)).map(|(i, p)| (i, p.spec.name.get_ref().as_str())).collect();

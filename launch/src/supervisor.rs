@@ -148,6 +148,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         resume,
         kill_at_frame: None,
         stop_at_frame: None,
+        restarts: 0,
         // One epoch for the whole run, restarts included, so realtime frame numbers agree.
         epoch_ns: Some(rivals_contract::monotonic_ns()),
     };
@@ -268,7 +269,9 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
     // input did not do what its graph says (a stand-in that publishes nothing, a wrong topic).
     if outcome == RunOutcome::Succeeded {
         let on_demand = |t: &str| rivals_contract::topics::find(t).is_some_and(|i| i.qos.on_demand);
-        let starved = processes.iter().find_map(|(name, p)| p.stats.as_ref()?.inputs.iter().find(|(t, i)| i.received == 0 && !on_demand(t)).map(|(t, _)| (name, t)));
+        // Only inputs of the graph: a recorder's optional services that nobody feeds are not.
+        let in_graph = |name: &str, t: &str| slots.iter().any(|s| s.proc.spec.name.get_ref() == name && s.proc.subscribes.iter().any(|x| x == t));
+        let starved = processes.iter().find_map(|(name, p)| p.stats.as_ref()?.inputs.iter().find(|(t, i)| i.received == 0 && !on_demand(t) && in_graph(name, t)).map(|(t, _)| (name, t)));
         if let Some((name, topic)) = starved {
             outcome = RunOutcome::Failed(format!("process {name:?} never received a sample on its input {topic:?}; does its publisher publish?"));
         }
@@ -389,7 +392,7 @@ fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io:
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    let settings = rivals_bus::Settings { process: name.clone(), ..env.settings.clone() };
+    let settings = rivals_bus::Settings { process: name.clone(), restarts: slot.restarts, ..env.settings.clone() };
     cmd.envs(settings.to_env());
     cmd.envs(spec.env.iter().map(|(k, v)| (k, fill(v))));
     let launcher = std::process::id() as libc::pid_t;

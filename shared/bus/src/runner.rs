@@ -261,10 +261,10 @@ fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: 
 
 /// Fault injection ([`Settings::kill_at_frame`], [`Settings::stop_at_frame`]): once this
 /// process has published the frame, it dies as `kill -9` would kill it, with nothing cleaned up,
-/// or freezes as `kill -STOP` would freeze it. A resuming process never does.
+/// or freezes as `kill -STOP` would freeze it. A resuming or restarted process never does.
 fn inject_fault(io: &Wired<IoxTransport>, settings: &Settings) {
     crate::health::beat();
-    if settings.resume.is_some() {
+    if settings.resume.is_some() || settings.restarts > 0 {
         return;
     }
     let due = |at: Option<u64>| at.zip(io.last_sent()).is_some_and(|(at, sent)| sent >= at);

@@ -39,7 +39,7 @@ impl Qos {
     pub const STATE: Qos = Qos {
         subscriber_buffer: 16,
         history: 0,
-        max_subscribers: 8,
+        max_subscribers: 12,
         max_publishers: 1,
         max_borrowed: 2,
         on_demand: false,
@@ -54,7 +54,7 @@ impl Qos {
     pub const EVENTS: Qos = Qos {
         subscriber_buffer: 64,
         history: 0,
-        max_subscribers: 8,
+        max_subscribers: 16,
         max_publishers: 1,
         max_borrowed: 2,
         on_demand: false,

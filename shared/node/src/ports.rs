@@ -32,6 +32,14 @@ pub struct PortDecl {
     /// Inputs: how the runtime treats it (absent for outputs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub role: Option<Role>,
+    /// Inputs: the graph may leave it unfed (a recorder's "every service": a service nobody
+    /// in this graph publishes is simply not recorded).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub optional: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 /// The ports of a node, as `--ports` prints them and the launcher reads them.
@@ -117,12 +125,12 @@ impl Ports {
     }
 
     fn add_input(&mut self, topic: &str, type_name: &str, role: Role) -> usize {
-        self.decl.inputs.push(PortDecl { topic: topic.to_string(), type_name: type_name.to_string(), role: Some(role) });
+        self.decl.inputs.push(PortDecl { topic: topic.to_string(), type_name: type_name.to_string(), role: Some(role), optional: false });
         self.decl.inputs.len() - 1
     }
 
     fn add_output(&mut self, topic: &str, type_name: &str) -> usize {
-        self.decl.outputs.push(PortDecl { topic: topic.to_string(), type_name: type_name.to_string(), role: None });
+        self.decl.outputs.push(PortDecl { topic: topic.to_string(), type_name: type_name.to_string(), role: None, optional: false });
         self.decl.outputs.len() - 1
     }
 
@@ -150,6 +158,13 @@ impl Ports {
     pub fn input_named(&mut self, name: &str, role: Role) -> Result<AnyInput, NodeError> {
         let info = topics::find(name).ok_or_else(|| unknown(name))?;
         Ok(AnyInput(self.add_input(info.name, info.type_name, role)))
+    }
+
+    /// Marks an input as one the graph may leave unfed (see [`PortDecl::optional`]).
+    pub fn optional(&mut self, input: AnyInput) {
+        if let Some(p) = self.decl.inputs.get_mut(input.0) {
+            p.optional = true;
+        }
     }
 
     /// An output on a contract topic chosen by name at run time.

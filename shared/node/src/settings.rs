@@ -141,6 +141,9 @@ pub struct Settings {
     /// The run's epoch, `CLOCK_MONOTONIC` ns, the same for every process: realtime sources
     /// (cameras) number frames by the period since it, so frames of one instant agree.
     pub epoch_ns: Option<u64>,
+    /// How often this process was restarted before this start (0: its first start). Fault
+    /// injection fires in the first start only.
+    pub restarts: u32,
 }
 
 impl Default for Settings {
@@ -160,6 +163,7 @@ impl Default for Settings {
             kill_at_frame: None,
             stop_at_frame: None,
             epoch_ns: None,
+            restarts: 0,
         }
     }
 }
@@ -181,6 +185,7 @@ pub const VARIABLES: &[(&str, &str)] = &[
     (Settings::KILL_AT_FRAME, "fault injection: SIGKILL self after this frame"),
     (Settings::STOP_AT_FRAME, "fault injection: SIGSTOP self after this frame"),
     (Settings::EPOCH_NS, "the run's epoch, CLOCK_MONOTONIC ns (realtime frame numbers)"),
+    (Settings::RESTARTS, "restarts of this process before this start"),
 ];
 
 impl Settings {
@@ -214,6 +219,8 @@ impl Settings {
     pub const STOP_AT_FRAME: &'static str = "RIVALS_FAULT_STOP_AT_FRAME";
     /// Variable of [`Settings::epoch_ns`].
     pub const EPOCH_NS: &'static str = "RIVALS_EPOCH_NS";
+    /// Variable of [`Settings::restarts`].
+    pub const RESTARTS: &'static str = "RIVALS_RESTARTS";
 
     /// Reads the settings from this process's environment.
     pub fn from_env() -> Result<Settings, SettingsError> {
@@ -263,6 +270,7 @@ impl Settings {
             kill_at_frame: get(Self::KILL_AT_FRAME).map(|v| parse(Self::KILL_AT_FRAME, Some(v), 0, "a frame number")).transpose()?,
             stop_at_frame: get(Self::STOP_AT_FRAME).map(|v| parse(Self::STOP_AT_FRAME, Some(v), 0, "a frame number")).transpose()?,
             epoch_ns: get(Self::EPOCH_NS).map(|v| parse(Self::EPOCH_NS, Some(v), 0, "CLOCK_MONOTONIC nanoseconds")).transpose()?,
+            restarts: get(Self::RESTARTS).map(|v| parse(Self::RESTARTS, Some(v), 0, "a count")).transpose()?.unwrap_or(0) as u32,
         })
     }
 
@@ -293,6 +301,9 @@ impl Settings {
         }
         if let Some(f) = self.stop_at_frame {
             env.push((Self::STOP_AT_FRAME, f.to_string()));
+        }
+        if self.restarts > 0 {
+            env.push((Self::RESTARTS, self.restarts.to_string()));
         }
         if let Some(t) = self.epoch_ns {
             env.push((Self::EPOCH_NS, t.to_string()));
@@ -347,6 +358,7 @@ mod tests {
         s.kill_at_frame = Some(77);
         s.stop_at_frame = Some(78);
         s.epoch_ns = Some(123_456_789);
+        s.restarts = 2;
         let env: Vec<(String, String)> = s.to_env().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         let m: HashMap<String, String> = env.into_iter().collect();
         assert_eq!(Settings::from_vars(|k| m.get(k).cloned()).unwrap(), s);

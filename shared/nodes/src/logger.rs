@@ -109,11 +109,16 @@ impl LoggerNode {
     /// A recorder of `options.topics`.
     pub fn new(options: LoggerOptions) -> Result<LoggerNode, NodeError> {
         let selected = select(&options.topics)?;
+        let every_service = options.topics.is_empty();
         let mut ports = Ports::new();
         let mut taps = Vec::new();
         for info in &selected {
             let role = if wakes(&selected, info.name) { Role::Wake } else { Role::Passive };
-            taps.push(Tap { input: ports.input_named(info.name, role)?, info, channel: 0, last_seq: None, last_frame: None, missing: 0 });
+            let input = ports.input_named(info.name, role)?;
+            if every_service {
+                ports.optional(input);
+            }
+            taps.push(Tap { input, info, channel: 0, last_seq: None, last_frame: None, missing: 0 });
         }
         // The run's end is announced on the trial events: watch them even if they are not recorded.
         let events = if selected.iter().any(|t| t.name == topics::TRIAL_EVENTS.name) { None } else { Some(ports.input(&topics::TRIAL_EVENTS)) };
@@ -176,9 +181,9 @@ impl LoggerNode {
     }
 
     /// The newest frame every per-frame service has delivered (events are stamped with the next
-    /// frame, so they do not count).
+    /// frame, and on-demand samples such as an e-stop come once, so neither counts).
     fn newest_frame(&self) -> Option<u64> {
-        self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name).filter_map(|t| t.last_frame).min()
+        self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name && !t.info.qos.on_demand).filter_map(|t| t.last_frame).min()
     }
 
     /// Marks and saves every pending boundary whose trials every recorded service has delivered:

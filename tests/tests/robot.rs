@@ -1,0 +1,134 @@
+//! The real-robot graph without hardware: `launch/robot-emulated.toml` (cameras playing raw
+//! YUYV / MJPEG frames through the same decode path, motor drivers talking Dynamixel Protocol
+//! 2.0 to emulated servo buses on pseudo-terminals, the referee, perception and both learners)
+//! in realtime at 30 Hz; and the swap checker on the real launch files.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use rivals_contract::{Command, DriveState, WheelSpeeds};
+use rivals_drive::dynamixel::to_units;
+use rivals_drive::emulator::{EventKind, read_log};
+use rivals_drive::DriveConfig;
+use rivals_tests::{Scratch, assert_nothing_left, logged_pids, rivals, unique_run_id};
+
+fn launch_file(name: &str) -> String {
+    format!("{}/../launch/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `(frame, payload)` of every message of `topic`.
+fn samples<T: bytemuck::Pod>(file: &Path, topic: &str) -> Vec<(u64, T)> {
+    let mut rec = rivals_recording::Recording::open(file).unwrap();
+    let mut out = Vec::new();
+    rec.scan(|m| {
+        if m.channel.topic == topic {
+            let header: rivals_contract::Header = bytemuck::pod_read_unaligned(&m.data[..40]);
+            out.push((header.frame, bytemuck::pod_read_unaligned(&m.data[40..40 + size_of::<T>()])));
+        }
+    });
+    out
+}
+
+#[test]
+fn the_swap_is_invisible_to_perception_and_the_learners() {
+    let s = Scratch::new("swap");
+    for robot in ["robot.toml", "robot-emulated.toml"] {
+        let out = rivals(&s, &["check", &launch_file(robot), "--against", &launch_file("sim.toml")]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains("perception, passer, interceptor see the same topics with the same types"), "{stdout}");
+    }
+    // A process one graph lacks is named, and the check fails.
+    let out = rivals(&s, &["check", &launch_file("robot.toml"), "--against", &launch_file("sim.toml"), "--processes", "perception,sim"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    assert!(stdout.contains("process \"sim\" is not in") && stdout.contains("robot.toml"), "{stdout}");
+}
+
+#[test]
+fn the_emulated_robot_learns_in_realtime_drives_its_servos_and_stops_when_its_driver_dies() {
+    let s = Scratch::new("robot");
+    // 930 frames (31 s at 30 Hz) in one trial: the automatic decisions are switched off, so
+    // the trial lasts until its time-out. The passer's driver kills itself at frame 600.
+    let file = s.write(
+        "robot.toml",
+        &format!(
+            r#"include = ["{}"]
+
+[args]
+trials = 1
+trial_frames = 930
+auto_start_gap = 0
+touch_distance = 0.0
+pass_distance = 1000.0
+
+[[process]]
+name = "motors-passer"
+env = {{ RIVALS_FAULT_KILL_AT_FRAME = "600" }}
+
+[[process]]
+name = "recorder"
+exe = "rivals-logger"
+args = ["--topics", "command/passer,command/interceptor,motors/passer,motors/interceptor"]
+"#,
+            launch_file("robot-emulated.toml")
+        ),
+    );
+    let id = unique_run_id("robot");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let run_dir = s.path.join("runs").join(&id);
+    assert!(out.status.success(), "stdout: {stdout}\nstderr: {}", String::from_utf8_lossy(&out.stderr));
+
+    // Realtime, in phase, no deadline missed: every camera frame's percept came within its period.
+    let summary: toml::Value = toml::from_str(&std::fs::read_to_string(run_dir.join("summary.toml")).unwrap()).unwrap();
+    for camera in ["camera-passer-front", "camera-passer-omni", "camera-interceptor-front", "camera-interceptor-omni"] {
+        let stats = &summary["processes"][camera]["stats"];
+        let deadlines = &stats["deadline_misses"];
+        assert!(deadlines["frames"].as_integer().unwrap() >= 900, "{camera}: {stats}");
+        assert_eq!(deadlines["misses"].as_integer(), Some(0), "{camera}: {stats}");
+    }
+    // The learners acted on every frame of the trial.
+    let record = run_dir.join("recording.mcap");
+    let drive = DriveConfig::load(Path::new(&launch_file("drives/turtlebot3.toml"))).unwrap();
+    for agent in ["passer", "interceptor"] {
+        let commands: BTreeMap<u64, Command> = samples::<Command>(&record, &format!("command/{agent}")).into_iter().collect();
+        assert!(commands.len() >= 900, "{agent}: {} commands", commands.len());
+        assert!(commands.values().any(|c| c.vx != 0.0 || c.w != 0.0), "{agent} never moved");
+        // Every wheel-speed set sent while running is the drive's kinematics of that frame's command.
+        let wheels = samples::<WheelSpeeds>(&record, &format!("motors/{agent}"));
+        let running: Vec<&(u64, WheelSpeeds)> = wheels.iter().filter(|(_, w)| w.state == u8::from(DriveState::Running)).collect();
+        assert!(running.len() >= 800, "{agent}: {} wheel-speed sets while running", running.len());
+        let mut sent: BTreeSet<(i32, i32)> = BTreeSet::new();
+        for (frame, w) in &running {
+            let c = commands.get(frame).unwrap_or_else(|| panic!("{agent}: wheel speeds for frame {frame} without its command"));
+            let expected = drive.kinematics.inverse(c.vx as f64, c.vy as f64, c.w as f64, drive.max_wheel_speed);
+            for i in 0..2 {
+                assert!((w.speeds[i] as f64 - expected.speeds[i]).abs() < 1e-4, "{agent} frame {frame}: wheel {i} {} vs {}", w.speeds[i], expected.speeds[i]);
+            }
+            sent.insert((to_units(w.speeds[0] as f64), -to_units(w.speeds[1] as f64)));
+        }
+        // What the servos received is what the driver sent (the right wheel is mounted mirrored).
+        let servo_log = read_log(&run_dir.join(format!("servos-{agent}.csv"))).unwrap();
+        let goals = |id: u8| -> BTreeSet<i32> { servo_log.iter().filter(|e| e.id == id).filter_map(|e| if let EventKind::GoalVelocity(v) = e.kind { Some(v) } else { None }).collect() };
+        let (left, right) = (goals(1), goals(2));
+        assert!(left.iter().any(|v| *v != 0) && right.iter().any(|v| *v != 0), "{agent}: the servos never moved");
+        let sent_left: BTreeSet<i32> = sent.iter().map(|p| p.0).chain([0]).collect();
+        let sent_right: BTreeSet<i32> = sent.iter().map(|p| p.1).chain([0]).collect();
+        assert!(left.is_subset(&sent_left), "{agent}: servo 1 got {:?}, not sent", left.difference(&sent_left).collect::<Vec<_>>());
+        assert!(right.is_subset(&sent_right), "{agent}: servo 2 got {:?}, not sent", right.difference(&sent_right).collect::<Vec<_>>());
+    }
+    // The passer's driver was killed: its servos' own bus watchdog stopped them within its
+    // 100 ms, and the restarted driver drove them again.
+    let servo_log = read_log(&run_dir.join("servos-passer.csv")).unwrap();
+    let stops: Vec<(u8, u32, u64)> = servo_log.iter().filter_map(|e| if let EventKind::WatchdogStop(ms) = e.kind { Some((e.id, ms, e.t_ns)) } else { None }).collect();
+    assert_eq!(stops.iter().map(|s| s.0).collect::<BTreeSet<_>>(), BTreeSet::from([1, 2]), "{stops:?}");
+    for (id, ms, _) in &stops {
+        eprintln!("servo {id} of the passer stopped {ms} ms after the killed driver's last packet (bus watchdog 100 ms)");
+        assert!((100..=400).contains(ms), "servo {id}: {ms} ms");
+    }
+    let stopped_at = stops.iter().map(|s| s.2).max().unwrap();
+    assert!(servo_log.iter().any(|e| e.t_ns > stopped_at && matches!(e.kind, EventKind::GoalVelocity(v) if v != 0)), "the restarted driver moves the servos again");
+    assert_eq!(summary["processes"]["motors-passer"]["restarts"].as_integer(), Some(1), "the driver was restarted once: {summary}");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+}
