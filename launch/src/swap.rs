@@ -193,7 +193,7 @@ mod tests {
         robot.file = "robot.toml".into();
         robot.processes[0].declared = Some(rivals_node::PortsDecl {
             inputs: vec![],
-            outputs: vec![rivals_node::PortDecl { topic: "camera/passer/front".into(), type_name: "rivals/CameraFrame/v1".into(), role: None }],
+            outputs: vec![rivals_node::PortDecl { topic: "camera/passer/front".into(), type_name: "rivals/CameraFrame/v1".into(), role: None, optional: false }],
         });
         let d: Vec<String> = compare(&robot, &sim(), None).iter().map(|d| d.to_string()).collect();
         assert_eq!(

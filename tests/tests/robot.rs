@@ -1,7 +1,7 @@
 //! The real-robot graph without hardware: `launch/robot-emulated.toml` (cameras playing raw
 //! YUYV / MJPEG frames through the same decode path, motor drivers talking Dynamixel Protocol
 //! 2.0 to emulated servo buses on pseudo-terminals, the referee, perception and both learners)
-//! in realtime at 30 Hz; and the swap checker on the real launch files.
+//! in realtime at 30 Hz. Alone in its test binary: the realtime run has the cores to itself.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -27,22 +27,6 @@ fn samples<T: bytemuck::Pod>(file: &Path, topic: &str) -> Vec<(u64, T)> {
         }
     });
     out
-}
-
-#[test]
-fn the_swap_is_invisible_to_perception_and_the_learners() {
-    let s = Scratch::new("swap");
-    for robot in ["robot.toml", "robot-emulated.toml"] {
-        let out = rivals(&s, &["check", &launch_file(robot), "--against", &launch_file("sim.toml")]);
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
-        assert!(stdout.contains("perception, passer, interceptor see the same topics with the same types"), "{stdout}");
-    }
-    // A process one graph lacks is named, and the check fails.
-    let out = rivals(&s, &["check", &launch_file("robot.toml"), "--against", &launch_file("sim.toml"), "--processes", "perception,sim"]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(1), "{stdout}");
-    assert!(stdout.contains("process \"sim\" is not in") && stdout.contains("robot.toml"), "{stdout}");
 }
 
 #[test]

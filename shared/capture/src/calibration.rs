@@ -51,7 +51,7 @@ impl OmniCalibration {
                 None => e.message().to_string(),
             })
         })?;
-        calibration.validate().map_err(|m| CaptureError::config(path, m))?;
+        calibration.validate().map_err(|m| CaptureError::config(path, m.0))?;
         Ok(calibration)
     }
 
@@ -62,7 +62,11 @@ impl OmniCalibration {
     }
 
     /// Checks the values; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::Invalid> {
+        self.check().map_err(crate::Invalid)
+    }
+
+    fn check(&self) -> Result<(), String> {
         let finite = |v: f64| v.is_finite();
         if !self.center.iter().copied().all(finite) {
             return Err(format!("center {:?}: must be finite", self.center));

@@ -119,7 +119,7 @@ impl Converter {
             }
             PixelFormat::Mjpeg => {
                 let want = self.decode_size();
-                let image = mjpeg::decode(raw, want).map_err(|message| CaptureError::BadFrame { frame: index, message })?;
+                let image = mjpeg::decode(raw, want).map_err(|e| CaptureError::BadFrame { frame: index, message: e.0 })?;
                 self.ensure_table(image.width, image.height, image.width as usize * 3, 3);
                 apply_rgb(&self.table.entries, &image.rgb, out);
             }

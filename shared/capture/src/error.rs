@@ -56,3 +56,8 @@ impl CaptureError {
         CaptureError::Config { path: path.into(), message: message.into() }
     }
 }
+
+/// A value out of its range, or bytes that do not decode; the message names the field or says why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct Invalid(pub String);

@@ -21,6 +21,6 @@ pub mod v4l2;
 
 pub use calibration::OmniCalibration;
 pub use convert::{Converter, Geometry};
-pub use error::CaptureError;
+pub use error::{CaptureError, Invalid};
 pub use format::{PixelFormat, StreamFormat};
 pub use source::{Captured, DirSource, FrameSource, Next, RawDirWriter, SourceSpec, record_raw};

@@ -14,7 +14,11 @@ pub struct Decoded {
 
 /// Decodes one JPEG at the smallest DCT scale (1, 1/2, 1/4, 1/8) that is at least `want` in
 /// one axis; grey images become RGB. The error says why the bytes are not a JPEG.
-pub fn decode(bytes: &[u8], want: (u16, u16)) -> Result<Decoded, String> {
+pub fn decode(bytes: &[u8], want: (u16, u16)) -> Result<Decoded, crate::Invalid> {
+    decode_inner(bytes, want).map_err(crate::Invalid)
+}
+
+fn decode_inner(bytes: &[u8], want: (u16, u16)) -> Result<Decoded, String> {
     let mut decoder = jpeg_decoder::Decoder::new(bytes);
     let (width, height) = decoder.scale(want.0, want.1).map_err(|e| format!("not a JPEG image: {e}"))?;
     let pixels = decoder.decode().map_err(|e| format!("JPEG does not decode: {e}"))?;
@@ -32,10 +36,10 @@ pub fn decode(bytes: &[u8], want: (u16, u16)) -> Result<Decoded, String> {
 }
 
 /// Encodes an RGB image as a baseline JPEG (the synthetic camera's MJPEG frames).
-pub fn encode(rgb: &[u8], width: u16, height: u16, quality: u8) -> Result<Vec<u8>, String> {
+pub fn encode(rgb: &[u8], width: u16, height: u16, quality: u8) -> Result<Vec<u8>, crate::Invalid> {
     let mut out = Vec::new();
     let encoder = jpeg_encoder::Encoder::new(&mut out, quality);
-    encoder.encode(rgb, width, height, jpeg_encoder::ColorType::Rgb).map_err(|e| format!("cannot encode JPEG: {e}"))?;
+    encoder.encode(rgb, width, height, jpeg_encoder::ColorType::Rgb).map_err(|e| crate::Invalid(format!("cannot encode JPEG: {e}")))?;
     Ok(out)
 }
 

@@ -102,7 +102,7 @@ pub fn synthesize_with(root: &Path, options: &SynthOptions, mut canonical_image:
             };
             let raw = match stream.format {
                 PixelFormat::Yuyv => encode_yuyv(&rgb, stream.width as usize, stream.height as usize),
-                PixelFormat::Mjpeg => mjpeg::encode(&rgb, stream.width as u16, stream.height as u16, 92).map_err(CaptureError::Unsupported)?,
+                PixelFormat::Mjpeg => mjpeg::encode(&rgb, stream.width as u16, stream.height as u16, 92).map_err(|e| CaptureError::Unsupported(e.0))?,
             };
             writer.write(&raw)?;
         }

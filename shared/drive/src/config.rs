@@ -20,7 +20,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::dynamixel::DynamixelOptions;
-use crate::{DriveError, Kinematics};
+use crate::{DriveError, InvalidSetting, Kinematics};
 
 /// A robot's drive.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,21 +49,22 @@ impl DriveConfig {
             let line = e.span().map(|s| text[..s.start].matches('\n').count() + 1).unwrap_or(0);
             DriveError::Config { path: path.to_path_buf(), message: format!("line {line}: {}", e.message()) }
         })?;
-        config.validate().map_err(|m| DriveError::Config { path: path.to_path_buf(), message: m })?;
+        config.validate().map_err(|m| DriveError::Config { path: path.to_path_buf(), message: m.0 })?;
         Ok(config)
     }
 
     /// Checks the values; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let invalid = |m: String| Err(InvalidSetting(m));
         if !(self.max_wheel_speed.is_finite() && self.max_wheel_speed > 0.0) {
-            return Err(format!("max_wheel_speed = {}: must be a positive speed in rad/s", self.max_wheel_speed));
+            return invalid(format!("max_wheel_speed = {}: must be a positive speed in rad/s", self.max_wheel_speed));
         }
         if self.watchdog_ms == 0 {
-            return Err("watchdog_ms = 0: the command watchdog cannot be off".into());
+            return invalid("watchdog_ms = 0: the command watchdog cannot be off".into());
         }
-        self.kinematics.validate().map_err(|m| format!("kinematics.{m}"))?;
+        self.kinematics.validate().map_err(|m| InvalidSetting(format!("kinematics.{m}")))?;
         if self.dynamixel.ids.len() != self.kinematics.wheels() {
-            return Err(format!("dynamixel.ids: {} servos for a drive with {} wheels", self.dynamixel.ids.len(), self.kinematics.wheels()));
+            return invalid(format!("dynamixel.ids: {} servos for a drive with {} wheels", self.dynamixel.ids.len(), self.kinematics.wheels()));
         }
         Ok(())
     }

@@ -30,3 +30,8 @@ pub enum DriveError {
         message: String,
     },
 }
+
+/// A setting out of its range; the message names the field.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct InvalidSetting(pub String);

@@ -73,8 +73,8 @@ impl Kinematics {
     }
 
     /// Checks the geometry; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{name} = {v}: must be a positive length in m")) };
+    pub fn validate(&self) -> Result<(), crate::InvalidSetting> {
+        let positive = |name: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(crate::InvalidSetting(format!("{name} = {v}: must be a positive length in m"))) };
         match *self {
             Kinematics::Differential { wheel_radius, track_width } => positive("wheel_radius", wheel_radius).and(positive("track_width", track_width)),
             Kinematics::Omni3 { wheel_radius, base_radius } => positive("wheel_radius", wheel_radius).and(positive("base_radius", base_radius)),

@@ -19,6 +19,6 @@ pub mod safety;
 
 pub use board::{EmergencyStop, MotorBoard};
 pub use config::DriveConfig;
-pub use error::DriveError;
+pub use error::{DriveError, InvalidSetting};
 pub use kinematics::{Kinematics, WheelSpeeds};
 pub use safety::{Decision, SafetyGate};
