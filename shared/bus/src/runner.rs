@@ -308,6 +308,9 @@ fn run_source<N: Node>(
     };
     let mut acked: Option<u64> = None;
     let mut deadlines = DeadlineStats::default();
+    // Realtime: a frame's deadline is judged at the next tick but counted after the next step,
+    // which may learn that the run ended at or before it (then the frame had no deadline).
+    let mut judged: Option<(u64, bool)> = None;
     let mut latencies = Latencies::default();
     let ended = loop {
         let next = io.last_sent().map_or(0, |f| f + 1);
@@ -316,7 +319,13 @@ fn run_source<N: Node>(
                 break Ended::Stopped;
             }
         }
-        if node.step(io)? == Flow::Finished {
+        let flow = node.step(io)?;
+        if let Some((frame, on_time)) = judged.take() {
+            if node.run_end_frame().is_none_or(|end| frame < end) {
+                deadlines.record(on_time);
+            }
+        }
+        if flow == Flow::Finished {
             break Ended::Finished;
         }
         inject_fault(io, settings);
@@ -344,7 +353,7 @@ fn run_source<N: Node>(
                     _ => {}
                 }
             }
-            deadlines.record(barrier_missing(io, frame)?.is_empty());
+            judged = Some((frame, barrier_missing(io, frame)?.is_empty()));
             record_latencies(io, frame, &mut latencies)?;
         }
     };

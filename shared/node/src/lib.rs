@@ -78,6 +78,12 @@ pub trait Node {
         None
     }
 
+    /// A realtime source that learned where the run ends (a camera reading the referee's run
+    /// end): frames from this one on are past the end and have no deadline.
+    fn run_end_frame(&self) -> Option<u64> {
+        None
+    }
+
     /// Called once after the ports are open, before the first step.
     fn start(&mut self, _settings: &Settings) -> Result<(), NodeError> {
         Ok(())

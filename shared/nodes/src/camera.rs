@@ -87,6 +87,7 @@ pub struct CameraNode {
     recorder: Option<RawDirWriter>,
     clock: FrameClock,
     published: u64,
+    run_end: Option<u64>,
 }
 
 impl CameraNode {
@@ -99,7 +100,7 @@ impl CameraNode {
         let _percepts: Input<Percept> = ports.barrier(&topics::percept(options.agent));
         // Read, not waited on: a camera stops when the run's referee ends the run.
         let events = ports.input_with(&topics::TRIAL_EVENTS, rivals_node::Role::Passive);
-        CameraNode { ports, out, events, options, spec, geometry, opened: None, recorder: None, clock: FrameClock::default(), published: 0 }
+        CameraNode { ports, out, events, options, spec, geometry, opened: None, recorder: None, clock: FrameClock::default(), published: 0, run_end: None }
     }
 }
 
@@ -114,6 +115,10 @@ impl Node for CameraNode {
 
     fn kind(&self) -> Kind {
         Kind::Source
+    }
+
+    fn run_end_frame(&self) -> Option<u64> {
+        self.run_end
     }
 
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
@@ -145,6 +150,7 @@ impl Node for CameraNode {
     fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
         while let Some(e) = io.recv(self.events)? {
             if e.payload().kind() == Ok(TrialEventKind::RunEnd) {
+                self.run_end = Some(e.header().frame);
                 return Ok(Flow::Finished);
             }
         }
