@@ -83,6 +83,7 @@ pub struct CameraNode {
     options: CameraOptions,
     spec: SourceSpec,
     geometry: GeometrySpec,
+    provided: Option<Box<dyn FrameSource>>,
     opened: Option<(Box<dyn FrameSource>, Converter)>,
     recorder: Option<RawDirWriter>,
     clock: FrameClock,
@@ -100,7 +101,18 @@ impl CameraNode {
         let _percepts: Input<Percept> = ports.barrier(&topics::percept(options.agent));
         // Read, not waited on: a camera stops when the run's referee ends the run.
         let events = ports.input_with(&topics::TRIAL_EVENTS, rivals_node::Role::Passive);
-        CameraNode { ports, out, events, options, spec, geometry, opened: None, recorder: None, clock: FrameClock::default(), published: 0, run_end: None }
+        CameraNode { ports, out, events, options, spec, geometry, provided: None, opened: None, recorder: None, clock: FrameClock::default(), published: 0, run_end: None }
+    }
+}
+
+impl CameraNode {
+    /// A camera node on a source of the caller's (another kind of camera: anything that hands
+    /// out raw YUYV or MJPEG frames through [`FrameSource`]).
+    pub fn with_source(options: CameraOptions, source: Box<dyn FrameSource>, geometry: Geometry) -> CameraNode {
+        let spec = SourceSpec::Dir { dir: PathBuf::new(), looped: false };
+        let mut node = CameraNode::new(options, spec, GeometrySpec::Ready(geometry));
+        node.provided = Some(source);
+        node
     }
 }
 
@@ -131,7 +143,10 @@ impl Node for CameraNode {
             GeometrySpec::Ready(g) => g.clone(),
             GeometrySpec::Omni { camera, calibration } => Geometry::Omni { camera: camera.clone(), calibration: rivals_capture::OmniCalibration::load(calibration).map_err(|e| NodeError::logic(e.to_string()))? },
         };
-        let source = self.spec.open().map_err(|e| NodeError::logic(e.to_string()))?;
+        let source = match self.provided.take() {
+            Some(source) => source,
+            None => self.spec.open().map_err(|e| NodeError::logic(e.to_string()))?,
+        };
         let converter = Converter::new(geometry, source.format()).map_err(|e| NodeError::logic(format!("{}: {e}", source.describe())))?;
         let fps = source.format().fps;
         self.clock.period_ns = if fps.is_finite() && fps > 0.0 { (1e9 / fps) as u64 } else { 33_333_333 };
@@ -209,6 +224,40 @@ impl Node for CameraNode {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rivals_capture::{CaptureError, Captured, PixelFormat, StreamFormat};
+    use rivals_node::local::Local;
+
+    /// A camera that delivers `frames` frames, then nothing.
+    struct Stalling {
+        frames: u64,
+    }
+
+    impl FrameSource for Stalling {
+        fn format(&self) -> StreamFormat {
+            StreamFormat { format: PixelFormat::Yuyv, width: 4, height: 2, stride: 0, fps: 30.0 }
+        }
+        fn next_frame(&mut self, _timeout: Duration, take: &mut dyn FnMut(Captured<'_>) -> Result<(), CaptureError>) -> Result<Next, CaptureError> {
+            if self.frames == 0 {
+                return Ok(Next::Timeout);
+            }
+            self.frames -= 1;
+            take(Captured { data: &[16, 128, 16, 128, 235, 128, 235, 128, 16, 128, 16, 128, 235, 128, 235, 128], capture_ns: 0, index: 0 })?;
+            Ok(Next::Frame)
+        }
+        fn describe(&self) -> String {
+            "a stalling test camera".into()
+        }
+    }
+
+    #[test]
+    fn a_camera_that_stops_delivering_is_reported_not_waited_on() {
+        let options = CameraOptions { agent: Agent::Passer, camera: CameraKind::Front, timeout: Duration::from_millis(50), record_raw: None, synthesize: None };
+        let node = CameraNode::with_source(options, Box::new(Stalling { frames: 0 }), Geometry::Resize { width: 2, height: 1 });
+        let mut graph = Local::new(Settings::default());
+        graph.add(node).unwrap();
+        let e = graph.run_steps(1).unwrap_err().to_string();
+        assert!(e.contains("a stalling test camera") && e.contains("no frame within 50ms"), "{e}");
+    }
 
     #[test]
     fn realtime_frames_are_numbered_by_their_period_since_the_epoch() {
