@@ -167,6 +167,11 @@ pub struct ProcessSpec {
     /// A clean exit of this process ends the run (the others are then stopped).
     #[serde(default)]
     pub ends_run: bool,
+    /// Stop this process after every other one when the run ends (processes are otherwise
+    /// stopped in reverse start order): a hardware stand-in such as a servo-bus emulator, which
+    /// the drivers talk to until they have stopped.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub stop_last: bool,
     /// Topics published (default: asked from `exe --ports`).
     pub publishes: Option<Vec<Spanned<String>>>,
     /// Topics subscribed (default: asked from `exe --ports`).
@@ -188,6 +193,7 @@ impl ProcessSpec {
             restart_group: None,
             health_timeout_s: default_health_timeout(),
             ends_run: false,
+            stop_last: false,
             publishes: None,
             subscribes: None,
         }

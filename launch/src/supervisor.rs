@@ -494,8 +494,10 @@ fn last_lines(log: &std::path::Path, n: usize) -> String {
 /// Stops every running child in reverse start order: SIGTERM, wait up to `timeout`, SIGKILL.
 fn teardown(slots: &mut [Slot], rx: &Receiver<i32>, timeout: Duration) -> Option<i32> {
     let mut interrupted = None;
-    for slot in slots.iter_mut().rev() {
-        stop(slot, rx, timeout, &mut interrupted);
+    for last in [false, true] {
+        for slot in slots.iter_mut().rev().filter(|s| s.proc.spec.stop_last == last) {
+            stop(slot, rx, timeout, &mut interrupted);
+        }
     }
     // Restarts still pending never happen.
     for slot in slots.iter_mut() {

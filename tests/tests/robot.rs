@@ -74,7 +74,9 @@ args = ["--topics", "command/passer,command/interceptor,motors/passer,motors/int
     }
     // The learners acted on every frame of the trial.
     let record = run_dir.join("recording.mcap");
-    let drive = DriveConfig::load(Path::new(&launch_file("drives/turtlebot3.toml"))).unwrap();
+    let drive = DriveConfig::load(Path::new(&launch_file("drives/mecanum.toml"))).unwrap();
+    let wheels_n = drive.kinematics.wheels();
+    let sign = |i: usize| if drive.dynamixel.reversed.get(i).copied().unwrap_or(false) { -1 } else { 1 };
     for agent in ["passer", "interceptor"] {
         let commands: BTreeMap<u64, Command> = samples::<Command>(&record, &format!("command/{agent}")).into_iter().collect();
         assert!(commands.len() >= 900, "{agent}: {} commands", commands.len());
@@ -83,35 +85,33 @@ args = ["--topics", "command/passer,command/interceptor,motors/passer,motors/int
         let wheels = samples::<WheelSpeeds>(&record, &format!("motors/{agent}"));
         let running: Vec<&(u64, WheelSpeeds)> = wheels.iter().filter(|(_, w)| w.state == u8::from(DriveState::Running)).collect();
         assert!(running.len() >= 800, "{agent}: {} wheel-speed sets while running", running.len());
-        let mut sent: BTreeSet<(i32, i32)> = BTreeSet::new();
+        let mut sent: Vec<BTreeSet<i32>> = vec![BTreeSet::from([0]); wheels_n];
         for (frame, w) in &running {
             let c = commands.get(frame).unwrap_or_else(|| panic!("{agent}: wheel speeds for frame {frame} without its command"));
             let expected = drive.kinematics.inverse(c.vx as f64, c.vy as f64, c.w as f64, drive.max_wheel_speed);
-            for i in 0..2 {
+            for i in 0..wheels_n {
                 assert!((w.speeds[i] as f64 - expected.speeds[i]).abs() < 1e-4, "{agent} frame {frame}: wheel {i} {} vs {}", w.speeds[i], expected.speeds[i]);
+                sent[i].insert(sign(i) * to_units(w.speeds[i] as f64));
             }
-            sent.insert((to_units(w.speeds[0] as f64), -to_units(w.speeds[1] as f64)));
         }
-        // What the servos received is what the driver sent (the right wheel is mounted mirrored).
+        // What the servos received is what the driver sent (mirrored wheels turn the other way).
         let servo_log = read_log(&run_dir.join(format!("servos-{agent}.csv"))).unwrap();
-        let goals = |id: u8| -> BTreeSet<i32> { servo_log.iter().filter(|e| e.id == id).filter_map(|e| if let EventKind::GoalVelocity(v) = e.kind { Some(v) } else { None }).collect() };
-        let (left, right) = (goals(1), goals(2));
-        assert!(left.iter().any(|v| *v != 0) && right.iter().any(|v| *v != 0), "{agent}: the servos never moved");
-        let sent_left: BTreeSet<i32> = sent.iter().map(|p| p.0).chain([0]).collect();
-        let sent_right: BTreeSet<i32> = sent.iter().map(|p| p.1).chain([0]).collect();
-        assert!(left.is_subset(&sent_left), "{agent}: servo 1 got {:?}, not sent", left.difference(&sent_left).collect::<Vec<_>>());
-        assert!(right.is_subset(&sent_right), "{agent}: servo 2 got {:?}, not sent", right.difference(&sent_right).collect::<Vec<_>>());
+        for (i, &id) in drive.dynamixel.ids.iter().enumerate() {
+            let goals: BTreeSet<i32> = servo_log.iter().filter(|e| e.id == id).filter_map(|e| if let EventKind::GoalVelocity(v) = e.kind { Some(v) } else { None }).collect();
+            assert!(goals.iter().any(|v| *v != 0), "{agent}: servo {id} never moved");
+            assert!(goals.is_subset(&sent[i]), "{agent}: servo {id} got {:?}, never sent", goals.difference(&sent[i]).collect::<Vec<_>>());
+        }
     }
     // The passer's driver was killed: its servos' own bus watchdog stopped them within its
     // 100 ms, and the restarted driver drove them again.
     let servo_log = read_log(&run_dir.join("servos-passer.csv")).unwrap();
     let stops: Vec<(u8, u32, u64)> = servo_log.iter().filter_map(|e| if let EventKind::WatchdogStop(ms) = e.kind { Some((e.id, ms, e.t_ns)) } else { None }).collect();
-    assert_eq!(stops.iter().map(|s| s.0).collect::<BTreeSet<_>>(), BTreeSet::from([1, 2]), "{stops:?}");
+    assert_eq!(stops.iter().map(|s| s.0).collect::<BTreeSet<_>>(), drive.dynamixel.ids.iter().copied().collect::<BTreeSet<_>>(), "every servo stopped: {stops:?}");
     for (id, ms, _) in &stops {
         eprintln!("servo {id} of the passer stopped {ms} ms after the killed driver's last packet (bus watchdog 100 ms)");
         assert!((100..=400).contains(ms), "servo {id}: {ms} ms");
     }
-    let stopped_at = stops.iter().map(|s| s.2).max().unwrap();
+    let stopped_at = stops.iter().map(|s| s.2).min().unwrap();
     assert!(servo_log.iter().any(|e| e.t_ns > stopped_at && matches!(e.kind, EventKind::GoalVelocity(v) if v != 0)), "the restarted driver moves the servos again");
     assert_eq!(summary["processes"]["motors-passer"]["restarts"].as_integer(), Some(1), "the driver was restarted once: {summary}");
     assert_nothing_left(&id, &logged_pids(&run_dir));

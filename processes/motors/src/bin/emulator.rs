@@ -1,7 +1,8 @@
 //! `rivals-dynamixel-emulator`: a Dynamixel servo bus on a pseudo-terminal
 //! ([`rivals_drive::emulator`]), for development and tests without a motor board. It links
 //! `--link PATH` to its terminal (give that path to `rivals-motors --port`), serves until
-//! SIGINT / SIGTERM, logs every change to `--log` (CSV) and removes the link on exit.
+//! SIGINT / SIGTERM, logs every change to `--log` (CSV) and removes the link on exit. In a
+//! launch file give it `stop_last = true`, so the drivers stop (and zero the wheels) first.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -12,10 +13,6 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use rivals_drive::emulator::{Emulator, EmulatorOptions};
-
-/// How long the bus keeps answering after SIGINT / SIGTERM (the drivers stop at the same time
-/// and send their final zero).
-const GRACE: Duration = Duration::from_millis(500);
 
 #[derive(Parser, Debug)]
 #[command(about = "An emulated Dynamixel servo bus on a pseudo-terminal")]
@@ -53,11 +50,6 @@ fn run(args: Args) -> anyhow::Result<()> {
     eprintln!("dynamixel emulator: servos {:?} on {} (linked from {})", args.ids, emulator.port_path().display(), args.link.display());
     let served = (|| {
         while !stop.load(Ordering::Relaxed) {
-            emulator.serve_once(Duration::from_millis(5))?;
-        }
-        // A run stops every process at once: stay a moment for the drivers' last stop.
-        let grace = std::time::Instant::now() + GRACE;
-        while std::time::Instant::now() < grace {
             emulator.serve_once(Duration::from_millis(5))?;
         }
         anyhow::Ok(())
