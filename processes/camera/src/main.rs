@@ -21,10 +21,10 @@ use rivals_vision::SceneConfig;
 #[command(about = "Rivals camera: a V4L2 camera or a directory of raw frames as a robot's camera")]
 struct Args {
     /// Whose camera: passer or interceptor.
-    #[arg(long, value_parser = parse_agent, default_value = "passer")]
+    #[arg(long, default_value = "passer")]
     agent: Agent,
     /// Which camera: front or omni.
-    #[arg(long, value_parser = parse_camera, default_value = "front")]
+    #[arg(long, default_value = "front")]
     camera: CameraKind,
     /// V4L2 device node (e.g. /dev/video0).
     #[arg(long, conflicts_with = "dir")]
@@ -77,12 +77,6 @@ struct Args {
     runner: RunnerArgs,
 }
 
-fn parse_agent(s: &str) -> Result<Agent, String> {
-    Agent::from_name(s).ok_or_else(|| format!("{s:?}: use passer or interceptor"))
-}
-fn parse_camera(s: &str) -> Result<CameraKind, String> {
-    CameraKind::from_name(s).ok_or_else(|| format!("{s:?}: use front or omni"))
-}
 fn parse_format(s: &str) -> Result<PixelFormat, String> {
     PixelFormat::parse(s).ok_or_else(|| format!("{s:?}: use yuyv or mjpeg"))
 }

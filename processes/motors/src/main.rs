@@ -17,7 +17,7 @@ use rivals_nodes::MotorsNode;
 #[command(about = "Rivals motors: a robot's velocity commands to its wheel servos, safely")]
 struct Args {
     /// Whose wheels: passer or interceptor.
-    #[arg(long, value_parser = parse_agent, default_value = "passer")]
+    #[arg(long, default_value = "passer")]
     agent: Agent,
     /// Drive file (TOML): kinematics, limits, watchdog, servos (see launch/drives/).
     #[arg(long)]
@@ -32,9 +32,6 @@ struct Args {
     runner: RunnerArgs,
 }
 
-fn parse_agent(s: &str) -> Result<Agent, String> {
-    Agent::from_name(s).ok_or_else(|| format!("{s:?}: use passer or interceptor"))
-}
 
 fn build(args: &Args) -> anyhow::Result<MotorsNode> {
     let mut config = DriveConfig::load(&args.drive)?;

@@ -37,6 +37,16 @@ pub enum WireError {
         /// The byte.
         value: u8,
     },
+    /// A name with no variant (a command-line value).
+    #[error("{name:?}: not a valid {what} (use one of {choices})")]
+    UnknownName {
+        /// The enum.
+        what: &'static str,
+        /// The name given.
+        name: String,
+        /// The names there are.
+        choices: String,
+    },
     /// A camera image larger than a frame sample holds.
     #[error("camera image {width}x{height} exceeds {}x{}", MAX_IMAGE_WIDTH, MAX_IMAGE_HEIGHT)]
     ImageTooLarge {

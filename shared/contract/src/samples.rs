@@ -69,6 +69,14 @@ macro_rules! wire_enum {
             }
         }
 
+        impl core::str::FromStr for $name {
+            type Err = WireError;
+            /// Parses a [`Self::name`] (command-line values: `--agent passer`).
+            fn from_str(text: &str) -> Result<$name, WireError> {
+                Self::from_name(text).ok_or_else(|| WireError::UnknownName { what: stringify!($name), name: text.to_string(), choices: Self::ALL.iter().map(|v| v.name()).collect::<Vec<_>>().join(", ") })
+            }
+        }
+
         impl TryFrom<u8> for $name {
             type Error = WireError;
             fn try_from(v: u8) -> Result<$name, WireError> {

@@ -17,7 +17,11 @@ struct Running {
 }
 
 fn start(options: EmulatorOptions) -> Running {
-    let mut emulator = Emulator::open(options).unwrap();
+    serve(Emulator::open(options).unwrap())
+}
+
+/// Serves `emulator` on a thread until [`Running::finish`].
+fn serve(mut emulator: Emulator) -> Running {
     let port = emulator.port_path().to_path_buf();
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -109,19 +113,10 @@ fn the_servos_bus_watchdog_stops_them_when_the_host_goes_silent() {
     assert_eq!([emulator.goal_velocity(1), emulator.goal_velocity(2)], [Some(0), Some(0)]);
     assert!(silent_from.elapsed() >= Duration::from_millis(100));
     // A tripped servo refuses motion until the watchdog is cleared: a new host clears it on open.
-    let port = emulator.port_path().to_path_buf();
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let thread = std::thread::spawn(move || {
-        while !flag.load(Ordering::Relaxed) {
-            emulator.serve_once(Duration::from_millis(2)).unwrap();
-        }
-        emulator
-    });
-    let mut board = DynamixelBoard::open(options(&port, &[1, 2])).unwrap();
+    let bus = serve(emulator);
+    let mut board = DynamixelBoard::open(options(&bus.port, &[1, 2])).unwrap();
     board.set_wheel_speeds(&[1.0, 1.0]).unwrap();
     board.stop().unwrap();
-    stop.store(true, Ordering::Relaxed);
-    let emulator = thread.join().unwrap();
+    let emulator = bus.finish();
     assert!(emulator.events().iter().any(|e| e.id == 1 && e.kind == EventKind::GoalVelocity(to_units(1.0))), "moves again after re-arming");
 }
