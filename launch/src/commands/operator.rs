@@ -150,6 +150,7 @@ fn estop(args: &EStopArgs) -> anyhow::Result<String> {
         bail!("e-stop sent, but no motor driver confirmed it within {:.1} s (does the run drive motors?)", args.timeout_s);
     }
     let note = if missing.is_empty() { String::new() } else { format!("; no confirmation from {}", missing.join(", ")) };
+    let confirmed: Vec<&str> = drivers.iter().map(|(a, _)| *a).filter(|a| confirmed.contains(a)).collect();
     Ok(format!("e-stop {what}: {}{note}", confirmed.join(", ")))
 }
 
