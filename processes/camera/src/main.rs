@@ -7,14 +7,14 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{Context, bail};
+use anyhow::bail;
 use clap::Parser;
 use rivals_bus::RunnerArgs;
-use rivals_capture::synth::{CALIBRATION_FILE, SynthOptions, camera_dir, synthesize};
+use rivals_capture::synth::{SynthOptions, synthesize};
 use rivals_capture::v4l2::V4l2Options;
-use rivals_capture::{Geometry, PixelFormat, SourceSpec};
+use rivals_capture::PixelFormat;
 use rivals_contract::{Agent, CameraKind};
-use rivals_nodes::{CameraNode, CameraOptions, GeometrySpec};
+use rivals_nodes::{CameraInput, CameraSetup};
 use rivals_vision::SceneConfig;
 
 #[derive(Parser, Debug)]
@@ -81,54 +81,43 @@ fn parse_format(s: &str) -> Result<PixelFormat, String> {
     PixelFormat::parse(s).ok_or_else(|| format!("{s:?}: use yuyv or mjpeg"))
 }
 
-fn build(args: &Args) -> anyhow::Result<CameraNode> {
-    let scene = SceneConfig::load(args.scene.as_deref())?;
-    if !(args.timeout_s.is_finite() && args.timeout_s > 0.0) {
-        bail!("--timeout-s {}: must be a positive number of seconds", args.timeout_s);
-    }
-    let spec = match (&args.device, &args.dir, &args.emulated) {
-        (Some(device), None, None) => SourceSpec::V4l2(V4l2Options { device: device.clone(), format: args.format, width: args.width, height: args.height, fps: args.fps }),
-        (None, Some(dir), None) => SourceSpec::Dir { dir: dir.clone(), looped: args.looped },
-        (None, None, Some(root)) => SourceSpec::Dir { dir: camera_dir(root, args.agent, args.camera), looped: true },
-        _ => bail!("give the camera: --device /dev/videoN, --dir DIR or --emulated DIR"),
-    };
-    let calibration = args.calibration.clone().or_else(|| args.emulated.as_ref().map(|root| root.join(CALIBRATION_FILE)));
-    let geometry = match args.camera {
-        CameraKind::Front => GeometrySpec::Ready(Geometry::Resize { width: scene.cameras.front.width, height: scene.cameras.front.height }),
-        CameraKind::Omni => {
-            let calibration = calibration.context("--camera omni needs --calibration FILE (the mirror's centre, radii and radius-to-distance table)")?;
-            GeometrySpec::Omni { camera: scene.cameras.omni.clone(), calibration }
-        }
-    };
-    let synthesize = args.emulated.as_ref().map(|root| (root.clone(), SynthOptions { frames: u32::try_from(args.frames).unwrap_or(u32::MAX), seed: args.seed, scene: scene.clone(), ..SynthOptions::default() }));
-    let options = CameraOptions { agent: args.agent, camera: args.camera, timeout: Duration::from_secs_f64(args.timeout_s), record_raw: args.record_raw.clone(), synthesize };
-    Ok(CameraNode::new(options, spec, geometry))
-}
-
-/// The modes that need no run: synthesizing and recording raw frames.
-fn offline(args: &Args) -> Option<anyhow::Result<String>> {
-    if let Some(dir) = &args.synthesize {
-        let frames = u32::try_from(args.frames).unwrap_or(u32::MAX);
-        let options = SynthOptions { frames, seed: args.seed, scene: match SceneConfig::load(args.scene.as_deref()) { Ok(s) => s, Err(e) => return Some(Err(e.into())) }, ..SynthOptions::default() };
-        return Some(synthesize(dir, &options).map(|_| format!("synthesized {frames} frames of 4 cameras into {}", dir.display())).map_err(Into::into));
-    }
-    let dir = args.record_raw.as_ref().filter(|_| std::env::var_os(rivals_bus::Settings::RUN_ID).is_none() && !args.runner.ports)?;
-    Some((|| {
-        let node_spec = match (&args.device, &args.dir) {
-            (Some(device), None) => SourceSpec::V4l2(V4l2Options { device: device.clone(), format: args.format, width: args.width, height: args.height, fps: args.fps }),
-            (None, Some(d)) => SourceSpec::Dir { dir: d.clone(), looped: false },
-            _ => bail!("give the camera: --device /dev/videoN or --dir DIR"),
+impl Args {
+    fn setup(&self) -> anyhow::Result<CameraSetup> {
+        let input = match (&self.device, &self.dir, &self.emulated) {
+            (Some(device), None, None) => CameraInput::Device(V4l2Options { device: device.clone(), format: self.format, width: self.width, height: self.height, fps: self.fps }),
+            (None, Some(dir), None) => CameraInput::Dir { dir: dir.clone(), looped: self.looped },
+            (None, None, Some(root)) => CameraInput::Emulated { root: root.clone(), frames: u32::try_from(self.frames)?, seed: self.seed },
+            _ => bail!("give the camera: --device /dev/videoN, --dir DIR or --emulated DIR"),
         };
-        let mut source = node_spec.open()?;
-        let n = rivals_capture::record_raw(source.as_mut(), dir, args.frames, Duration::from_secs_f64(args.timeout_s))?;
-        Ok(format!("recorded {n} raw frames of {} into {}", source.describe(), dir.display()))
-    })())
+        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0) {
+            bail!("--timeout-s {}: must be a positive number of seconds", self.timeout_s);
+        }
+        let scene = SceneConfig::load(self.scene.as_deref())?;
+        Ok(CameraSetup { agent: self.agent, camera: self.camera, input, calibration: self.calibration.clone(), scene, timeout: Duration::from_secs_f64(self.timeout_s), record_raw: self.record_raw.clone() })
+    }
+
+    /// The modes that need no run: synthesizing and recording raw frames.
+    fn offline(&self) -> Option<anyhow::Result<String>> {
+        if let Some(dir) = &self.synthesize {
+            return Some((|| {
+                let options = SynthOptions { frames: u32::try_from(self.frames)?, seed: self.seed, scene: SceneConfig::load(self.scene.as_deref())?, ..SynthOptions::default() };
+                synthesize(dir, &options)?;
+                Ok(format!("synthesized {} frames of 4 cameras into {}", options.frames, dir.display()))
+            })());
+        }
+        let dir = self.record_raw.as_ref().filter(|_| std::env::var_os(rivals_bus::Settings::RUN_ID).is_none() && !self.runner.ports)?;
+        Some((|| {
+            let mut source = self.setup()?.source().open()?;
+            let n = rivals_capture::record_raw(source.as_mut(), dir, self.frames, Duration::from_secs_f64(self.timeout_s))?;
+            Ok(format!("recorded {n} raw frames of {} into {}", source.describe(), dir.display()))
+        })())
+    }
 }
 
 fn main() -> ExitCode {
     rivals_bus::init_logging();
     let args = Args::parse();
-    if let Some(result) = offline(&args) {
+    if let Some(result) = args.offline() {
         return match result {
             Ok(line) => {
                 println!("{line}");
@@ -140,5 +129,5 @@ fn main() -> ExitCode {
             }
         };
     }
-    rivals_bus::runner::main(build(&args), &args.runner)
+    rivals_bus::runner::main(args.setup().and_then(|s| Ok(s.node()?)), &args.runner)
 }

@@ -46,6 +46,84 @@ pub enum GeometrySpec {
     },
 }
 
+/// Where a camera process's frames come from, as its command line says.
+#[derive(Debug, Clone)]
+pub enum CameraInput {
+    /// A V4L2 device.
+    Device(rivals_capture::v4l2::V4l2Options),
+    /// A directory of raw frames.
+    Dir {
+        /// The directory.
+        dir: PathBuf,
+        /// Start over at its end.
+        looped: bool,
+    },
+    /// An emulated robot's frames under `root` (synthesized there first if missing; looped).
+    Emulated {
+        /// The directory of the four cameras' frames and the mirror calibration.
+        root: PathBuf,
+        /// Frames per camera to synthesize.
+        frames: u32,
+        /// Seed of the synthesized world.
+        seed: u64,
+    },
+}
+
+/// Everything a camera process is given, as plain data: [`CameraSetup::node`] builds the node.
+#[derive(Debug, Clone)]
+pub struct CameraSetup {
+    /// Whose camera.
+    pub agent: Agent,
+    /// Which camera.
+    pub camera: CameraKind,
+    /// The frames.
+    pub input: CameraInput,
+    /// The mirror calibration (omni; an emulated robot has its own).
+    pub calibration: Option<PathBuf>,
+    /// The scene whose camera models the frames are converted to.
+    pub scene: rivals_vision::SceneConfig,
+    /// A frame must come within this long.
+    pub timeout: Duration,
+    /// Also store the raw frames here.
+    pub record_raw: Option<PathBuf>,
+}
+
+impl CameraSetup {
+    /// The source to open.
+    pub fn source(&self) -> SourceSpec {
+        match &self.input {
+            CameraInput::Device(options) => SourceSpec::V4l2(options.clone()),
+            CameraInput::Dir { dir, looped } => SourceSpec::Dir { dir: dir.clone(), looped: *looped },
+            CameraInput::Emulated { root, .. } => SourceSpec::Dir { dir: rivals_capture::synth::camera_dir(root, self.agent, self.camera), looped: true },
+        }
+    }
+
+    /// The camera node (nothing is opened before it starts).
+    pub fn node(&self) -> Result<CameraNode, NodeError> {
+        if self.timeout.is_zero() {
+            return Err(NodeError::logic("the frame timeout must be more than 0 s"));
+        }
+        let calibration = self.calibration.clone().or_else(|| match &self.input {
+            CameraInput::Emulated { root, .. } => Some(root.join(rivals_capture::synth::CALIBRATION_FILE)),
+            _ => None,
+        });
+        let cams = &self.scene.cameras;
+        let geometry = match self.camera {
+            CameraKind::Front => GeometrySpec::Ready(Geometry::Resize { width: cams.front.width, height: cams.front.height }),
+            CameraKind::Omni => GeometrySpec::Omni {
+                camera: cams.omni.clone(),
+                calibration: calibration.ok_or_else(|| NodeError::logic("an omni camera needs --calibration FILE (the mirror's centre, radii and radius-to-distance table)"))?,
+            },
+        };
+        let synthesize = match &self.input {
+            CameraInput::Emulated { root, frames, seed } => Some((root.clone(), rivals_capture::synth::SynthOptions { frames: *frames, seed: *seed, scene: self.scene.clone(), ..Default::default() })),
+            _ => None,
+        };
+        let options = CameraOptions { agent: self.agent, camera: self.camera, timeout: self.timeout, record_raw: self.record_raw.clone(), synthesize };
+        Ok(CameraNode::new(options, self.source(), geometry))
+    }
+}
+
 /// Numbers frames (see the module docs).
 #[derive(Debug, Default)]
 struct FrameClock {

@@ -15,7 +15,7 @@ pub mod replay;
 pub mod sim;
 
 pub use agent::{AgentNode, AgentOptions};
-pub use camera::{CameraNode, CameraOptions, GeometrySpec};
+pub use camera::{CameraInput, CameraNode, CameraOptions, CameraSetup, GeometrySpec};
 pub use logger::{LoggerNode, LoggerOptions};
 pub use motors::MotorsNode;
 pub use perception::PerceptionNode;
