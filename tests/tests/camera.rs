@@ -44,5 +44,7 @@ fn a_missing_camera_fails_its_process_and_names_the_device() {
     let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id]);
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("process \"camera\" exited with code") && stderr.contains("/dev/video-rivals-none"), "{stderr}");
+    assert!(stderr.contains("process \"camera\" exited with code"), "{stderr}");
+    let log = std::fs::read_to_string(s.path.join("runs").join(&id).join("logs/camera.log")).unwrap();
+    assert!(log.contains("camera /dev/video-rivals-none: no such device (is the camera plugged in?)"), "{log}");
 }

@@ -100,6 +100,9 @@ args = ["--topics", "command/passer,command/interceptor,motors/passer,motors/int
             let goals: BTreeSet<i32> = servo_log.iter().filter(|e| e.id == id).filter_map(|e| if let EventKind::GoalVelocity(v) = e.kind { Some(v) } else { None }).collect();
             assert!(goals.iter().any(|v| *v != 0), "{agent}: servo {id} never moved");
             assert!(goals.is_subset(&sent[i]), "{agent}: servo {id} got {:?}, never sent", goals.difference(&sent[i]).collect::<Vec<_>>());
+            // The run's end stopped the driver (SIGTERM), which zeroed the wheels before the bus went.
+            let last = servo_log.iter().rev().find(|e| e.id == id && matches!(e.kind, EventKind::GoalVelocity(_)));
+            assert_eq!(last.map(|e| e.kind), Some(EventKind::GoalVelocity(0)), "{agent}: servo {id} ends at rest");
         }
     }
     // The passer's driver was killed: its servos' own bus watchdog stopped them within its
