@@ -321,7 +321,12 @@ fn run_source<N: Node>(
         }
         let flow = node.step(io)?;
         if let Some((frame, on_time)) = judged.take() {
-            if node.run_end_frame().is_none_or(|end| frame < end) {
+            // A source that learned of the run's end in this step: the frame in flight when
+            // the run ended has no deadline (its consumers may already have stopped).
+            if node.run_end_frame().is_none() {
+                if !on_time {
+                    tracing::debug!("deadline miss: frame {frame} (its barrier inputs were late)");
+                }
                 deadlines.record(on_time);
             }
         }

@@ -127,6 +127,19 @@ impl Converter {
         Ok(())
     }
 
+    /// Builds the lookup table for the stream's frames now (it is otherwise built on the first
+    /// frame, which would then come late): a node calls this when it starts.
+    pub fn prepare(&mut self) {
+        let (w, h, stride) = (self.stream.width, self.stream.height, self.stream.row_bytes());
+        match self.stream.format {
+            PixelFormat::Yuyv => self.ensure_table(w, h, stride, 2),
+            PixelFormat::Mjpeg => {
+                let (dw, dh) = mjpeg::decoded_size((w, h), self.decode_size());
+                self.ensure_table(dw, dh, dw as usize * 3, 3);
+            }
+        }
+    }
+
     /// The smallest decoded size that still covers the output's detail.
     fn decode_size(&self) -> (u16, u16) {
         match &self.geometry {

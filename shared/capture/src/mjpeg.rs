@@ -35,6 +35,14 @@ fn decode_inner(bytes: &[u8], want: (u16, u16)) -> Result<Decoded, String> {
     Ok(Decoded { width, height, rgb })
 }
 
+/// The size `decode` gives a `full`-size JPEG asked for `want`: the smallest DCT scale (1/8,
+/// 1/4, 1/2, 1) at least `want` in one axis, as `jpeg-decoder` chooses it.
+pub fn decoded_size(full: (u32, u32), want: (u16, u16)) -> (u32, u32) {
+    let scaled = |len: u32, eighths: u32| (len * eighths - 1) / 8 + 1;
+    let eighths = [1, 2, 4].into_iter().find(|&n| scaled(full.0, n) >= want.0 as u32 || scaled(full.1, n) >= want.1 as u32).unwrap_or(8);
+    (scaled(full.0, eighths), scaled(full.1, eighths))
+}
+
 /// Encodes an RGB image as a baseline JPEG (the synthetic camera's MJPEG frames).
 pub fn encode(rgb: &[u8], width: u16, height: u16, quality: u8) -> Result<Vec<u8>, crate::Invalid> {
     let mut out = Vec::new();
@@ -66,6 +74,8 @@ mod tests {
         for (i, (a, b)) in d.rgb.iter().zip(&rgb).enumerate() {
             assert!((*a as i32 - *b as i32).abs() <= 2, "byte {i}: {a} vs {b}");
         }
+        assert_eq!(decoded_size((32, 32), (16, 16)), (16, 16));
+        assert_eq!(decoded_size((640, 480), (64, 48)), (80, 60), "1/8 scale covers 64x48");
         let half = decode(&jpeg, (16, 16)).unwrap();
         assert_eq!((half.width, half.height), (16, 16), "decoded at the 1/2 DCT scale");
         assert!((half.rgb[0] as i32 - 230).abs() <= 2);

@@ -79,7 +79,7 @@ pub trait Node {
     }
 
     /// A realtime source that learned where the run ends (a camera reading the referee's run
-    /// end): frames from this one on are past the end and have no deadline.
+    /// end): the frame in flight then has no deadline, since its consumers may have stopped.
     fn run_end_frame(&self) -> Option<u64> {
         None
     }

@@ -225,7 +225,7 @@ impl Node for CameraNode {
             Some(source) => source,
             None => self.spec.open().map_err(|e| NodeError::logic(e.to_string()))?,
         };
-        let converter = Converter::new(geometry, source.format()).map_err(|e| NodeError::logic(format!("{}: {e}", source.describe())))?;
+        let mut converter = Converter::new(geometry, source.format()).map_err(|e| NodeError::logic(format!("{}: {e}", source.describe())))?;
         let fps = source.format().fps;
         self.clock.period_ns = if fps.is_finite() && fps > 0.0 { (1e9 / fps) as u64 } else { 33_333_333 };
         self.clock.lockstep = settings.mode.is_lockstep();
@@ -236,6 +236,7 @@ impl Node for CameraNode {
         if let Some(dir) = &self.options.record_raw {
             self.recorder = Some(RawDirWriter::create(dir, source.format()).map_err(|e| NodeError::logic(format!("--record-raw: {e}")))?);
         }
+        converter.prepare();
         self.opened = Some((source, converter));
         Ok(())
     }
