@@ -177,7 +177,7 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
         Kind::Reactive => (run_reactive(node, &mut io, &transport, &settings)?, SourceStats::default()),
     };
     let summary = node.stop(&mut io, ended)?;
-    let extra = format_stats(&settings, &stats.deadlines, &mut stats.latencies, node.kind());
+    let extra = format_stats(&settings, &stats.deadlines, &mut stats.latencies, node.kind(), &barrier_kind(&io));
     println!("{summary}{extra}{}", if ended == Ended::Stopped { " (stopped)" } else { "" });
     if let Some(dir) = &settings.run_dir {
         let report = report(&io, &settings, ended, started.elapsed(), &mut stats, node.kind());
@@ -380,7 +380,15 @@ fn align_to_epoch(epoch_ns: Option<u64>, period: Duration) {
     std::thread::sleep(Duration::from_nanos(next.saturating_sub(now)));
 }
 
-fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut Latencies, kind: Kind) -> String {
+/// What a source's barrier inputs are, for its summary line: the part of their topic names before
+/// the `/` (`command` for the sim, `percept` for a camera).
+fn barrier_kind(io: &Wired<IoxTransport>) -> String {
+    let mut kinds: Vec<&str> = io.inputs().iter().filter(|p| p.role() == Role::Barrier).map(|p| p.topic().split('/').next().unwrap_or("")).collect();
+    kinds.dedup();
+    if kinds.is_empty() { "input".to_string() } else { kinds.join("+") }
+}
+
+fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut Latencies, kind: Kind, barrier: &str) -> String {
     let mut s = String::new();
     if kind == Kind::Source && !settings.mode.is_lockstep() {
         s.push_str(&format!("; deadline misses {} of {}", deadlines.misses, deadlines.frames));
@@ -390,7 +398,7 @@ fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut 
     }
     let n = latencies.len();
     if let Some((p50, p99, max)) = latencies.summary_us() {
-        s.push_str(&format!("; frame-to-command latency p50 {p50:.0} us p99 {p99:.0} us max {max:.0} us over {n} commands"));
+        s.push_str(&format!("; frame-to-{barrier} latency p50 {p50:.0} us p99 {p99:.0} us max {max:.0} us over {n} {barrier}s"));
     }
     s
 }
