@@ -82,7 +82,7 @@ impl Converter {
         if w == 0 || h == 0 || w as usize > rivals_contract::MAX_IMAGE_WIDTH || h as usize > rivals_contract::MAX_IMAGE_HEIGHT {
             return Err(CaptureError::Unsupported(format!("output size {w}x{h} is outside 1x1..{}x{}", rivals_contract::MAX_IMAGE_WIDTH, rivals_contract::MAX_IMAGE_HEIGHT)));
         }
-        if stream.width == 0 || stream.height == 0 || (stream.format == PixelFormat::Yuyv && stream.width % 2 != 0) {
+        if stream.width == 0 || stream.height == 0 || (stream.format == PixelFormat::Yuyv && !stream.width.is_multiple_of(2)) {
             return Err(CaptureError::Unsupported(format!("raw size {}x{} (YUYV needs an even width)", stream.width, stream.height)));
         }
         if stream.format == PixelFormat::Yuyv && stream.row_bytes() < stream.width as usize * 2 {
@@ -227,7 +227,7 @@ pub fn encode_yuyv(rgb: &[u8], width: usize, height: usize) -> Vec<u8> {
         for pair in row.chunks_exact(6) {
             let a = rgb_to_yuv([pair[0], pair[1], pair[2]]);
             let b = rgb_to_yuv([pair[3], pair[4], pair[5]]);
-            let mean = |i: usize| ((a[i] as u16 + b[i] as u16 + 1) / 2) as u8;
+            let mean = |i: usize| (a[i] as u16 + b[i] as u16).div_ceil(2) as u8;
             out.extend_from_slice(&[a[0], mean(1), b[0], mean(2)]);
         }
     }

@@ -170,7 +170,10 @@ mod tests {
         assert_eq!(s.format(), format);
         let mut seen = Vec::new();
         for _ in 0..5 {
-            assert_eq!(s.next_frame(Duration::ZERO, &mut |c| Ok(seen.push((c.index, c.data[0])))).unwrap(), Next::Frame);
+            assert_eq!(s.next_frame(Duration::ZERO, &mut |c| {
+                seen.push((c.index, c.data[0]));
+                Ok(())
+            }).unwrap(), Next::Frame);
         }
         assert_eq!(seen, [(0, 0), (1, 1), (2, 2), (3, 0), (4, 1)]);
         let mut once = DirSource::open(&dir, false).unwrap();

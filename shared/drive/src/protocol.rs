@@ -65,38 +65,32 @@ impl PacketReader {
 
     /// The next complete packet, if one is buffered (garbage before a header is skipped).
     pub fn next_packet(&mut self) -> Option<Result<Instruction, FrameError>> {
-        loop {
-            let start = self.buffer.windows(4).position(|w| w == HEADER);
-            match start {
-                None => {
-                    let keep = self.buffer.len().min(3);
-                    self.buffer.drain(..self.buffer.len() - keep);
-                    return None;
-                }
-                Some(s) => {
-                    self.buffer.drain(..s);
-                }
-            }
-            if self.buffer.len() < 7 {
-                return None;
-            }
-            let len = u16::from_le_bytes([self.buffer[5], self.buffer[6]]);
-            if len < 3 {
-                self.buffer.drain(..4);
-                return Some(Err(FrameError::Length(len)));
-            }
-            let total = 7 + len as usize;
-            if self.buffer.len() < total {
-                return None;
-            }
-            let packet: Vec<u8> = self.buffer.drain(..total).collect();
-            let expected = calculate_checksum(0, &packet[..total - 2]);
-            let got = u16::from_le_bytes([packet[total - 2], packet[total - 1]]);
-            if got != expected {
-                return Some(Err(FrameError::Checksum { got, expected }));
-            }
-            return Some(Ok(Instruction { id: packet[4], instruction: packet[7], params: unstuff(&packet[8..total - 2]) }));
+        let Some(start) = self.buffer.windows(4).position(|w| w == HEADER) else {
+            // Keep a possible header prefix that the next bytes may complete.
+            let keep = self.buffer.len().min(3);
+            self.buffer.drain(..self.buffer.len() - keep);
+            return None;
+        };
+        self.buffer.drain(..start);
+        if self.buffer.len() < 7 {
+            return None;
         }
+        let len = u16::from_le_bytes([self.buffer[5], self.buffer[6]]);
+        if len < 3 {
+            self.buffer.drain(..4);
+            return Some(Err(FrameError::Length(len)));
+        }
+        let total = 7 + len as usize;
+        if self.buffer.len() < total {
+            return None;
+        }
+        let packet: Vec<u8> = self.buffer.drain(..total).collect();
+        let expected = calculate_checksum(0, &packet[..total - 2]);
+        let got = u16::from_le_bytes([packet[total - 2], packet[total - 1]]);
+        if got != expected {
+            return Some(Err(FrameError::Checksum { got, expected }));
+        }
+        Some(Ok(Instruction { id: packet[4], instruction: packet[7], params: unstuff(&packet[8..total - 2]) }))
     }
 }
 
