@@ -48,3 +48,31 @@ fn a_missing_camera_fails_its_process_and_names_the_device() {
     let log = std::fs::read_to_string(s.path.join("runs").join(&id).join("logs/camera.log")).unwrap();
     assert!(log.contains("camera /dev/video-rivals-none: no such device (is the camera plugged in?)"), "{log}");
 }
+
+#[test]
+fn raw_frames_recorded_into_an_mcap_play_back_through_the_same_path() {
+    let s = Scratch::new("rawmcap");
+    let synth = s.path.join("synth");
+    let out = Command::new(bin("rivals-camera")).args(["--synthesize", synth.to_str().unwrap(), "--frames", "4"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let file = s.path.join("omni.mcap");
+    let out = Command::new(bin("rivals-camera")).args(["--dir", synth.join("passer-omni").to_str().unwrap(), "--record-raw", file.to_str().unwrap(), "--frames", "4"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Played back from the MCAP and from the directory: the same raw frames.
+    let mut from_mcap = rivals_capture::McapSource::open(&file, false).unwrap();
+    let mut from_dir = rivals_capture::DirSource::open(&synth.join("passer-omni"), false).unwrap();
+    use rivals_capture::FrameSource;
+    assert_eq!(from_mcap.format(), from_dir.format());
+    for _ in 0..4 {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        from_mcap.next_frame(std::time::Duration::ZERO, &mut |c| Ok(a.extend_from_slice(c.data))).unwrap();
+        from_dir.next_frame(std::time::Duration::ZERO, &mut |c| Ok(b.extend_from_slice(c.data))).unwrap();
+        assert!(!a.is_empty() && a == b);
+    }
+    assert_eq!(from_mcap.next_frame(std::time::Duration::ZERO, &mut |_| Ok(())).unwrap(), rivals_capture::Next::End);
+    // And the process plays it (here: records it again, into a directory).
+    let again = s.path.join("again");
+    let out = Command::new(bin("rivals-camera")).args(["--mcap", file.to_str().unwrap(), "--camera", "omni", "--record-raw", again.to_str().unwrap(), "--frames", "4"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("recorded 4 raw frames of raw-frame recording"));
+}

@@ -32,8 +32,11 @@ struct Args {
     /// Directory of raw frames (camera.toml + frame-NNNNNN.yuyv|mjpg) instead of a device.
     #[arg(long)]
     dir: Option<PathBuf>,
-    /// Play the directory in a loop.
-    #[arg(long = "loop", requires = "dir")]
+    /// An MCAP file of raw frames (what `--record-raw FILE.mcap` writes) instead of a device.
+    #[arg(long, conflicts_with_all = ["device", "dir"])]
+    mcap: Option<PathBuf>,
+    /// Play the directory or MCAP file in a loop.
+    #[arg(long = "loop")]
     looped: bool,
     /// An emulated robot: play DIR/<agent>-<camera> (looped) with DIR's omni calibration,
     /// synthesizing DIR first if it is not there (the four cameras share it).
@@ -60,7 +63,7 @@ struct Args {
     /// Fail when no frame arrives within this many seconds.
     #[arg(long, default_value_t = 2.0)]
     timeout_s: f64,
-    /// Store every raw frame in this directory (a directory --dir can play).
+    /// Store every raw frame here: a directory (--dir plays it) or FILE.mcap (--mcap plays it).
     #[arg(long)]
     record_raw: Option<PathBuf>,
     /// Frames to record with --record-raw outside a run, or to synthesize (--synthesize, --emulated).
@@ -83,11 +86,12 @@ fn parse_format(s: &str) -> Result<PixelFormat, String> {
 
 impl Args {
     fn setup(&self) -> anyhow::Result<CameraSetup> {
-        let input = match (&self.device, &self.dir, &self.emulated) {
-            (Some(device), None, None) => CameraInput::Device(V4l2Options { device: device.clone(), format: self.format, width: self.width, height: self.height, fps: self.fps }),
-            (None, Some(dir), None) => CameraInput::Dir { dir: dir.clone(), looped: self.looped },
-            (None, None, Some(root)) => CameraInput::Emulated { root: root.clone(), frames: u32::try_from(self.frames)?, seed: self.seed },
-            _ => bail!("give the camera: --device /dev/videoN, --dir DIR or --emulated DIR"),
+        let input = match (&self.device, &self.dir, &self.mcap, &self.emulated) {
+            (Some(device), None, None, None) => CameraInput::Device(V4l2Options { device: device.clone(), format: self.format, width: self.width, height: self.height, fps: self.fps }),
+            (None, Some(dir), None, None) => CameraInput::Dir { dir: dir.clone(), looped: self.looped },
+            (None, None, Some(path), None) => CameraInput::Mcap { path: path.clone(), looped: self.looped },
+            (None, None, None, Some(root)) => CameraInput::Emulated { root: root.clone(), frames: u32::try_from(self.frames)?, seed: self.seed },
+            _ => bail!("give the camera: --device /dev/videoN, --dir DIR, --mcap FILE or --emulated DIR"),
         };
         if !(self.timeout_s.is_finite() && self.timeout_s > 0.0) {
             bail!("--timeout-s {}: must be a positive number of seconds", self.timeout_s);

@@ -2,7 +2,7 @@
 //! [`CameraFrame`](rivals_contract::CameraFrame) image.
 //!
 //! ```text
-//!  FrameSource (V4L2 mmap stream │ directory of raw frames) ──► raw YUYV / MJPEG bytes
+//!  FrameSource (V4L2 mmap stream │ directory or MCAP of raw frames) ──► raw YUYV / MJPEG bytes
 //!      ──► Converter: decode + resize (front) or unwarp (omni, by its calibration), one pass,
 //!          written straight into the caller's buffer (the loaned sample)
 //! ```
@@ -14,6 +14,7 @@ pub mod calibration;
 pub mod convert;
 mod error;
 pub mod format;
+pub mod mcap_raw;
 pub mod mjpeg;
 pub mod source;
 pub mod synth;
@@ -23,4 +24,5 @@ pub use calibration::OmniCalibration;
 pub use convert::{Converter, Geometry};
 pub use error::{CaptureError, Invalid};
 pub use format::{PixelFormat, StreamFormat};
-pub use source::{Captured, DirSource, FrameSource, Next, RawDirWriter, SourceSpec, record_raw};
+pub use mcap_raw::{McapRawWriter, McapSource};
+pub use source::{Captured, DirSource, FrameSource, Next, RawDirWriter, RawSink, SourceSpec, record_raw};

@@ -194,6 +194,13 @@ mod tests {
 pub enum SourceSpec {
     /// A V4L2 camera.
     V4l2(crate::v4l2::V4l2Options),
+    /// An MCAP file of raw frames ([`crate::mcap_raw`]), played once or in a loop.
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// Start over at the end.
+        looped: bool,
+    },
     /// A directory of raw frames, played once or in a loop.
     Dir {
         /// The directory.
@@ -209,20 +216,60 @@ impl SourceSpec {
         Ok(match self {
             SourceSpec::V4l2(options) => Box::new(crate::v4l2::V4l2Source::open(options)?),
             SourceSpec::Dir { dir, looped } => Box::new(DirSource::open(dir, *looped)?),
+            SourceSpec::Mcap { path, looped } => Box::new(crate::McapSource::open(path, *looped)?),
         })
     }
 }
 
-/// Captures `frames` raw frames of `source` into `dir` without a run (`rivals-camera
-/// --record-raw DIR` outside a launch); returns how many were written.
-pub fn record_raw(source: &mut dyn FrameSource, dir: &Path, frames: u64, timeout: Duration) -> Result<u64, CaptureError> {
-    let mut writer = RawDirWriter::create(dir, source.format())?;
-    while writer.written() < frames {
-        match source.next_frame(timeout, &mut |raw| writer.write(raw.data))? {
+/// Where raw frames are stored: a directory, or an MCAP file (a path ending in `.mcap`).
+pub enum RawSink {
+    /// A directory [`DirSource`] plays.
+    Dir(RawDirWriter),
+    /// An MCAP file [`crate::McapSource`] plays.
+    Mcap(crate::McapRawWriter),
+}
+
+impl RawSink {
+    /// Creates the sink `path` names, for frames of `format`.
+    pub fn create(path: &Path, format: StreamFormat) -> Result<RawSink, CaptureError> {
+        Ok(if path.extension().is_some_and(|e| e == "mcap") { RawSink::Mcap(crate::McapRawWriter::create(path, format)?) } else { RawSink::Dir(RawDirWriter::create(path, format)?) })
+    }
+
+    /// Appends one raw frame.
+    pub fn write(&mut self, data: &[u8], capture_ns: u64) -> Result<(), CaptureError> {
+        match self {
+            RawSink::Dir(w) => w.write(data),
+            RawSink::Mcap(w) => w.write(data, capture_ns),
+        }
+    }
+
+    /// Frames written.
+    pub fn written(&self) -> u64 {
+        match self {
+            RawSink::Dir(w) => w.written(),
+            RawSink::Mcap(w) => w.written(),
+        }
+    }
+
+    /// Completes the sink (an MCAP file gets its summary); returns the frames written.
+    pub fn finish(self) -> Result<u64, CaptureError> {
+        match self {
+            RawSink::Dir(w) => Ok(w.written()),
+            RawSink::Mcap(w) => w.finish(),
+        }
+    }
+}
+
+/// Captures `frames` raw frames of `source` into `path` (a directory, or an `.mcap` file)
+/// without a run (`rivals-camera --record-raw PATH` outside a launch); returns how many were written.
+pub fn record_raw(source: &mut dyn FrameSource, path: &Path, frames: u64, timeout: Duration) -> Result<u64, CaptureError> {
+    let mut sink = RawSink::create(path, source.format())?;
+    while sink.written() < frames {
+        match source.next_frame(timeout, &mut |raw| sink.write(raw.data, raw.capture_ns))? {
             Next::Frame => {}
             Next::End => break,
             Next::Timeout => return Err(CaptureError::Unsupported(format!("{}: no frame within {timeout:?}", source.describe()))),
         }
     }
-    Ok(writer.written())
+    sink.finish()
 }

@@ -11,7 +11,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use rivals_capture::{Converter, FrameSource, Geometry, Next, RawDirWriter, SourceSpec};
+use rivals_capture::{Converter, FrameSource, Geometry, Next, RawSink, SourceSpec};
 use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Percept, TrialEvent, TrialEventKind, topics};
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Kind, Node, NodeError, Output, Ports, Settings};
 
@@ -25,7 +25,7 @@ pub struct CameraOptions {
     /// A frame must arrive within this long, else the node fails (a silent camera is reported,
     /// not waited on forever).
     pub timeout: Duration,
-    /// Also store every raw frame here (`--record-raw`).
+    /// Also store every raw frame here (`--record-raw`: a directory, or a file ending in `.mcap`).
     pub record_raw: Option<PathBuf>,
     /// An emulated robot: synthesize its raw frames into this directory first, unless there
     /// (see [`rivals_capture::synth::ensure`]).
@@ -55,6 +55,13 @@ pub enum CameraInput {
     Dir {
         /// The directory.
         dir: PathBuf,
+        /// Start over at its end.
+        looped: bool,
+    },
+    /// An MCAP file of raw frames.
+    Mcap {
+        /// The file.
+        path: PathBuf,
         /// Start over at its end.
         looped: bool,
     },
@@ -94,6 +101,7 @@ impl CameraSetup {
         match &self.input {
             CameraInput::Device(options) => SourceSpec::V4l2(options.clone()),
             CameraInput::Dir { dir, looped } => SourceSpec::Dir { dir: dir.clone(), looped: *looped },
+            CameraInput::Mcap { path, looped } => SourceSpec::Mcap { path: path.clone(), looped: *looped },
             CameraInput::Emulated { root, .. } => SourceSpec::Dir { dir: rivals_capture::synth::camera_dir(root, self.agent, self.camera), looped: true },
         }
     }
@@ -163,7 +171,7 @@ pub struct CameraNode {
     geometry: GeometrySpec,
     provided: Option<Box<dyn FrameSource>>,
     opened: Option<(Box<dyn FrameSource>, Converter)>,
-    recorder: Option<RawDirWriter>,
+    recorder: Option<RawSink>,
     clock: FrameClock,
     published: u64,
     run_end: Option<u64>,
@@ -234,7 +242,7 @@ impl Node for CameraNode {
             self.clock.period_ns = period.as_nanos() as u64;
         }
         if let Some(dir) = &self.options.record_raw {
-            self.recorder = Some(RawDirWriter::create(dir, source.format()).map_err(|e| NodeError::logic(format!("--record-raw: {e}")))?);
+            self.recorder = Some(RawSink::create(dir, source.format()).map_err(|e| NodeError::logic(format!("--record-raw: {e}")))?);
         }
         converter.prepare();
         self.opened = Some((source, converter));
@@ -255,7 +263,7 @@ impl Node for CameraNode {
         let mut failed: Option<NodeError> = None;
         let next = source.next_frame(self.options.timeout, &mut |raw| {
             if let Some(r) = recorder.as_mut() {
-                r.write(raw.data)?;
+                r.write(raw.data, raw.capture_ns)?;
             }
             let frame = clock.number(raw.capture_ns);
             let meta = CameraFrameMeta { agent, camera, width, height, capture_ns: raw.capture_ns };
@@ -283,9 +291,13 @@ impl Node for CameraNode {
     }
 
     fn stop<I: Io>(&mut self, _io: &mut I, _ended: Ended) -> Result<String, NodeError> {
+        let recorded = match self.recorder.take() {
+            Some(sink) => Some(sink.finish().map_err(|e| NodeError::logic(format!("--record-raw: {e}")))?),
+            None => None,
+        };
         let Some((source, _)) = &self.opened else { return Ok(format!("camera {}/{}: not started", self.options.agent.name(), self.options.camera.name())) };
         let f = source.format();
-        let raw = self.recorder.as_ref().map_or(String::new(), |r| format!(", {} raw frames recorded", r.written()));
+        let raw = recorded.map_or(String::new(), |n| format!(", {n} raw frames recorded"));
         Ok(format!(
             "camera {}/{}: {} frames published from {} ({:?} {}x{}), {} renumbered{raw}",
             self.options.agent.name(),
