@@ -10,11 +10,38 @@ use super::{Context, ExperimentError, Section, check, fig13};
 /// Module sets of the table: label and `--use-modules` value.
 const SETS: [(&str, &str); 3] = [("LM0", "0"), ("LM1", "1"), ("LM0+LM1", "0,1")];
 
+/// The modules of `set` (a `--use-modules` value) that may act with these experience counts:
+/// those with `threshold` experiences or more, or all of them if none has (as
+/// `LearningSystem::act` decides).
+fn acting(set: &str, counts: &[u64], threshold: u64) -> Vec<usize> {
+    let members: Vec<usize> = set.split(',').filter_map(|m| m.parse().ok()).filter(|m| *m < counts.len()).collect();
+    let mature: Vec<usize> = members.iter().copied().filter(|m| counts[*m] >= threshold).collect();
+    if mature.is_empty() { members } else { mature }
+}
+
+/// Why a cell cannot measure what its label says, if it cannot: a set of two modules where only
+/// one may act is that one module; a set whose only acting module never learnt is a random agent.
+fn degenerate(agent: &str, label: &str, set: &str, counts: &[u64], threshold: u64) -> Option<String> {
+    let members = set.split(',').count();
+    let acts = acting(set, counts, threshold);
+    if members > 1 && acts.len() == 1 {
+        let m = acts[0];
+        let others: Vec<String> = set.split(',').filter_map(|x| x.parse::<usize>().ok()).filter(|x| *x != m && *x < counts.len()).map(|x| format!("module {x} has {} < {threshold} experiences", counts[x])).collect();
+        return Some(format!("{agent} {label} acts as LM{m} ({})", others.join(", ")));
+    }
+    if acts.iter().all(|m| counts[*m] == 0) {
+        return Some(format!("{agent} {label} is an empty table (random actions)"));
+    }
+    None
+}
+
 /// One row of `table1.csv`.
 #[derive(serde::Serialize)]
 struct CellRow<'a> {
     passer_modules: &'a str,
     interceptor_modules: &'a str,
+    /// Seeds in which the cell cannot measure what its label says (see `degenerate`).
+    degenerate_seeds: usize,
     trials: usize,
     passer: usize,
     interceptor: usize,
@@ -28,6 +55,8 @@ struct Cell {
     interceptor: usize,
     draw: usize,
     runs: usize,
+    /// Seeds in which this cell is degenerate.
+    degenerate: usize,
 }
 
 impl Cell {
@@ -46,12 +75,16 @@ impl Cell {
 /// Trains (or reuses Fig. 13's runs), evaluates every combination; returns the section.
 pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let trained = fig13::train(cx)?;
+    let threshold = rivals_learning::LearningConfig::default().min_acting_experiences;
     let mut jobs = Vec::new();
     let mut cells = Vec::new();
     let mut missing = Vec::new();
+    let mut counts = Vec::new();
+    let mut degenerate_notes = Vec::new();
     for (s, dir) in trained.iter().enumerate() {
         let seed = s as u32 + 1;
         let modules = [module_experiences(dir, "passer")?, module_experiences(dir, "interceptor")?];
+        counts.push((seed, modules.clone()));
         for (pi, (_, pm)) in SETS.iter().enumerate() {
             for (ii, (_, im)) in SETS.iter().enumerate() {
                 let exists = |have: &[u64], set: &str| set.split(',').all(|m| m.parse::<usize>().is_ok_and(|m| m < have.len()));
@@ -67,15 +100,20 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
                     passer: AgentSpec::new(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("passer"), "--eval", "--use-modules", pm]),
                     interceptor: AgentSpec::new(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("interceptor"), "--eval", "--use-modules", im]),
                 });
-                cells.push((pi, ii));
+                let why: Vec<String> = [degenerate("passer", SETS[pi].0, pm, &modules[0], threshold), degenerate("interceptor", SETS[ii].0, im, &modules[1], threshold)].into_iter().flatten().collect();
+                if !why.is_empty() {
+                    degenerate_notes.push(format!("seed {seed}, {} vs {}: {}", SETS[pi].0, SETS[ii].0, why.join("; ")));
+                }
+                cells.push((pi, ii, !why.is_empty()));
             }
         }
     }
     missing.dedup();
     let dirs = cx.ws.run(&format!("table1: {} evaluation runs", jobs.len()), &jobs, &cx.bar)?;
     let mut table = [[Cell::default(); 3]; 3];
-    for (dir, (pi, ii)) in dirs.iter().zip(&cells) {
+    for (dir, (pi, ii, is_degenerate)) in dirs.iter().zip(&cells) {
         let c = &mut table[*pi][*ii];
+        c.degenerate += *is_degenerate as usize;
         for o in outcomes(dir)? {
             match o.as_str() {
                 "passer" => c.passer += 1,
@@ -93,11 +131,12 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
         let _ = write!(md, "| **{pl}** |");
         for (ii, (il, _)) in SETS.iter().enumerate() {
             let c = table[pi][ii];
-            rows.push(CellRow { passer_modules: pl, interceptor_modules: il, trials: c.n(), passer: c.passer, interceptor: c.interceptor, draw: c.draw });
+            rows.push(CellRow { passer_modules: pl, interceptor_modules: il, degenerate_seeds: c.degenerate, trials: c.n(), passer: c.passer, interceptor: c.interceptor, draw: c.draw });
+            let mark = if c.degenerate > 0 { format!(" (degenerate in {} of {} seeds)", c.degenerate, c.runs) } else { String::new() };
             if c.n() == 0 {
                 let _ = write!(md, " n/a |");
             } else {
-                let _ = write!(md, " {} / {} / {} |", c.pct(c.passer), c.pct(c.interceptor), c.pct(c.draw));
+                let _ = write!(md, " {} / {} / {}{mark} |", c.pct(c.passer), c.pct(c.interceptor), c.pct(c.draw));
             }
         }
         md.push('\n');
@@ -106,10 +145,22 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     for m in &missing {
         let _ = writeln!(md, "\nCells needing a module that was never created are left out ({m}).");
     }
+    let _ = writeln!(md, "\nExperiences per module after training (a module acts once it has {threshold}; with fewer, a set containing it is the set without it):\n");
+    let _ = writeln!(md, "| seed | passer | interceptor |\n|---|---|---|");
+    for (seed, [p, i]) in &counts {
+        let _ = writeln!(md, "| {seed} | {p:?} | {i:?} |");
+    }
+    if !degenerate_notes.is_empty() {
+        let _ = writeln!(md, "\nDegenerate cells (they cannot measure what their label says; comparisons that rest on them only are left out of the checks below):\n");
+        for n in &degenerate_notes {
+            let _ = writeln!(md, "- {n}");
+        }
+    }
     let _ = writeln!(md, "\nPaper's claims, checked on these numbers:\n");
     let p = |pi: usize, ii: usize| table[pi][ii].rate(table[pi][ii].passer);
     let i = |pi: usize, ii: usize| table[pi][ii].rate(table[pi][ii].interceptor);
-    let ok = |pi: usize, ii: usize| table[pi][ii].n() > 0;
+    // A cell counts when it has trials and is not degenerate in every seed.
+    let ok = |pi: usize, ii: usize| table[pi][ii].n() > 0 && table[pi][ii].degenerate < table[pi][ii].runs;
     // The side that switches between its two modules beats the same side with one module.
     let mut passer_better = Vec::new();
     let mut interceptor_better = Vec::new();
@@ -133,4 +184,23 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
         check(&mut md, close, &format!("passer LM0+LM1 vs interceptor LM0 within 10 points of 59 / 23 / 18 % (measured {a:.0} / {b:.0} / {d:.0} %)"));
     }
     Ok(Section { title: "Table I: frozen agents with restricted module sets".into(), markdown: md })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_module_below_the_acting_threshold_makes_its_set_degenerate() {
+        // The interceptor of the audit: module 1 with 542 experiences never acts.
+        assert_eq!(acting("0,1", &[9000, 542], 2000), vec![0]);
+        assert_eq!(degenerate("interceptor", "LM0+LM1", "0,1", &[9000, 542], 2000).unwrap(), "interceptor LM0+LM1 acts as LM0 (module 1 has 542 < 2000 experiences)");
+        assert_eq!(degenerate("interceptor", "LM0+LM1", "0,1", &[9000, 2500], 2000), None, "both may act");
+        // Alone, an immature module acts (nothing else may): it is a real, if weak, agent ...
+        assert_eq!(acting("1", &[9000, 542], 2000), vec![1]);
+        assert_eq!(degenerate("interceptor", "LM1", "1", &[9000, 542], 2000), None);
+        // ... unless it never learnt anything.
+        assert_eq!(degenerate("passer", "LM1", "1", &[9000, 0], 2000).unwrap(), "passer LM1 is an empty table (random actions)");
+        assert_eq!(degenerate("passer", "LM0", "0", &[9000, 0], 2000), None);
+    }
 }
