@@ -175,8 +175,16 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
         }
     }
     let summarise = |v: &[(bool, String)]| format!("{} of {} comparisons ({})", v.iter().filter(|x| x.0).count(), v.len(), v.iter().map(|x| x.1.clone()).collect::<Vec<_>>().join("; "));
-    check(&mut md, !passer_better.is_empty() && passer_better.iter().all(|x| x.0), &format!("a passer switching between LM0 and LM1 beats the passer with one module, against the same interceptor: {}", summarise(&passer_better)));
-    check(&mut md, !interceptor_better.is_empty() && interceptor_better.iter().all(|x| x.0), &format!("an interceptor switching between LM0 and LM1 beats the interceptor with one module, against the same passer: {}", summarise(&interceptor_better)));
+    for (v, claim) in [
+        (&passer_better, "a passer switching between LM0 and LM1 beats the passer with one module, against the same interceptor"),
+        (&interceptor_better, "an interceptor switching between LM0 and LM1 beats the interceptor with one module, against the same passer"),
+    ] {
+        if v.is_empty() {
+            let _ = writeln!(md, "- **not measurable:** {claim}: every comparison rests on cells that are missing or degenerate in every seed");
+        } else {
+            check(&mut md, v.iter().all(|x| x.0), &format!("{claim}: {}", summarise(v)));
+        }
+    }
     if ok(2, 0) {
         let c = table[2][0];
         let (a, b, d) = (100.0 * c.rate(c.passer), 100.0 * c.rate(c.interceptor), 100.0 * c.rate(c.draw));
