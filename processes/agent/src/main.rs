@@ -47,6 +47,9 @@ struct Args {
     /// Longest a macro action lasts before it is re-chosen, frames.
     #[arg(long, default_value_t = 60)]
     max_macro_frames: u32,
+    /// Experiences a module needs before it may act (default: the learning system's, 2000).
+    #[arg(long)]
+    min_acting_experiences: Option<u64>,
     /// Also write every decision to `$RIVALS_RUN_DIR/agents/<agent>.decisions.csv`.
     #[arg(long)]
     trace: bool,
@@ -60,6 +63,6 @@ fn main() -> ExitCode {
     // The parsers above admit only known names.
     let (agent, policy, actions) = (Agent::from_name(&a.role), Policy::from_name(&a.policy, a.period), ActionSet::from_name(&a.actions));
     let (Some(agent), Some(policy), Some(actions)) = (agent, policy, actions) else { return ExitCode::from(2) };
-    let options = AgentOptions { actions, modules: a.modules, eval: a.eval, use_modules: a.use_modules, resume: a.resume, checkpoint_every: a.checkpoint_every, max_macro_frames: a.max_macro_frames, trace: a.trace, ..AgentOptions::new(agent, policy) };
+    let options = AgentOptions { actions, modules: a.modules, eval: a.eval, use_modules: a.use_modules, resume: a.resume, checkpoint_every: a.checkpoint_every, max_macro_frames: a.max_macro_frames, trace: a.trace, min_acting_experiences: a.min_acting_experiences, ..AgentOptions::new(agent, policy) };
     rivals_bus::run(AgentNode::new(options), &a.runner)
 }

@@ -115,6 +115,12 @@ impl LearningSystem {
         Ok(())
     }
 
+    /// Sets the experiences a module needs before it may act (an ablation knob, see
+    /// [`LearningConfig::min_acting_experiences`]).
+    pub fn set_min_acting_experiences(&mut self, experiences: u64) {
+        self.config.min_acting_experiences = experiences;
+    }
+
     /// Freezes learning and exploration (evaluation) or resumes them.
     pub fn set_frozen(&mut self, frozen: bool) {
         self.frozen = frozen;

@@ -38,6 +38,9 @@ pub struct AgentOptions {
     pub max_macro_frames: u32,
     /// Also record every decision.
     pub trace: bool,
+    /// Experiences a module needs before it may act (`None`: the learning system's default);
+    /// for ablations of that rule (issue 15, finding 3).
+    pub min_acting_experiences: Option<u64>,
 }
 
 impl AgentOptions {
@@ -54,6 +57,7 @@ impl AgentOptions {
             checkpoint_every: 100,
             max_macro_frames: 60,
             trace: false,
+            min_acting_experiences: None,
         }
     }
 }
@@ -133,6 +137,9 @@ impl AgentNode {
                 None => fresh_learner(o.agent, o.actions, o.modules, o.max_macro_frames, seed).map_err(NodeError::logic)?.system().clone(),
             };
             system.set_frozen(o.eval);
+            if let Some(n) = o.min_acting_experiences {
+                system.set_min_acting_experiences(n);
+            }
             if !o.use_modules.is_empty() {
                 system.set_usable_modules(&o.use_modules).map_err(NodeError::logic)?;
             }
