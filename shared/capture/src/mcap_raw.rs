@@ -77,9 +77,7 @@ pub struct McapSource {
     path: PathBuf,
     format: StreamFormat,
     frames: Vec<Vec<u8>>,
-    next: usize,
-    played: u64,
-    looped: bool,
+    playlist: crate::source::Playlist,
 }
 
 impl McapSource {
@@ -99,7 +97,8 @@ impl McapSource {
             frames.push(message.data.into_owned());
         }
         let format = format.ok_or_else(|| mcap_error(path, format!("no {ENCODING} messages (not a raw-frame recording)")))?;
-        Ok(McapSource { path: path.to_path_buf(), format, frames, next: 0, played: 0, looped })
+        let playlist = crate::source::Playlist::new(frames.len(), looped);
+        Ok(McapSource { path: path.to_path_buf(), format, frames, playlist })
     }
 
     /// Frames in the file.
@@ -130,16 +129,8 @@ impl FrameSource for McapSource {
     }
 
     fn next_frame(&mut self, _timeout: Duration, take: &mut dyn FnMut(Captured<'_>) -> Result<(), CaptureError>) -> Result<Next, CaptureError> {
-        if self.next == self.frames.len() {
-            if !self.looped {
-                return Ok(Next::End);
-            }
-            self.next = 0;
-        }
-        let index = self.played;
-        take(Captured { data: &self.frames[self.next], capture_ns: rivals_contract::monotonic_ns(), index })?;
-        self.next += 1;
-        self.played += 1;
+        let Some((at, index)) = self.playlist.advance() else { return Ok(Next::End) };
+        take(Captured { data: &self.frames[at], capture_ns: rivals_contract::monotonic_ns(), index })?;
         Ok(Next::Frame)
     }
 

@@ -42,6 +42,36 @@ pub trait FrameSource {
     fn describe(&self) -> String;
 }
 
+/// Which recorded frame comes next: in order, once or in a loop (the file sources' cursor).
+#[derive(Debug, Clone)]
+pub(crate) struct Playlist {
+    len: usize,
+    next: usize,
+    played: u64,
+    looped: bool,
+}
+
+impl Playlist {
+    pub(crate) fn new(len: usize, looped: bool) -> Playlist {
+        Playlist { len, next: 0, played: 0, looped }
+    }
+
+    /// The position of the next frame and its index among the frames played so far; `None`
+    /// at the end of a playlist that does not loop.
+    pub(crate) fn advance(&mut self) -> Option<(usize, u64)> {
+        if self.next == self.len {
+            if !self.looped || self.len == 0 {
+                return None;
+            }
+            self.next = 0;
+        }
+        let at = (self.next, self.played);
+        self.next += 1;
+        self.played += 1;
+        Some(at)
+    }
+}
+
 /// The name of a directory's stream settings file.
 pub const CAMERA_TOML: &str = "camera.toml";
 
@@ -51,9 +81,7 @@ pub struct DirSource {
     dir: PathBuf,
     format: StreamFormat,
     files: Vec<PathBuf>,
-    next: usize,
-    played: u64,
-    looped: bool,
+    playlist: Playlist,
     buffer: Vec<u8>,
 }
 
@@ -79,7 +107,8 @@ impl DirSource {
         if files.is_empty() {
             return Err(CaptureError::config(dir, format!("no *.{ext} frames (camera.toml says format = {:?})", format.format)));
         }
-        Ok(DirSource { dir: dir.to_path_buf(), format, files, next: 0, played: 0, looped, buffer: Vec::new() })
+        let playlist = Playlist::new(files.len(), looped);
+        Ok(DirSource { dir: dir.to_path_buf(), format, files, playlist, buffer: Vec::new() })
     }
 
     /// Number of frame files.
@@ -99,19 +128,11 @@ impl FrameSource for DirSource {
     }
 
     fn next_frame(&mut self, _timeout: Duration, take: &mut dyn FnMut(Captured<'_>) -> Result<(), CaptureError>) -> Result<Next, CaptureError> {
-        if self.next == self.files.len() {
-            if !self.looped {
-                return Ok(Next::End);
-            }
-            self.next = 0;
-        }
-        let path = &self.files[self.next];
+        let Some((at, index)) = self.playlist.advance() else { return Ok(Next::End) };
+        let path = &self.files[at];
         self.buffer.clear();
         let mut file = std::fs::File::open(path).map_err(|e| CaptureError::io(path, e))?;
         std::io::Read::read_to_end(&mut file, &mut self.buffer).map_err(|e| CaptureError::io(path, e))?;
-        self.next += 1;
-        let index = self.played;
-        self.played += 1;
         take(Captured { data: &self.buffer, capture_ns: rivals_contract::monotonic_ns(), index })?;
         Ok(Next::Frame)
     }
