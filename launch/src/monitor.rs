@@ -26,6 +26,17 @@ pub struct TrialResult {
     pub outcome: Outcome,
     /// Frames the trial lasted.
     pub frames: u32,
+    /// The receiver that got the ball on a passer success (0 left, 1 right).
+    pub receiver: Option<u8>,
+}
+
+/// `left`, `right` or empty, as `trials.csv` writes a receiver.
+pub fn receiver_name(receiver: Option<u8>) -> &'static str {
+    match receiver {
+        Some(0) => "left",
+        Some(1) => "right",
+        _ => "",
+    }
 }
 
 /// Everything the monitor saw.
@@ -42,7 +53,7 @@ pub struct TrialLog {
 impl TrialLog {
     /// The trials as `trials.csv` rows.
     pub fn rows(&self) -> impl DoubleEndedIterator<Item = TrialRow> + '_ {
-        self.trials.iter().map(|t| TrialRow { trial: t.trial, outcome: t.outcome.name().to_string(), frames: t.frames })
+        self.trials.iter().map(|t| TrialRow { trial: t.trial, outcome: t.outcome.name().to_string(), frames: t.frames, receiver: receiver_name(t.receiver).to_string() })
     }
 
     /// Rates `(passer, interceptor, draw)` over the last `WINDOW` trials up to index `end`.
@@ -203,7 +214,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, journal: Option<PathBu
             let kind = e.kind().map_err(|w| MonitorError::Malformed(format!("trial {}: {w}", e.trial)))?;
             if kind == TrialEventKind::End {
                 let outcome = e.outcome().map_err(|w| MonitorError::Malformed(format!("trial {}: {w}", e.trial)))?;
-                log.trials.push(TrialResult { trial: e.trial, outcome, frames: e.frames });
+                log.trials.push(TrialResult { trial: e.trial, outcome, frames: e.frames, receiver: (e.receiver < 2).then_some(e.receiver) });
                 append_journal(&journal, &log)?;
                 bar.set_position(log.trials.len() as u64);
                 bar.set_message(rates_message(&log));

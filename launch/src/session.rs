@@ -147,7 +147,12 @@ fn resumed_run(path: &Path) -> Result<Start, SessionError> {
     let mut log = TrialLog::default();
     for row in read_trials(path)?.into_iter().filter(|r| r.trial <= trial) {
         let outcome = Outcome::from_name(&row.outcome).ok_or_else(|| refuse(format!("trials.csv: trial {} has the outcome {:?}", row.trial, row.outcome)))?;
-        log.trials.push(TrialResult { trial: row.trial, outcome, frames: row.frames });
+        let receiver = match row.receiver.as_str() {
+            "left" => Some(0),
+            "right" => Some(1),
+            _ => None,
+        };
+        log.trials.push(TrialResult { trial: row.trial, outcome, frames: row.frames, receiver });
     }
     if log.trials.len() != trial as usize {
         return Err(refuse(format!("trials.csv holds {} of the {trial} trials before the last boundary", log.trials.len())));

@@ -91,6 +91,91 @@ pub fn mean_over(values: &[f64], from: usize, to: usize) -> f64 {
     s.iter().sum::<f64>() / s.len() as f64
 }
 
+/// Two-sided 95 % quantiles of Student's t for 1..=30 degrees of freedom.
+const T95: [f64; 30] = [
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074,
+    2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+];
+
+/// Mean of `values` and the half-width of its 95 % t-interval (NaN with fewer than two values;
+/// the normal quantile beyond 30 degrees of freedom). NaN values (a stage a run did not reach)
+/// are left out.
+pub fn t_interval(values: &[f64]) -> (f64, f64) {
+    let v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
+    let n = v.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = v.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (mean, f64::NAN);
+    }
+    let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    let t = T95.get(n - 2).copied().unwrap_or(1.96);
+    (mean, t * sd / (n as f64).sqrt())
+}
+
+/// `mean +- half` of [`t_interval`], two decimals (`-` when there is no value).
+pub fn fmt_interval(values: &[f64]) -> String {
+    match t_interval(values) {
+        (m, _) if m.is_nan() => "-".into(),
+        (m, h) if h.is_nan() => format!("{m:.2}"),
+        (m, h) => format!("{m:.2} +- {h:.2}"),
+    }
+}
+
+/// The module that acted in most frames of each trial, from `agents/<agent>.trials.csv`:
+/// `(trial, module)`, for trials in which a learner acted.
+pub fn acting_modules(run_dir: &Path, agent: &str) -> Result<Vec<(u32, usize)>, ExperimentError> {
+    let t = Table::read(&run_dir.join("agents").join(format!("{agent}.trials.csv")))?;
+    let columns: Vec<String> = (0..8).map(|i| format!("module{i}_frames")).take_while(|c| t.has(c)).collect();
+    let mut out = Vec::with_capacity(t.len());
+    for row in 0..t.len() {
+        let frames = columns.iter().map(|c| t.number(row, c)).collect::<Result<Vec<f64>, _>>()?;
+        let best = (0..frames.len()).filter(|&i| frames[i] > 0.0).max_by(|&a, &b| frames[a].total_cmp(&frames[b]).then(b.cmp(&a)));
+        if let Some(m) = best {
+            out.push((t.number(row, "trial")? as u32, m));
+        }
+    }
+    Ok(out)
+}
+
+/// The side the scripted interceptor blocked in each trial (`left`/`right`, from its records'
+/// `blocked` column), by trial number.
+pub fn blocked_sides(run_dir: &Path) -> Result<std::collections::HashMap<u32, String>, ExperimentError> {
+    let t = Table::read(&run_dir.join("agents").join("interceptor.trials.csv"))?;
+    let mut out = std::collections::HashMap::new();
+    for row in 0..t.len() {
+        let side = t.text(row, "blocked")?;
+        if !side.is_empty() {
+            out.insert(t.number(row, "trial")? as u32, side.to_string());
+        }
+    }
+    Ok(out)
+}
+
+/// The receiver of each passer success (`left`/`right`, from `trials.csv`), by trial number.
+pub fn pass_receivers(run_dir: &Path) -> Result<std::collections::HashMap<u32, String>, ExperimentError> {
+    Ok(read_trials(run_dir)?.into_iter().filter(|t| !t.receiver.is_empty()).map(|t| (t.trial, t.receiver)).collect())
+}
+
+/// True if an agent's second module specialises: among `acting` (trial, module) pairs in
+/// `trials`, the module acting most often differs between the two situations (`situation` of a
+/// trial: `left` or `right`), each seen in at least `min_trials` trials.
+pub fn specialises(acting: &[(u32, usize)], trials: std::ops::RangeInclusive<u32>, situation: &std::collections::HashMap<u32, String>, min_trials: usize) -> bool {
+    let mut counts: std::collections::BTreeMap<&str, [usize; 8]> = std::collections::BTreeMap::new();
+    for (trial, module) in acting.iter().filter(|(t, _)| trials.contains(t)) {
+        if let Some(side) = situation.get(trial) {
+            counts.entry(side.as_str()).or_default()[(*module).min(7)] += 1;
+        }
+    }
+    if counts.len() < 2 || counts.values().any(|c| c.iter().sum::<usize>() < min_trials) {
+        return false;
+    }
+    let top: std::collections::BTreeSet<usize> = counts.values().map(|c| (0..8).max_by_key(|&m| (c[m], std::cmp::Reverse(m))).unwrap_or(0)).collect();
+    top.len() > 1
+}
+
 /// Wilson 95% interval of `k` successes in `n` trials.
 pub fn wilson(k: usize, n: usize) -> (f64, f64) {
     if n == 0 {
@@ -125,6 +210,20 @@ mod tests {
         let (lo2, hi2) = wilson(590, 1000);
         assert!(hi2 - lo2 < hi - lo);
         assert_eq!(wilson(0, 0), (0.0, 1.0));
+    }
+
+    #[test]
+    fn t_intervals_and_specialisation() {
+        let (m, h) = t_interval(&[0.2, 0.4, 0.6]);
+        assert!((m - 0.4).abs() < 1e-12 && (h - 4.303 * 0.2 / 3f64.sqrt()).abs() < 1e-9, "{m} {h}");
+        assert!(t_interval(&[0.5]).1.is_nan());
+        assert_eq!(t_interval(&[f64::NAN, 0.5, 0.5]), (0.5, 0.0), "NaN values are left out");
+        let sides: std::collections::HashMap<u32, String> = (1..=40).map(|t| (t, if t % 2 == 0 { "left" } else { "right" }.to_string())).collect();
+        let by_side: Vec<(u32, usize)> = (1..=40).map(|t| (t, (t % 2) as usize)).collect();
+        assert!(specialises(&by_side, 1..=40, &sides, 10));
+        assert!(!specialises(&by_side, 1..=40, &sides, 30), "too few trials per side");
+        let one: Vec<(u32, usize)> = (1..=40).map(|t| (t, 0)).collect();
+        assert!(!specialises(&one, 1..=40, &sides, 5), "one module for both sides");
     }
 
     #[test]

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use super::data::{mean_over, outcomes, spread, window_rate};
+use super::data::{acting_modules, fmt_interval, mean_over, module_experiences, outcomes, pass_receivers, specialises, spread, window_rate};
 use super::jobs::{AgentSpec, Job};
 use super::{Context, Section, check, spread_series, write_spread_csv};
 use rivals::plot::{Chart, Series, line_chart};
@@ -13,15 +13,31 @@ use crate::ExperimentError;
 
 /// The training runs (also the starting point of Table I).
 pub fn jobs(cx: &Context) -> Vec<Job> {
-    (1..=cx.seeds)
+    cx.seed_list()
         .map(|seed| Job {
             run_id: cx.ws.run_id(&format!("f13-s{seed}")),
             trials: cx.trials,
             seed: seed as u64,
-            passer: AgentSpec::new(&["--policy", "learn", "--actions", "macro", "--modules", "2"]),
-            interceptor: AgentSpec::new(&["--policy", "learn", "--actions", "macro", "--modules", "2"]),
+            sim: Vec::new(),
+            passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--modules", "2"])),
+            interceptor: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--modules", "2"])),
         })
         .collect()
+}
+
+/// One seed's training run, summarised (`fig13_seeds.csv`).
+#[derive(serde::Serialize)]
+struct SeedRow {
+    seed: u32,
+    passer_first200: f64,
+    interceptor_first200: f64,
+    passer_last100: f64,
+    interceptor_last100: f64,
+    draw_last100: f64,
+    passer_specialised: bool,
+    interceptor_specialised: bool,
+    passer_module_experiences: String,
+    interceptor_module_experiences: String,
 }
 
 /// Runs (or reuses) the training runs; returns their directories.
@@ -51,13 +67,38 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let mean = |c: usize, a: usize, b: usize| mean_over(&curves[c].iter().map(|v| v.0).collect::<Vec<_>>(), a, b);
     let tail = n.saturating_sub(99).max(1);
     let head = 200.min(n);
-    let mut md = String::new();
-    let _ = writeln!(md, "Both agents learn from scratch with two modules and macro actions, {} trials, {} seed(s) (mean over seeds of the rate over the last 50 trials):\n", cx.trials, cx.seeds);
-    let _ = writeln!(md, "| trials | passer | interceptor | draw |\n|---|---|---|---|");
-    for (label, a, b) in [("1-200", 1, head), ("the last 100", tail, n), ("all", 1, n)] {
-        let _ = writeln!(md, "| {label} | {:.2} | {:.2} | {:.2} |", mean(0, a, b), mean(1, a, b), mean(2, a, b));
+    // Per seed: the rates over the first 200 and the last 100 trials, and whether each agent's
+    // second module specialises (its most acting module differs by the receiver the passer
+    // passes to, over the last 500 trials).
+    let mut seed_rows = Vec::new();
+    for (d, seed) in dirs.iter().zip(cx.seed_list()) {
+        let o = outcomes(d)?;
+        let rate = |k: &str, a: usize, b: usize| mean_over(&o.iter().map(|x| (x == k) as u8 as f64).collect::<Vec<_>>(), a, b);
+        let receivers = pass_receivers(d)?;
+        let last = (o.len().saturating_sub(499).max(1) as u32)..=o.len() as u32;
+        seed_rows.push(SeedRow {
+            seed,
+            passer_first200: rate("passer", 1, head),
+            interceptor_first200: rate("interceptor", 1, head),
+            passer_last100: rate("passer", tail, n),
+            interceptor_last100: rate("interceptor", tail, n),
+            draw_last100: rate("draw", tail, n),
+            passer_specialised: specialises(&acting_modules(d, "passer")?, last.clone(), &receivers, 5),
+            interceptor_specialised: specialises(&acting_modules(d, "interceptor")?, last, &receivers, 5),
+            passer_module_experiences: format!("{:?}", module_experiences(d, "passer")?),
+            interceptor_module_experiences: format!("{:?}", module_experiences(d, "interceptor")?),
+        });
     }
-    let _ = writeln!(md, "\n![fig13](fig13.png)\n\nPaper's claims, checked on these numbers:\n");
+    rivals::results::write_csv(&cx.out().join("fig13_seeds.csv"), &seed_rows)?;
+    let col = |f: fn(&SeedRow) -> f64| seed_rows.iter().map(f).collect::<Vec<f64>>();
+    let mut md = String::new();
+    let _ = writeln!(md, "Both agents learn from scratch with two modules and macro actions, {} trials, {} seed(s). Per seed, the outcome rates over the trials named; mean over seeds with its 95 % t-interval:\n", cx.trials, cx.seeds);
+    let _ = writeln!(md, "| trials | passer | interceptor | draw |\n|---|---|---|---|");
+    let _ = writeln!(md, "| 1-{head} | {} | {} | {} |", fmt_interval(&col(|r| r.passer_first200)), fmt_interval(&col(|r| r.interceptor_first200)), fmt_interval(&col(|r| 1.0 - r.passer_first200 - r.interceptor_first200)));
+    let _ = writeln!(md, "| the last 100 | {} | {} | {} |", fmt_interval(&col(|r| r.passer_last100)), fmt_interval(&col(|r| r.interceptor_last100)), fmt_interval(&col(|r| r.draw_last100)));
+    let spec = |f: fn(&SeedRow) -> bool| seed_rows.iter().filter(|r| f(r)).count();
+    let _ = writeln!(md, "\nA second module specialises (the module acting most differs by the receiver the passer passes to, last 500 trials) in {} of {} seeds for the passer and {} of {} for the interceptor; per-seed values in `fig13_seeds.csv`.", spec(|r| r.passer_specialised), seed_rows.len(), spec(|r| r.interceptor_specialised), seed_rows.len());
+    let _ = writeln!(md, "\n![fig13](fig13.png)\n\nPaper's claims, checked on these numbers (means over seeds):\n");
     check(&mut md, mean(1, 1, head) > mean(0, 1, head), &format!("the interceptor leads at first (trials 1-200: interceptor {:.2}, passer {:.2})", mean(1, 1, head), mean(0, 1, head)));
     let (p, i) = (mean(0, tail, n), mean(1, tail, n));
     check(&mut md, (p - i).abs() <= 0.10, &format!("both success rates end about equal, within 10 points (last 100 trials: passer {p:.2}, interceptor {i:.2})"));

@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use super::data::{mean_over, outcomes, spread, window_rate};
+use super::data::{acting_modules, blocked_sides, fmt_interval, mean_over, module_experiences, outcomes, specialises, spread, t_interval, window_rate};
 use super::jobs::{AgentSpec, Job};
 use super::{Context, Section, check, spread_series, write_spread_csv};
 use rivals::plot::{Chart, Series, line_chart};
@@ -21,12 +21,13 @@ const CONDITIONS: [(&str, &str, &str, &str); 4] = [
 /// The jobs of one condition.
 pub fn jobs(cx: &Context, cond: usize) -> Vec<Job> {
     let (_, name, modules, policy) = CONDITIONS[cond];
-    (1..=cx.seeds)
+    cx.seed_list()
         .map(|seed| Job {
             run_id: cx.ws.run_id(&format!("f8-{name}-s{seed}")),
             trials: cx.trials,
             seed: seed as u64,
-            passer: AgentSpec::new(&["--policy", "learn", "--actions", cx.passer_actions, "--modules", modules]),
+            sim: cx.sec4_sim(),
+            passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", cx.passer_actions, "--modules", modules])),
             interceptor: AgentSpec::new(&["--policy", policy]),
         })
         .collect()
@@ -37,16 +38,46 @@ pub fn all_jobs(cx: &Context) -> Vec<Job> {
     (0..CONDITIONS.len()).flat_map(|c| jobs(cx, c)).collect()
 }
 
-/// Runs (or reuses) the runs and writes `fig8.csv`, `fig8.png`; returns the report section.
+/// One seed's run of one condition, summarised.
+#[derive(serde::Serialize)]
+struct SeedRow {
+    condition: &'static str,
+    seed: u32,
+    stage1: f64,
+    stage2: f64,
+    stage3: f64,
+    all: f64,
+    /// The passer's acting module differs by the blocked side in stage 3.
+    specialised: bool,
+    module_experiences: String,
+}
+
+/// Runs (or reuses) the runs and writes `fig8.csv`, `fig8_seeds.csv`, `fig8.png`; returns the
+/// report section.
 pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let all = all_jobs(cx);
     let dirs = cx.ws.run(&format!("fig8: {} runs", all.len()), &all, &cx.bar)?;
     let per = cx.seeds as usize;
     let mut curves = Vec::new();
+    let mut seed_rows = Vec::new();
     for (c, chunk) in dirs.chunks(per).enumerate() {
         let mut seeds = Vec::new();
-        for d in chunk {
-            seeds.push(window_rate(&outcomes(d)?, "passer", 50));
+        for (d, seed) in chunk.iter().zip(cx.seed_list()) {
+            let curve = window_rate(&outcomes(d)?, "passer", 50);
+            let n = curve.len();
+            let specialised = CONDITIONS[c].2 != "1" && specialises(&acting_modules(d, "passer")?, 501..=n as u32, &blocked_sides(d)?, 10);
+            let experiences = module_experiences(d, "passer")?;
+            seed_rows.push(SeedRow {
+                condition: CONDITIONS[c].0,
+                seed,
+                stage1: mean_over(&curve, 1, 250),
+                stage2: mean_over(&curve, 251, 500),
+                stage3: mean_over(&curve, 501, n),
+                all: mean_over(&curve, 1, n),
+                specialised,
+                module_experiences: format!("{experiences:?}"),
+            });
+            seeds.push(curve);
         }
         curves.push((CONDITIONS[c].0, spread(&seeds)));
     }
@@ -58,23 +89,27 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let title = format!("Fig. 8: passer success rate (last 50 trials), {} seed(s)", cx.seeds);
     line_chart(&cx.out().join("fig8.png"), &Chart { title: &title, x_label: "trial", y_label: "passer success rate", y_range: Some((0.0, 1.0)), markers: vec![250.0, 500.0] }, &series)?;
 
-    // Stage means of the mean curve.
-    let means: Vec<Vec<f64>> = curves.iter().map(|(_, c)| c.iter().map(|v| v.0).collect()).collect();
-    let stage = |c: usize, a: usize, b: usize| mean_over(&means[c], a, b);
+    // Per condition and stage: the per-seed stage means.
+    let of = |c: usize, f: fn(&SeedRow) -> f64| seed_rows.iter().filter(|r| r.condition == CONDITIONS[c].0).map(f).collect::<Vec<f64>>();
+    const STAGES: [fn(&SeedRow) -> f64; 4] = [|r| r.stage1, |r| r.stage2, |r| r.stage3, |r| r.all];
+    let stage = |c: usize, k: usize| t_interval(&of(c, STAGES[k])).0;
     let mut md = String::new();
-    let _ = writeln!(md, "Passer learning with {} actions (`--actions {}`), {} trials, {} seed(s). Stage 1 = trials 1-250 (interceptor blocks right), stage 2 = 251-500 (blocks left), stage 3 = 501-{} (random side per trial). Mean over seeds of the success rate over the last 50 trials, averaged over each stage:\n", cx.passer_actions, cx.passer_actions, cx.trials, cx.seeds, cx.trials);
-    let _ = writeln!(md, "| condition | stage 1 | stage 2 | stage 3 | all trials |\n|---|---|---|---|---|");
+    let success = if cx.pass_success == "kick" { "kicked the ball without interception (`--pass-success kick`, the paper's definition)" } else { "the ball reached a receiver without interception (`--pass-success receiver`)" };
+    let _ = writeln!(md, "Passer learning with {} actions (`--actions {}`), {} trials, {} seed(s); success = {success}. Stage 1 = trials 1-250 (interceptor blocks right), stage 2 = 251-500 (blocks left), stage 3 = 501-{} (random side per trial). Per seed, the success rate over the last 50 trials averaged over each stage; the table gives the mean over seeds with its 95 % t-interval, and the seeds in which the passer's second module specialises (the module acting most in stage 3 differs by the blocked side):\n", cx.passer_actions, cx.passer_actions, cx.trials, cx.seeds, cx.trials);
+    let _ = writeln!(md, "| condition | stage 1 | stage 2 | stage 3 | all trials | second module specialises |\n|---|---|---|---|---|---|");
     for (c, (label, _)) in curves.iter().enumerate() {
-        let f = |v: f64| if v.is_nan() { "-".to_string() } else { format!("{v:.2}") };
-        let _ = writeln!(md, "| {label} | {} | {} | {} | {} |", f(stage(c, 1, 250)), f(stage(c, 251, 500)), f(stage(c, 501, n)), f(stage(c, 1, n)));
+        let rows: Vec<&SeedRow> = seed_rows.iter().filter(|r| r.condition == CONDITIONS[c].0).collect();
+        let spec = if CONDITIONS[c].2 == "1" { "-".to_string() } else { format!("{} of {}", rows.iter().filter(|r| r.specialised).count(), rows.len()) };
+        let _ = writeln!(md, "| {label} | {} | {} | {} | {} | {spec} |", fmt_interval(&of(c, |r| r.stage1)), fmt_interval(&of(c, |r| r.stage2)), fmt_interval(&of(c, |r| r.stage3)), fmt_interval(&of(c, |r| r.all)));
     }
-    let _ = writeln!(md, "\n![fig8](fig8.png)\n\nPaper's claims, checked on these numbers:\n");
+    rivals::results::write_csv(&cx.out().join("fig8_seeds.csv"), &seed_rows)?;
+    let _ = writeln!(md, "\n![fig8](fig8.png)\n\nPaper's claims, checked on these numbers (means over seeds):\n");
     // A stage the run did not reach does not count against the claim.
     let above = |a: f64, b: f64| a.is_nan() || b.is_nan() || a > b;
-    let s2 = n > 250 && above(stage(0, 251, 500), stage(1, 251, 500));
-    let s3 = above(stage(0, 501, n), stage(1, 501, n));
-    check(&mut md, s2 && s3, &format!("multi-module with schedule above monolithic with schedule after trial 250 (stage 2: {:.2} vs {:.2}, stage 3: {:.2} vs {:.2})", stage(0, 251, 500), stage(1, 251, 500), stage(0, 501, n), stage(1, 501, n)));
-    let overall: Vec<f64> = (0..4).map(|c| stage(c, 1, n)).collect();
+    let s2 = n > 250 && above(stage(0, 1), stage(1, 1));
+    let s3 = above(stage(0, 2), stage(1, 2));
+    check(&mut md, s2 && s3, &format!("multi-module with schedule above monolithic with schedule after trial 250 (stage 2: {:.2} vs {:.2}, stage 3: {:.2} vs {:.2})", stage(0, 1), stage(1, 1), stage(0, 2), stage(1, 2)));
+    let overall: Vec<f64> = (0..4).map(|c| stage(c, 3)).collect();
     let worst = overall.iter().copied().fold(f64::INFINITY, f64::min);
     check(&mut md, overall[3] <= worst + 0.05, &format!("multi-module without schedule is the worst or close to it (its mean {:.2}, the worst {:.2})", overall[3], worst));
     Ok(Section { title: "Fig. 8: learning under the schedule".into(), markdown: md })

@@ -1,6 +1,6 @@
 //! Fig. 9: the reliability signals of the passer's modules over time while the interceptor
 //! blocks left, then right. The passer is the one trained in Fig. 8's multi-module schedule
-//! condition (seed 1), frozen; the interceptor alternates sides every few trials.
+//! condition (its first seed), frozen; the interceptor alternates sides every few trials.
 
 use std::fmt::Write as _;
 
@@ -27,7 +27,8 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
         run_id: cx.ws.run_id("f9-eval"),
         trials: TRIALS,
         seed: 2000,
-        passer: AgentSpec::new(&["--policy", "learn", "--actions", cx.passer_actions, "--resume", &ckpt, "--eval", "--trace"]),
+        sim: cx.sec4_sim(),
+        passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", cx.passer_actions, "--resume", &ckpt, "--eval", "--trace"])),
         interceptor: AgentSpec::new(&["--policy", "alternate", "--period", &PERIOD.to_string()]),
     };
     let dir = cx.ws.run("fig9: evaluation", std::slice::from_ref(&eval), &cx.bar)?.remove(0);
@@ -78,7 +79,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
 
     // Which module acts in each stretch of one side, and how soon the leader changes after a change.
     let mut md = String::new();
-    let _ = writeln!(md, "The passer trained in Fig. 8's multi-module schedule run (seed 1, {} trials) is frozen and plays {TRIALS} trials against an interceptor that blocks left for {PERIOD} trials, then right, and so on. The passer has {n_modules} module(s).\n", cx.trials);
+    let _ = writeln!(md, "The passer trained in Fig. 8's multi-module schedule run (seed {}, {} trials) is frozen and plays {TRIALS} trials against an interceptor that blocks left for {PERIOD} trials, then right, and so on. The passer has {n_modules} module(s).\n", cx.first_seed, cx.trials);
     let _ = writeln!(md, "| trials | interceptor blocks | frames acted by each module |\n|---|---|---|");
     let mut leaders = Vec::new();
     let mut k = 0;

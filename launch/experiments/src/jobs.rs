@@ -34,6 +34,8 @@ pub struct Job {
     pub trials: u32,
     /// Seed of the run.
     pub seed: u64,
+    /// `rivals-sim` arguments (e.g. `--pass-success kick`).
+    pub sim: Vec<String>,
     /// Passer.
     pub passer: AgentSpec,
     /// Interceptor.
@@ -51,7 +53,7 @@ impl Job {
             args: None,
             run: RunSettings { mode: "lockstep".into(), seed: self.seed, trials: self.trials, ..RunSettings::default() },
             process: vec![
-                ProcessSpec::new("sim", "rivals-sim").ends_run(),
+                ProcessSpec::new("sim", "rivals-sim").args(&self.sim).ends_run(),
                 ProcessSpec::new("perception", "rivals-perception"),
                 agent("passer", &self.passer),
                 agent("interceptor", &self.interceptor),

@@ -101,39 +101,79 @@ pub struct ExperimentArgs {
     /// The experiment.
     #[arg(value_enum)]
     which: Which,
-    /// Seeds per condition (1..=N).
+    /// Seeds per condition.
     #[arg(long, default_value_t = 3)]
     seeds: u32,
+    /// The first seed: seeds `first-seed .. first-seed + seeds - 1`. The configuration was
+    /// chosen on seeds 1-5 (tuning seeds); report on others, e.g. `--first-seed 101`.
+    #[arg(long, default_value_t = 1)]
+    first_seed: u32,
     /// Learning trials per run.
     #[arg(long, default_value_t = 1500)]
     trials: u32,
     /// Evaluation trials per seed and cell of Table I.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 300)]
     eval_trials: u32,
+    /// Table I's evaluation: probability of a random action of the frozen agents (0 = greedy).
+    #[arg(long, default_value_t = 0.1)]
+    eval_epsilon: f64,
+    /// A learning setting KEY=VALUE for every learner of every run (repeatable; as
+    /// `rivals-agent --learning`), e.g. `initial_modules=2`.
+    #[arg(long, value_name = "KEY=VALUE")]
+    learning: Vec<String>,
     /// Output directory.
     #[arg(long, default_value = "experiments")]
     out: PathBuf,
     /// Runs at once (default: the number of cores).
     #[arg(long)]
     jobs: Option<usize>,
-    /// Passer action set in Fig. 8 and 9: `macro` (default) or `primitive` (the paper's Fig. 8).
-    #[arg(long, default_value = "macro", value_parser = ["macro", "primitive"])]
+    /// Passer action set in Fig. 8 and 9: `primitive` (the paper's Sec. IV, 61952 x 27) or
+    /// `macro` (the macro actions of Sec. V).
+    #[arg(long, default_value = "primitive", value_parser = ["macro", "primitive"])]
     passer_actions: String,
+    /// Passer success in Fig. 8 and 9 (`rivals-sim --pass-success`): `kick` (the paper's Fig. 8:
+    /// kicked without interception) or `receiver` (the ball reaches a receiver).
+    #[arg(long, default_value = "kick", value_parser = ["kick", "receiver"])]
+    pass_success: String,
 }
 
 /// Shared by every experiment.
 pub struct Context {
     ws: Workspace,
     seeds: u32,
+    first_seed: u32,
     trials: u32,
     eval_trials: u32,
+    eval_epsilon: f64,
+    learning: Vec<String>,
     passer_actions: &'static str,
+    pass_success: &'static str,
     bar: ProgressBar,
 }
 
 impl Context {
     fn out(&self) -> &Path {
         &self.ws.out
+    }
+
+    /// The seeds of every condition, in order.
+    fn seed_list(&self) -> impl Iterator<Item = u32> + '_ {
+        self.first_seed..self.first_seed + self.seeds
+    }
+
+    /// `rivals-agent` arguments of a learner: `base`, then every `--learning` setting.
+    fn learner(&self, base: &[&str]) -> Vec<String> {
+        base.iter().map(|s| s.to_string()).chain(self.learning.iter().flat_map(|l| ["--learning".to_string(), l.clone()])).collect()
+    }
+
+    /// The learning configuration every learner runs with.
+    fn learning_config(&self) -> Result<rivals_learning::LearningConfig, ExperimentError> {
+        rivals_learning::LearningConfig::default().with_overrides(&self.learning).map_err(|e| ExperimentError::Usage(format!("--learning: {e}")))
+    }
+
+    /// `rivals-sim` arguments of Sec. IV's runs (Fig. 8 and 9).
+    fn sec4_sim(&self) -> Vec<String> {
+        vec!["--pass-success".into(), self.pass_success.into()]
     }
 }
 
@@ -182,15 +222,31 @@ fn tag_of(out: &Path) -> String {
 
 /// Runs the experiments and writes `report.md` into the output directory; returns its path.
 pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
-    if args.seeds == 0 || args.trials == 0 || args.eval_trials == 0 {
-        return Err(ExperimentError::Usage("--seeds, --trials and --eval-trials must be at least 1".into()));
+    if args.seeds == 0 || args.trials == 0 || args.eval_trials == 0 || args.first_seed == 0 {
+        return Err(ExperimentError::Usage("--seeds, --first-seed, --trials and --eval-trials must be at least 1".into()));
+    }
+    if !(0.0..=1.0).contains(&args.eval_epsilon) {
+        return Err(ExperimentError::Usage(format!("--eval-epsilon {} is not in [0, 1]", args.eval_epsilon)));
     }
     std::fs::create_dir_all(&args.out).map_err(|source| ExperimentError::Io { path: args.out.clone(), source })?;
     let parallel = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).max(1);
     let bar = ProgressBar::with_draw_target(Some(0), if std::io::stderr().is_terminal() { ProgressDrawTarget::stderr_with_hz(4) } else { ProgressDrawTarget::hidden() });
     bar.set_style(ProgressStyle::with_template("[rivals] {bar:30.cyan/blue} {pos}/{len} runs  {msg}  ({elapsed})").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
     let passer_actions = if args.passer_actions == "primitive" { "primitive" } else { "macro" };
-    let cx = Context { ws: Workspace { out: args.out.clone(), parallel, tag: tag_of(&args.out) }, seeds: args.seeds, trials: args.trials, eval_trials: args.eval_trials, passer_actions, bar };
+    let pass_success = if args.pass_success == "kick" { "kick" } else { "receiver" };
+    let cx = Context {
+        ws: Workspace { out: args.out.clone(), parallel, tag: tag_of(&args.out) },
+        seeds: args.seeds,
+        first_seed: args.first_seed,
+        trials: args.trials,
+        eval_trials: args.eval_trials,
+        eval_epsilon: args.eval_epsilon,
+        learning: args.learning.clone(),
+        passer_actions,
+        pass_success,
+        bar,
+    };
+    cx.learning_config()?;
     let which: Vec<Which> = match args.which {
         Which::All => vec![Which::Fig8, Which::Fig13, Which::Fig9, Which::Table1],
         w => vec![w],
@@ -232,12 +288,15 @@ pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
     let mut report = String::from("# Rivals: reproduction of the paper's experiments\n\n");
     let _ = writeln!(
         report,
-        "Generated by `rivals experiment {}` ({} seed(s), {} trials, {} evaluation trials, {} runs at once) in {:.0} s. Every number comes from real multi-process runs (sim, perception, two agent processes on iceoryx2) under `runs/`; CSV data next to each plot. See docs/reproduction.md for the open choices.\n",
+        "Generated by `rivals experiment {}` ({} seed(s): {}-{}, {} trials, {} evaluation trials, {} runs at once{}) in {:.0} s. Every number comes from real multi-process runs (sim, perception, two agent processes on iceoryx2) under `runs/`; CSV data next to each plot, per-seed values in the `*_seeds.csv` files. Means over seeds are given with their 95 % t-interval (`mean +- half-width`). See docs/reproduction.md for the open choices.\n",
         format!("{:?}", args.which).to_lowercase(),
         cx.seeds,
+        cx.first_seed,
+        cx.first_seed + cx.seeds - 1,
         cx.trials,
         cx.eval_trials,
         parallel,
+        if cx.learning.is_empty() { String::new() } else { format!(", learning settings `{}`", cx.learning.join(" ")) },
         started.elapsed().as_secs_f64()
     );
     for s in &sections {

@@ -48,6 +48,21 @@ struct CellRow<'a> {
     draw: usize,
 }
 
+/// One seed's cell (`table1_seeds.csv`), with the module experience counts beside it.
+#[derive(serde::Serialize)]
+struct SeedCellRow {
+    seed: u32,
+    passer_modules: &'static str,
+    interceptor_modules: &'static str,
+    degenerate: bool,
+    trials: usize,
+    passer: usize,
+    interceptor: usize,
+    draw: usize,
+    passer_module_experiences: String,
+    interceptor_module_experiences: String,
+}
+
 /// Pooled counts of one cell.
 #[derive(Default, Clone, Copy)]
 struct Cell {
@@ -75,14 +90,14 @@ impl Cell {
 /// Trains (or reuses Fig. 13's runs), evaluates every combination; returns the section.
 pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let trained = fig13::train(cx)?;
-    let threshold = rivals_learning::LearningConfig::default().min_acting_experiences;
+    let threshold = cx.learning_config()?.min_acting_experiences;
+    let eval_epsilon = format!("eval_epsilon={}", cx.eval_epsilon);
     let mut jobs = Vec::new();
     let mut cells = Vec::new();
     let mut missing = Vec::new();
     let mut counts = Vec::new();
     let mut degenerate_notes = Vec::new();
-    for (s, dir) in trained.iter().enumerate() {
-        let seed = s as u32 + 1;
+    for (dir, seed) in trained.iter().zip(cx.seed_list()) {
         let modules = [module_experiences(dir, "passer")?, module_experiences(dir, "interceptor")?];
         counts.push((seed, modules.clone()));
         for (pi, (_, pm)) in SETS.iter().enumerate() {
@@ -97,35 +112,51 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
                     run_id: cx.ws.run_id(&format!("t1-s{seed}-p{pi}-i{ii}")),
                     trials: cx.eval_trials,
                     seed: 1000 + seed as u64,
-                    passer: AgentSpec::new(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("passer"), "--eval", "--use-modules", pm]),
-                    interceptor: AgentSpec::new(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("interceptor"), "--eval", "--use-modules", im]),
+                    sim: Vec::new(),
+                    passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("passer"), "--eval", "--use-modules", pm, "--learning", &eval_epsilon])),
+                    interceptor: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("interceptor"), "--eval", "--use-modules", im, "--learning", &eval_epsilon])),
                 });
                 let why: Vec<String> = [degenerate("passer", SETS[pi].0, pm, &modules[0], threshold), degenerate("interceptor", SETS[ii].0, im, &modules[1], threshold)].into_iter().flatten().collect();
                 if !why.is_empty() {
                     degenerate_notes.push(format!("seed {seed}, {} vs {}: {}", SETS[pi].0, SETS[ii].0, why.join("; ")));
                 }
-                cells.push((pi, ii, !why.is_empty()));
+                cells.push((seed, pi, ii, !why.is_empty()));
             }
         }
     }
     missing.dedup();
     let dirs = cx.ws.run(&format!("table1: {} evaluation runs", jobs.len()), &jobs, &cx.bar)?;
     let mut table = [[Cell::default(); 3]; 3];
-    for (dir, (pi, ii, is_degenerate)) in dirs.iter().zip(&cells) {
-        let c = &mut table[*pi][*ii];
-        c.degenerate += *is_degenerate as usize;
+    let mut seed_rows = Vec::new();
+    for (dir, (seed, pi, ii, is_degenerate)) in dirs.iter().zip(&cells) {
+        let mut one = Cell { runs: 1, degenerate: *is_degenerate as usize, ..Cell::default() };
         for o in outcomes(dir)? {
             match o.as_str() {
-                "passer" => c.passer += 1,
-                "interceptor" => c.interceptor += 1,
-                _ => c.draw += 1,
+                "passer" => one.passer += 1,
+                "interceptor" => one.interceptor += 1,
+                _ => one.draw += 1,
             }
         }
-        c.runs += 1;
+        let c = &mut table[*pi][*ii];
+        (c.passer, c.interceptor, c.draw, c.runs, c.degenerate) = (c.passer + one.passer, c.interceptor + one.interceptor, c.draw + one.draw, c.runs + 1, c.degenerate + one.degenerate);
+        let experiences = counts.iter().find(|(s, _)| s == seed).map(|(_, m)| m.clone()).unwrap_or_default();
+        seed_rows.push(SeedCellRow {
+            seed: *seed,
+            passer_modules: SETS[*pi].0,
+            interceptor_modules: SETS[*ii].0,
+            degenerate: *is_degenerate,
+            trials: one.n(),
+            passer: one.passer,
+            interceptor: one.interceptor,
+            draw: one.draw,
+            passer_module_experiences: format!("{:?}", experiences[0]),
+            interceptor_module_experiences: format!("{:?}", experiences[1]),
+        });
     }
+    rivals::results::write_csv(&cx.out().join("table1_seeds.csv"), &seed_rows)?;
     let mut rows = Vec::new();
     let mut md = String::new();
-    let _ = writeln!(md, "After the {} trials of Fig. 13's simultaneous learning, both agents are frozen (`--eval`: no learning, no exploration) and restricted to a module set (`--use-modules`); {} evaluation trials per seed and cell, pooled over {} seed(s). Each cell: passer / interceptor / draw rate with its Wilson 95% interval.\n", cx.trials, cx.eval_trials, cx.seeds);
+    let _ = writeln!(md, "After the {} trials of Fig. 13's simultaneous learning, both agents are frozen (`--eval`: no learning; a random action with probability {} instead of the greedy one, `eval_epsilon`) and restricted to a module set (`--use-modules`); {} evaluation trials per seed and cell, pooled over {} seed(s) (per-seed cells with the module experience counts in `table1_seeds.csv`). Each cell: passer / interceptor / draw rate with its Wilson 95% interval.\n", cx.trials, cx.eval_epsilon, cx.eval_trials, cx.seeds);
     let _ = writeln!(md, "| passer \\ interceptor | {} | {} | {} |\n|---|---|---|---|", SETS[0].0, SETS[1].0, SETS[2].0);
     for (pi, (pl, _)) in SETS.iter().enumerate() {
         let _ = write!(md, "| **{pl}** |");

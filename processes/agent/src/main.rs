@@ -47,9 +47,13 @@ struct Args {
     /// Longest a macro action lasts before it is re-chosen, frames.
     #[arg(long, default_value_t = 60)]
     max_macro_frames: u32,
-    /// Experiences a module needs before it may act (default: the learning system's, 2000).
-    #[arg(long)]
-    min_acting_experiences: Option<u64>,
+    /// A learning setting KEY=VALUE over the defaults (repeatable), e.g.
+    /// `min_acting_experiences=300`, `initial_modules=2`, `ties=random`, `prior.unseen=0.02`.
+    #[arg(long, value_name = "KEY=VALUE")]
+    learning: Vec<String>,
+    /// A task setting KEY=VALUE (repeatable): `passer_draw_reward=-0.5`, `aimed_approach=false`.
+    #[arg(long, value_name = "KEY=VALUE")]
+    task: Vec<String>,
     /// Also write every decision to `$RIVALS_RUN_DIR/agents/<agent>.decisions.csv`.
     #[arg(long)]
     trace: bool,
@@ -63,6 +67,6 @@ fn main() -> ExitCode {
     // The parsers above admit only known names.
     let (agent, policy, actions) = (Agent::from_name(&a.role), Policy::from_name(&a.policy, a.period), ActionSet::from_name(&a.actions));
     let (Some(agent), Some(policy), Some(actions)) = (agent, policy, actions) else { return ExitCode::from(2) };
-    let options = AgentOptions { actions, modules: a.modules, eval: a.eval, use_modules: a.use_modules, resume: a.resume, checkpoint_every: a.checkpoint_every, max_macro_frames: a.max_macro_frames, trace: a.trace, min_acting_experiences: a.min_acting_experiences, ..AgentOptions::new(agent, policy) };
+    let options = AgentOptions { actions, modules: a.modules, eval: a.eval, use_modules: a.use_modules, resume: a.resume, checkpoint_every: a.checkpoint_every, max_macro_frames: a.max_macro_frames, trace: a.trace, learning: a.learning, task: a.task, ..AgentOptions::new(agent, policy) };
     rivals_bus::run(AgentNode::new(options), &a.runner)
 }

@@ -6,9 +6,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use clap::builder::PossibleValuesParser;
 use rivals_bus::RunnerArgs;
 use rivals_nodes::{SimNode, SimOptions};
 use rivals_vision::SceneConfig;
+use rivals_world::PassSuccess;
 
 #[derive(Parser, Debug)]
 #[command(about = "Rivals world simulator")]
@@ -22,6 +24,10 @@ struct Args {
     /// Seed (default: the run's).
     #[arg(long)]
     seed: Option<u64>,
+    /// When the passer succeeds (overrides the scene's `world.pass_success`): `receiver` (the
+    /// ball reaches a receiver) or `kick` (kicked without interception, the paper's Fig. 8).
+    #[arg(long, value_parser = PossibleValuesParser::new(PassSuccess::NAMES))]
+    pass_success: Option<String>,
     /// Stop the run after this many frames (the trial in progress is cut; 0 = no limit).
     #[arg(long, default_value_t = 0)]
     frames: u64,
@@ -32,6 +38,12 @@ struct Args {
 fn main() -> ExitCode {
     rivals_bus::init_logging();
     let args = Args::parse();
-    let node = SceneConfig::load(args.scene.as_deref()).map(|cfg| SimNode::new(cfg, SimOptions { trials: args.trials, seed: args.seed, frames: args.frames }));
+    let node = SceneConfig::load(args.scene.as_deref()).map(|mut cfg| {
+        // The parser admits only known names.
+        if let Some(rule) = args.pass_success.as_deref().and_then(PassSuccess::from_name) {
+            cfg.world.pass_success = rule;
+        }
+        SimNode::new(cfg, SimOptions { trials: args.trials, seed: args.seed, frames: args.frames })
+    });
     rivals_bus::runner::main(node, &args.runner)
 }

@@ -15,7 +15,7 @@ use crate::system::LearningSystem;
 /// First bytes of every checkpoint file.
 pub const MAGIC: &[u8; 8] = b"RIVALSLS";
 /// Format version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 const HEADER_LEN: usize = 8 + 4 + 8 + 4;
 
 /// Why a checkpoint could not be saved or loaded. Every variant names the file.

@@ -45,6 +45,23 @@ impl Default for Exploration {
     }
 }
 
+/// How a gate chooses among modules whose reliabilities are equal (e.g. every module still
+/// empty, which scores every transition with the same prior).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Ties {
+    /// The lowest module index wins (deterministic; favours module 0 while modules are empty).
+    Lowest,
+    /// A uniformly random one among the tied modules (the learning system's random stream).
+    #[default]
+    Random,
+}
+
+impl Ties {
+    /// The names accepted in configuration files and on command lines.
+    pub const NAMES: [&'static str; 2] = ["lowest", "random"];
+}
+
 /// Configuration of a [`crate::LearningSystem`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -65,23 +82,33 @@ pub struct LearningConfig {
     pub hold: usize,
     /// Prior of unseen transitions.
     pub prior: Prior,
-    /// Modules that exist from the start (>= 1). Default 1.
+    /// Modules that exist from the start (>= 1). Default 2, all of `max_modules`: the paper's
+    /// modules exist and compete from the start (faithful); 1 with a larger `max_modules` is
+    /// the creation rule (ours; issue 15, finding 2).
     pub initial_modules: usize,
     /// Upper bound of the number of modules; 1 = the monolithic baseline. Default 2.
     pub max_modules: usize,
-    /// A new module is created when every module's mean prediction probability over the update
+    /// With fewer than `max_modules` modules, a new module is created when every module's mean prediction probability over the update
     /// window is below this, and the newest module has learnt at least `min_module_experiences`.
     /// Default 0.05 (the unseen prior: the newest module is as bad as an empty one).
     pub new_module_threshold: f64,
     /// Experiences the newest module needs before another module may be created. Default 8000
     /// (about 150 trials of macro steps), so modules are not split while everything is new.
     pub min_module_experiences: u64,
-    /// Experiences a module needs before the gate lets it act (until then it only learns; an
-    /// empty model predicts novel transitions as well as a trained one and would act at
-    /// random). If no usable module has that many, all usable ones may act. Default 2000.
+    /// Experiences a module needs before the gate lets it act (until then it only learns).
+    /// If no usable module has that many, all usable ones may act. Default 0: every module may
+    /// act, as in the paper. The creation rule used 2000 (ours): a module created late is empty,
+    /// predicts novel transitions as well as a trained one and would act at random.
     pub min_acting_experiences: u64,
+    /// Tie-breaking of both gates. Default random: modules that are all still empty share the
+    /// first experiences instead of module 0 taking them all.
+    pub ties: Ties,
     /// Action selection.
     pub exploration: Exploration,
+    /// Evaluation (frozen system): probability of a uniformly random action instead of the
+    /// greedy one. Default 0: greedy evaluation. A frozen greedy policy in a nearly
+    /// deterministic world can repeat one trial forever; a small value samples around it.
+    pub eval_epsilon: f64,
     /// Initial Q of pairs never tried (optimism drives exploration). Default 0.
     pub q_init: f64,
     /// Prioritised-sweeping backups (state updates) after each experience. Default 32.
@@ -103,11 +130,13 @@ impl Default for LearningConfig {
             update_window: 5,
             hold: 5,
             prior: Prior::default(),
-            initial_modules: 1,
+            initial_modules: 2,
             max_modules: 2,
             new_module_threshold: 0.05,
             min_module_experiences: 8000,
-            min_acting_experiences: 2000,
+            min_acting_experiences: 0,
+            ties: Ties::Random,
+            eval_epsilon: 0.0,
             exploration: Exploration::default(),
             q_init: 0.0,
             sweeps_per_step: 32,
@@ -119,9 +148,28 @@ impl Default for LearningConfig {
 }
 
 impl LearningConfig {
+    /// The defaults with `modules` modules, all present from the start (1 = the monolithic
+    /// baseline).
+    pub fn with_modules(modules: usize) -> Self {
+        LearningConfig { initial_modules: modules, max_modules: modules, ..Self::default() }
+    }
+
     /// The monolithic baseline: one module.
     pub fn monolithic() -> Self {
-        LearningConfig { initial_modules: 1, max_modules: 1, ..Self::default() }
+        Self::with_modules(1)
+    }
+
+    /// The creation rule this project used until 2026-12-15 (ours; the reported baseline of
+    /// issue 15's finding 2): one module at the start, another created when no module explains
+    /// the recent steps, ties to the lowest index, and a module acts only from 2000 experiences.
+    pub const CREATION_RULE: [&'static str; 3] = ["initial_modules=1", "ties=lowest", "min_acting_experiences=2000"];
+
+    /// This configuration with `key=value` settings applied in order, e.g. `initial_modules=2`,
+    /// `ties=random`, `prior.unseen=0.02` (see [`crate::settings::apply`]), then validated.
+    pub fn with_overrides<S: AsRef<str>>(&self, settings: &[S]) -> Result<LearningConfig, LearningError> {
+        let config = crate::settings::apply(self, settings)?;
+        config.validate()?;
+        Ok(config)
     }
 
     /// Checks every value; the error names the field.
@@ -145,6 +193,7 @@ impl LearningConfig {
             Exploration::EpsilonGreedy { epsilon } => check((0.0..=1.0).contains(&epsilon), "exploration.epsilon", "must be in [0, 1]")?,
             Exploration::Softmax { temperature } => check(temperature > 0.0 && temperature.is_finite(), "exploration.temperature", "must be > 0")?,
         }
+        check((0.0..=1.0).contains(&self.eval_epsilon), "eval_epsilon", "must be in [0, 1]")?;
         check(self.q_init.is_finite(), "q_init", "must be finite")?;
         check(self.sweep_threshold >= 0.0, "sweep_threshold", "must be >= 0")?;
         check(self.solve_tolerance > 0.0, "solve_tolerance", "must be > 0")?;
@@ -166,5 +215,19 @@ mod tests {
         assert!(bad.validate().unwrap_err().to_string().contains("initial_modules"));
         let bad = LearningConfig { exploration: Exploration::Softmax { temperature: 0.0 }, ..Default::default() };
         assert!(bad.validate().unwrap_err().to_string().contains("temperature"));
+    }
+
+    #[test]
+    fn settings_override_fields_and_bad_ones_are_named() {
+        let c = LearningConfig::default().with_overrides(&["initial_modules=2", "ties=random", "prior.unseen = 0.02", "min_acting_experiences=0"]).unwrap();
+        assert_eq!((c.initial_modules, c.ties, c.prior.unseen, c.min_acting_experiences), (2, Ties::Random, 0.02, 0));
+        assert_eq!(c.gamma, LearningConfig::default().gamma, "other fields keep their values");
+        let err = |s: &str| LearningConfig::default().with_overrides(&[s]).unwrap_err().to_string();
+        assert!(err("windows=3").contains("unknown key `windows`"), "{}", err("windows=3"));
+        assert!(err("ties=sometimes").contains("ties=sometimes"), "{}", err("ties=sometimes"));
+        assert!(err("hold=-1").contains("hold=-1"));
+        assert!(err("gamma").contains("KEY=VALUE"));
+        assert!(err("gamma.x=1").contains("not a table"));
+        assert!(err("initial_modules=5").contains("initial_modules"), "validated after applying");
     }
 }

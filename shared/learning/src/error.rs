@@ -12,6 +12,14 @@ pub enum LearningError {
         /// The rule it breaks.
         rule: &'static str,
     },
+    /// A `key=value` setting (e.g. `rivals-agent --learning` or `--task`) could not be applied.
+    #[error("setting `{setting}`: {message}")]
+    Setting {
+        /// The setting as given.
+        setting: String,
+        /// Why it was refused (unknown key, wrong type, out of range).
+        message: String,
+    },
     /// The state-action space is empty or too large.
     #[error("state-action space {n_states} x {n_actions} is empty or too large")]
     Space {

@@ -8,12 +8,18 @@
 //! Windows are cut at trial boundaries: at a trial's start the past part holds fewer than T
 //! steps, at its end ([`DelayBuffer::flush`]) the future part does; the product runs over the
 //! steps that exist. Reliabilities are kept as logs (`lambda * sum p`), which orders modules
-//! exactly like the products and cannot overflow. Ties go to the lowest module index.
+//! exactly like the products and cannot overflow. Ties go to the lowest module index or to a
+//! random one among the tied ([`crate::config::Ties`]).
+//!
+//! A module created while steps are in a window joins those steps with the score an empty
+//! module gives every transition (the prior's `unseen`), through `add_module`.
 
 use std::collections::VecDeque;
 
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::config::Ties;
 use crate::model::Experience;
 
 /// Execution-time gate: who acts, with hysteresis.
@@ -41,8 +47,15 @@ impl ExecutionGate {
         }
     }
 
-    /// `log g_exec_i = lambda * sum p_i(t)` over the window, for `n` modules (modules created
-    /// after some steps were recorded count those steps as 0).
+    /// A module was created: the steps in the window get `score` for it (what it would have
+    /// predicted then, empty).
+    pub fn add_module(&mut self, score: f64) {
+        for p in &mut self.history {
+            p.push(score);
+        }
+    }
+
+    /// `log g_exec_i = lambda * sum p_i(t)` over the window, for `n` modules.
     pub fn log_reliabilities(&self, n: usize) -> Vec<f64> {
         let mut g = vec![0.0; n];
         for p in &self.history {
@@ -58,6 +71,12 @@ impl ExecutionGate {
     /// With an empty window (trial start, before the first transition), the module selected last
     /// keeps acting, without a hold; with no earlier choice, the lowest usable index acts.
     pub fn select(&mut self, usable: &[bool]) -> usize {
+        self.select_by(usable, argmax_masked)
+    }
+
+    /// As [`ExecutionGate::select`], with `pick(log_reliabilities, usable)` choosing among the
+    /// modules when the window decides (e.g. [`argmax_ties`] with random tie-breaking).
+    pub fn select_by(&mut self, usable: &[bool], pick: impl FnOnce(&[f64], &[bool]) -> usize) -> usize {
         if self.history.is_empty() {
             return match self.selected {
                 Some(s) if usable.get(s).copied().unwrap_or(false) => s,
@@ -71,7 +90,7 @@ impl ExecutionGate {
             }
         }
         let g = self.log_reliabilities(usable.len());
-        let best = argmax_masked(&g, usable);
+        let best = pick(&g, usable);
         if self.selected != Some(best) {
             self.selected = Some(best);
             // This step is the first of the H steps the new choice is held.
@@ -106,6 +125,17 @@ pub fn argmax_masked(values: &[f64], allowed: &[bool]) -> usize {
         }
     }
     best.map(|(i, _)| i).unwrap_or(0)
+}
+
+/// Index of the largest value among those allowed, ties broken by `ties` (a random one draws
+/// from `rng`, and only when there is a tie).
+pub fn argmax_ties(values: &[f64], allowed: &[bool], ties: Ties, rng: &mut impl Rng) -> usize {
+    let best = argmax_masked(values, allowed);
+    if ties == Ties::Lowest {
+        return best;
+    }
+    let tied: Vec<usize> = (0..values.len()).filter(|&i| allowed.get(i).copied().unwrap_or(false) && values[i] == values[best]).collect();
+    if tied.len() > 1 { tied[rng.random_range(0..tied.len())] } else { best }
 }
 
 /// An experience waiting for its update-time window to complete.
@@ -170,6 +200,14 @@ impl DelayBuffer {
             self.past.pop_front();
         }
         Assignable { experience: oldest.experience, step: oldest.step, p_sum, window_len }
+    }
+
+    /// A module was created: every step in the buffer (past and waiting) gets `score` for it,
+    /// what it would have predicted then, empty.
+    pub fn add_module(&mut self, score: f64) {
+        for p in self.past.iter_mut().chain(self.pending.iter_mut().map(|x| &mut x.p)) {
+            p.push(score);
+        }
     }
 
     /// Ends a trial: assigns every waiting experience with the future that exists, then empties.
@@ -284,5 +322,40 @@ mod tests {
         assert_eq!(rest.iter().map(|a| a.step).collect::<Vec<_>>(), vec![7, 8, 9]);
         assert_eq!(rest[2].window_len, 4, "step 9: past 6, 7, 8 plus itself");
         assert!(b.is_empty());
+    }
+
+    #[test]
+    fn ties_go_to_the_lowest_index_or_to_any_tied_module_at_random() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (values, allowed) = ([0.5, 0.5, 0.1, 0.5], [true, true, true, false]);
+        assert_eq!(argmax_ties(&values, &allowed, Ties::Lowest, &mut rng), 0);
+        let mut seen = [0; 4];
+        for _ in 0..200 {
+            seen[argmax_ties(&values, &allowed, Ties::Random, &mut rng)] += 1;
+        }
+        assert!(seen[0] > 50 && seen[1] > 50, "both tied modules win sometimes: {seen:?}");
+        assert_eq!((seen[2], seen[3]), (0, 0), "a lower value and a masked module never win");
+        // Without a tie the random rule is the plain argmax.
+        assert_eq!(argmax_ties(&[0.1, 0.7], &[true, true], Ties::Random, &mut rng), 1);
+    }
+
+    #[test]
+    fn a_module_created_mid_window_scores_the_earlier_steps_as_an_empty_module() {
+        let mut b = DelayBuffer::new(2);
+        for step in 0..3 {
+            b.push(pending(step, vec![0.9]));
+        }
+        b.add_module(0.05);
+        let a = b.push(pending(3, vec![0.9, 0.4])).expect("step 1's window is complete");
+        assert_eq!(a.step, 1);
+        // Window 0..=3: steps 0-2 scored 0.05 for the new module, step 3 0.4.
+        assert_eq!(a.window_len, 4);
+        assert!((a.p_sum[1] - (3.0 * 0.05 + 0.4)).abs() < 1e-12, "{:?}", a.p_sum);
+        let mut g = ExecutionGate::new(3, 1, 1.0);
+        g.record(&[0.9]);
+        g.add_module(0.05);
+        g.record(&[0.9, 0.4]);
+        assert!((g.log_reliabilities(2)[1] - 0.45).abs() < 1e-12);
     }
 }

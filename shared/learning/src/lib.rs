@@ -16,6 +16,7 @@
 //! ```
 
 pub mod checkpoint;
+pub mod settings;
 pub mod error;
 mod config;
 mod explore;
@@ -26,9 +27,9 @@ mod system;
 
 pub use checkpoint::CheckpointError;
 pub use error::LearningError;
-pub use config::{Exploration, LearningConfig, Prior};
+pub use config::{Exploration, LearningConfig, Prior, Ties};
 pub use explore::{greedy, select_action};
-pub use gate::{Assignable, DelayBuffer, ExecutionGate, Pending, argmax_masked};
+pub use gate::{Assignable, DelayBuffer, ExecutionGate, Pending, argmax_masked, argmax_ties};
 pub use model::{Experience, ForwardModel, Outcome, Pair, TERMINAL};
 pub use planner::{Planner, SolveStats};
 pub use system::{Decision, LearningSystem, Module};

@@ -6,9 +6,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::LearningError;
-use crate::config::LearningConfig;
+use crate::config::{Exploration, LearningConfig};
 use crate::explore::select_action;
-use crate::gate::{Assignable, DelayBuffer, ExecutionGate, Pending, argmax_masked};
+use crate::gate::{Assignable, DelayBuffer, ExecutionGate, Pending, argmax_ties};
 use crate::model::{Experience, ForwardModel};
 use crate::planner::{Planner, SolveStats};
 
@@ -115,10 +115,16 @@ impl LearningSystem {
         Ok(())
     }
 
-    /// Sets the experiences a module needs before it may act (an ablation knob, see
-    /// [`LearningConfig::min_acting_experiences`]).
-    pub fn set_min_acting_experiences(&mut self, experiences: u64) {
-        self.config.min_acting_experiences = experiences;
+    /// Replaces the configuration of a system that has learnt already (e.g. a checkpoint run
+    /// with another acting threshold or tie rule). The module bound cannot change: the gate
+    /// state and the usable-module mask are sized by it.
+    pub fn reconfigure(&mut self, config: LearningConfig) -> Result<(), LearningError> {
+        config.validate()?;
+        if config.max_modules != self.config.max_modules {
+            return Err(LearningError::Config { field: "max_modules", rule: "cannot change once the system exists" });
+        }
+        self.config = config;
+        Ok(())
     }
 
     /// Freezes learning and exploration (evaluation) or resumes them.
@@ -156,10 +162,13 @@ impl LearningSystem {
         let target = if n < self.config.max_modules && nobody_explains && newest_mature {
             self.modules.push(Module::new(self.n_states, self.n_actions, self.config.q_init));
             self.assignments.push(0);
+            // The steps still in a window meet the new module as what it was: empty.
+            self.delay.add_module(self.config.prior.unseen);
+            self.gate.add_module(self.config.prior.unseen);
             n
         } else {
             let log_g: Vec<f64> = (0..n).map(|i| self.config.lambda * a.p_sum.get(i).copied().unwrap_or(0.0)).collect();
-            argmax_masked(&log_g, &vec![true; n])
+            argmax_ties(&log_g, &vec![true; n], self.config.ties, &mut self.rng)
         };
         self.learn(target, &a.experience);
     }
@@ -187,9 +196,15 @@ impl LearningSystem {
         // trained one and would act at random.
         let mature: Vec<bool> = (0..n).map(|i| usable[i] && self.assignments[i] >= self.config.min_acting_experiences).collect();
         let usable = if mature.iter().any(|m| *m) { mature } else { usable };
-        let module = self.gate.select(&usable);
+        let (ties, rng) = (self.config.ties, &mut self.rng);
+        let module = self.gate.select_by(&usable, |g, u| argmax_ties(g, u, ties, rng));
         let q = self.modules[module].planner.q_row(state);
-        let action = select_action(q, &self.config.exploration, !self.frozen, &mut self.rng) as u32;
+        let action = if self.frozen {
+            let rule = Exploration::EpsilonGreedy { epsilon: self.config.eval_epsilon };
+            select_action(q, &rule, self.config.eval_epsilon > 0.0, &mut self.rng) as u32
+        } else {
+            select_action(q, &self.config.exploration, true, &mut self.rng) as u32
+        };
         Ok(Decision { action, module, log_reliability: self.gate.log_reliabilities(n) })
     }
 
@@ -225,5 +240,33 @@ impl LearningSystem {
             m.model.rebuild_indices();
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A system whose one module learnt that action 0 of state 0 pays.
+    fn taught(eval_epsilon: f64) -> LearningSystem {
+        let config = LearningConfig { eval_epsilon, ..LearningConfig::monolithic() };
+        let mut s = LearningSystem::new(config, 2, 4, 5).unwrap();
+        for _ in 0..20 {
+            s.observe(Experience { state: 0, action: 0, reward: 1.0, next: None, tau: 1 }).unwrap();
+            s.end_trial();
+        }
+        s.set_frozen(true);
+        s
+    }
+
+    #[test]
+    fn frozen_evaluation_is_greedy_unless_an_eval_epsilon_is_set() {
+        let mut greedy = taught(0.0);
+        assert!((0..200).all(|_| greedy.act(0).unwrap().action == 0));
+        let mut noisy = taught(0.5);
+        let other = (0..200).filter(|_| noisy.act(0).unwrap().action != 0).count();
+        // Half the actions are random, three quarters of those differ from the greedy one.
+        assert!((50..=100).contains(&other), "{other} of 200 actions were not the greedy one");
+        assert_eq!(noisy.assignments(), &[20], "a frozen system does not learn");
     }
 }

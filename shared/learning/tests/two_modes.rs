@@ -1,7 +1,7 @@
 //! A synthetic environment whose transition law switches between two known modes at known
 //! times. Once learnt, the gate must follow the true mode; a monolithic learner must do worse.
 
-use rivals_learning::{Exploration, Experience, LearningConfig, LearningSystem};
+use rivals_learning::{Exploration, Experience, LearningConfig, LearningSystem, Ties};
 
 const S: u32 = 30;
 const A: u32 = 3;
@@ -91,4 +91,26 @@ fn the_gate_follows_the_true_mode_and_beats_a_monolithic_learner() {
     let (pm, p1) = (mean_p(&eval), mean_p(&mono_eval));
     eprintln!("acting model's mean prediction probability: multi-module {pm:.3}, monolithic {p1:.3}");
     assert!(pm > p1 + 0.3, "acting model's prediction: multi-module {pm:.3}, monolithic {p1:.3}");
+}
+
+/// Modules that exist from the start, all empty, tie on every transition: with random
+/// tie-breaking both learn from the first steps; with the lowest index module 0 takes them all.
+#[test]
+fn modules_present_from_the_start_share_the_first_experiences_only_with_random_ties() {
+    let first_steps = |ties: Ties| {
+        let cfg = LearningConfig { ties, min_acting_experiences: 0, ..config(2) };
+        let mut system = LearningSystem::new(cfg, S, A, 11).unwrap();
+        let mut s = 0;
+        for _ in 0..60 {
+            let d = system.act(s).unwrap();
+            let next = step(0, s, d.action);
+            system.observe(Experience { state: s, action: d.action, reward: 0.0, next: Some(next), tau: 1 }).unwrap();
+            s = next;
+        }
+        system.assignments().to_vec()
+    };
+    let lowest = first_steps(Ties::Lowest);
+    assert_eq!(lowest[1], 0, "lowest index: module 1 never wins a tie ({lowest:?})");
+    let random = first_steps(Ties::Random);
+    assert!(random[0] > 0 && random[1] > 0, "random ties: both modules learn ({random:?})");
 }

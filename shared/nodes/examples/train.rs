@@ -1,10 +1,10 @@
 //! In-process training with no IPC, for quick experiments with rewards and controls:
-//! `cargo run --release -p rivals-pipeline --example train -- [trials] [seed] [passer] [interceptor] [modules]`
+//! `cargo run --release -p rivals-nodes --example train -- [trials] [seed] [passer] [interceptor] [modules]`
 //! where passer is `learn|approach|pass-left|pass-right|pass-random|still` and interceptor
 //! `learn|block-left|block-right|random|schedule|still`. Prints the outcomes of every 100 trials,
-//! then 100 frozen (greedy) trials. Learning knobs from the environment, for quick sweeps:
-//! `GAMMA`, `EPS`, `THRESH` (new-module threshold), `MINEXP`, `ACTEXP`, `LAMBDA`, `UWIN`
-//! (update window), `INIT` (initial modules), `MACRO` (max macro frames), `ACTIONS=primitive`.
+//! then 100 frozen (greedy) trials. From the environment, for quick sweeps: `LEARNING` (learning
+//! settings, as `rivals-agent --learning`: `LEARNING="gamma=0.95 ties=random"`), `MACRO` (max
+//! macro frames), `ACTIONS=primitive`, `PASS=kick` (the kick success rule).
 
 use rivals_contract::{Agent, Outcome};
 use rivals_learning::{LearningConfig, LearningSystem};
@@ -24,15 +24,9 @@ fn brain(agent: Agent, p: Policy, seed: u64, modules: usize) -> Brain {
         let set = if prim { ActionSet::Primitive } else { ActionSet::Macro };
         let (s, a) = set.space(agent).unwrap();
         let env = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
-        let mut config = LearningConfig { initial_modules: 1, max_modules: modules, ..LearningConfig::default() };
-        config.gamma = env("GAMMA", config.gamma);
-        config.new_module_threshold = env("THRESH", config.new_module_threshold);
-        config.min_module_experiences = env("MINEXP", config.min_module_experiences as f64) as u64;
-        config.lambda = env("LAMBDA", config.lambda);
-        config.update_window = env("UWIN", config.update_window as f64) as usize;
-        config.min_acting_experiences = env("ACTEXP", config.min_acting_experiences as f64) as u64;
-        config.initial_modules = env("INIT", 1.0) as usize;
-        config.exploration = rivals_learning::Exploration::EpsilonGreedy { epsilon: env("EPS", 0.1) };
+        // LEARNING="key=value key=value": learning settings, as `rivals-agent --learning`.
+        let settings: Vec<String> = std::env::var("LEARNING").unwrap_or_default().split_whitespace().map(String::from).collect();
+        let config = LearningConfig::with_modules(modules).with_overrides(&settings).unwrap();
         Learner::new(LearningSystem::new(config, s, a, seed).unwrap(), !prim, env("MACRO", 60.0) as u32)
     });
     Brain::new(agent, p, learner, seed).unwrap()
@@ -46,7 +40,11 @@ fn main() {
     let modules: usize = arg(5, "2").parse().unwrap();
     let passer = brain(Agent::Passer, policy(&arg(3, "learn")), seed, modules);
     let interceptor = brain(Agent::Interceptor, policy(&arg(4, "learn")), seed, modules);
-    let mut p = Pipeline::new(SceneConfig::default(), seed, passer, interceptor).unwrap();
+    let mut scene = SceneConfig::default();
+    if std::env::var("PASS").is_ok_and(|v| v == "kick") {
+        scene.world.pass_success = rivals_world::PassSuccess::Kick;
+    }
+    let mut p = Pipeline::new(scene, seed, passer, interceptor).unwrap();
     let started = std::time::Instant::now();
     let mut window = [0u32; 4];
     let mut timeouts = 0;

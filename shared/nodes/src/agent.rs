@@ -6,9 +6,9 @@
 use std::path::PathBuf;
 
 use rivals_contract::{Agent, Command, Outcome, Percept, TrialEvent, TrialEventKind, topics};
-use rivals_learning::checkpoint;
+use rivals_learning::{LearningConfig, checkpoint};
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Settings};
-use rivals_policy::{ActionSet, Brain, Learner, Policy, agent_seed, fresh_learner};
+use rivals_policy::{ActionSet, Brain, Learner, Policy, Task, agent_seed, fresh_learner_with};
 
 use serde::{Deserialize, Serialize};
 
@@ -38,9 +38,12 @@ pub struct AgentOptions {
     pub max_macro_frames: u32,
     /// Also record every decision.
     pub trace: bool,
-    /// Experiences a module needs before it may act (`None`: the learning system's default);
-    /// for ablations of that rule (issue 15, finding 3).
-    pub min_acting_experiences: Option<u64>,
+    /// Learning-configuration settings `key=value` applied over the defaults (or over a
+    /// resumed checkpoint's configuration), e.g. `min_acting_experiences=300`, `ties=random`;
+    /// see [`rivals_learning::LearningConfig::with_overrides`].
+    pub learning: Vec<String>,
+    /// Task settings `key=value` (rewards, the approach macro), see [`rivals_policy::Task`].
+    pub task: Vec<String>,
 }
 
 impl AgentOptions {
@@ -57,7 +60,8 @@ impl AgentOptions {
             checkpoint_every: 100,
             max_macro_frames: 60,
             trace: false,
-            min_acting_experiences: None,
+            learning: Vec::new(),
+            task: Vec::new(),
         }
     }
 }
@@ -74,7 +78,7 @@ struct AgentState<B> {
 }
 
 const STATE_MAGIC: &[u8; 8] = b"RIVALSAG";
-const STATE_VERSION: u32 = 1;
+const STATE_VERSION: u32 = 2;
 
 /// The agent node.
 pub struct AgentNode {
@@ -132,14 +136,17 @@ impl AgentNode {
                     if s.n_states() != n_states || s.n_actions() != n_actions {
                         return Err(NodeError::logic(format!("{}: checkpoint is for {} x {}, this agent needs {n_states} x {n_actions}", path.display(), s.n_states(), s.n_actions())));
                     }
+                    let config = s.config().with_overrides(&o.learning).map_err(|e| NodeError::logic(format!("--learning: {e}")))?;
+                    let mut s = s;
+                    s.reconfigure(config).map_err(NodeError::logic)?;
                     s
                 }
-                None => fresh_learner(o.agent, o.actions, o.modules, o.max_macro_frames, seed).map_err(NodeError::logic)?.system().clone(),
+                None => {
+                    let config = LearningConfig::with_modules(o.modules).with_overrides(&o.learning).map_err(|e| NodeError::logic(format!("--learning: {e}")))?;
+                    fresh_learner_with(o.agent, o.actions, config, o.max_macro_frames, seed).map_err(NodeError::logic)?.system().clone()
+                }
             };
             system.set_frozen(o.eval);
-            if let Some(n) = o.min_acting_experiences {
-                system.set_min_acting_experiences(n);
-            }
             if !o.use_modules.is_empty() {
                 system.set_usable_modules(&o.use_modules).map_err(NodeError::logic)?;
             }
@@ -147,7 +154,8 @@ impl AgentNode {
         } else {
             None
         };
-        Brain::new(o.agent, o.policy, learner, seed).map_err(NodeError::logic)
+        let task = Task::with_settings(&o.task).map_err(|e| NodeError::logic(format!("--task: {e}")))?;
+        Ok(Brain::new(o.agent, o.policy, learner, seed).map_err(NodeError::logic)?.with_task(task))
     }
 
     /// Saves the agent's state at boundary `trial` (after the trial's records are written).

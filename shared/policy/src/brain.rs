@@ -7,7 +7,7 @@ use rivals_contract::{Agent, Command, MAX_MODULES, NONE_U16, Percept};
 
 use crate::PolicyError;
 use crate::control;
-use crate::learner::{Learner, terminal_reward};
+use crate::learner::{Learner, Task};
 
 /// What drives an agent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -137,6 +137,7 @@ pub struct Brain {
     current: TrialRecord,
     last: Option<TrialRecord>,
     digest: u64,
+    task: Task,
 }
 
 fn fnv(hash: &mut u64, bytes: &[u8]) {
@@ -173,7 +174,18 @@ impl Brain {
             _ => {}
         }
         let learner = if policy == Policy::Learn { learner } else { None };
-        Ok(Brain { agent, policy, learner, rng: ChaCha8Rng::seed_from_u64(seed), block_left: false, trial: 0, current: TrialRecord::default(), last: None, digest: 0xcbf29ce484222325 })
+        Ok(Brain { agent, policy, learner, rng: ChaCha8Rng::seed_from_u64(seed), block_left: false, trial: 0, current: TrialRecord::default(), last: None, digest: 0xcbf29ce484222325, task: Task::default() })
+    }
+
+    /// This brain with `task`'s rewards and approach (the default task otherwise).
+    pub fn with_task(mut self, task: Task) -> Brain {
+        self.task = task;
+        self
+    }
+
+    /// The task it learns.
+    pub fn task(&self) -> &Task {
+        &self.task
     }
 
     /// Checks a deserialised brain against the agent and policy it must be, and rebuilds its
@@ -238,7 +250,7 @@ impl Brain {
     /// Returns the trial's record.
     pub fn end_trial(&mut self, outcome: u8) -> Result<TrialRecord, PolicyError> {
         if let Some(l) = self.learner.as_mut() {
-            l.end_trial(terminal_reward(self.agent, outcome))?;
+            l.end_trial(self.task.terminal_reward(self.agent, outcome))?;
         }
         let mut record = std::mem::take(&mut self.current);
         record.outcome = outcome;
@@ -286,12 +298,12 @@ impl Brain {
                 match (self.agent, l.macro_actions(), a) {
                     (Agent::Passer, true, 0) => control::circle_ball(f, p.visible, 1.0),
                     (Agent::Passer, true, 1) => control::circle_ball(f, p.visible, -1.0),
-                    (Agent::Passer, true, _) => control::approach_ball(f, p.visible),
+                    (Agent::Passer, true, _) => control::approach_ball(f, p.visible, self.task.aimed_approach),
                     (Agent::Passer, false, a) => control::primitive(a),
                     (Agent::Interceptor, _, a) => control::block(f, p.visible, a == 0),
                 }
             }
-            (None, Policy::Approach) => control::approach_ball(f, p.visible),
+            (None, Policy::Approach) => control::approach_ball(f, p.visible, self.task.aimed_approach),
             (None, Policy::PassLeft | Policy::PassRight | Policy::PassRandom) => control::pass_to(f, p.visible, self.block_left),
             (None, Policy::Still) | (None, Policy::Learn) => [0.0; 3],
             (None, _) => control::block(f, p.visible, self.block_left),

@@ -37,8 +37,8 @@ fn receiver_offset(f: &PerceptFeatures, visible: u16, left: bool) -> Option<f32>
 /// Passer: approach the ball head-on; the kicker fires when it enters the kick region. If a
 /// receiver is in the centre sector behind the ball (the state says "aligned"), the approach
 /// aims: it turns to face that receiver and slides sideways to keep the ball on its heading, so
-/// the kick goes to the receiver.
-pub fn approach_ball(f: &PerceptFeatures, visible: u16) -> Velocity {
+/// the kick goes to the receiver. With `aim = false` it always goes straight at the ball.
+pub fn approach_ball(f: &PerceptFeatures, visible: u16, aim: bool) -> Velocity {
     if visible & VIS_BALL_OMNI == 0 {
         return [0.0, 0.0, 1.5];
     }
@@ -46,7 +46,7 @@ pub fn approach_ball(f: &PerceptFeatures, visible: u16) -> Velocity {
     let aim = [true, false]
         .into_iter()
         .filter_map(|left| receiver_offset(f, visible, left).map(|d| (d, if left { f.receiver_left_omni_angle } else { f.receiver_right_omni_angle })))
-        .filter(|(d, _)| d.abs() < AIM_SECTOR)
+        .filter(|(d, _)| aim && d.abs() < AIM_SECTOR)
         .min_by(|x, y| x.0.abs().total_cmp(&y.0.abs()));
     match aim {
         Some((_, receiver)) => {
@@ -67,7 +67,7 @@ pub fn approach_ball(f: &PerceptFeatures, visible: u16) -> Velocity {
 /// then approach and kick.
 pub fn pass_to(f: &PerceptFeatures, visible: u16, left: bool) -> Velocity {
     match receiver_offset(f, visible, left) {
-        Some(d) if d.abs() < 0.15 => approach_ball(f, visible),
+        Some(d) if d.abs() < 0.15 => approach_ball(f, visible, true),
         // d > 0: receiver left of the ball: circle clockwise (the robot moves right).
         Some(d) => circle_ball(f, visible, if d > 0.0 { -1.0 } else { 1.0 }),
         None => circle_ball(f, visible, 1.0),

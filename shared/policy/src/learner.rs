@@ -15,11 +15,16 @@ use crate::PolicyError;
 use crate::brain::ActionSet;
 
 /// The default learner of `agent`: a fresh learning system over the agent's space for
-/// `actions`, starting with one module and growing up to `max_modules` (1 = monolithic).
+/// `actions` with `max_modules` modules from the start (1 = monolithic).
 /// The agent process and the in-process pipeline both build learners with this.
 pub fn fresh_learner(agent: Agent, actions: ActionSet, max_modules: usize, max_macro_frames: u32, seed: u64) -> Result<Learner, PolicyError> {
+    fresh_learner_with(agent, actions, LearningConfig::with_modules(max_modules), max_macro_frames, seed)
+}
+
+/// As [`fresh_learner`], with a whole learning configuration (e.g. the defaults with
+/// `rivals-agent --learning` settings applied).
+pub fn fresh_learner_with(agent: Agent, actions: ActionSet, config: LearningConfig, max_macro_frames: u32, seed: u64) -> Result<Learner, PolicyError> {
     let (n_states, n_actions) = actions.space(agent)?;
-    let config = LearningConfig { initial_modules: 1, max_modules, ..LearningConfig::default() };
     let system = LearningSystem::new(config, n_states, n_actions, seed)?;
     Ok(Learner::new(system, actions == ActionSet::Macro, max_macro_frames))
 }
@@ -27,19 +32,55 @@ pub fn fresh_learner(agent: Agent, actions: ActionSet, max_modules: usize, max_m
 /// Per-frame reward, so that shorter successes are preferred.
 pub const STEP_REWARD: f64 = -0.001;
 
-/// The passer's reward for a draw (time-out or ball out of the field): a failed pass, so that
-/// waiting out the clock is not a safe haven against a good interceptor.
+/// The passer's default reward for a draw (time-out or ball out of the field): a failed pass,
+/// so that waiting out the clock is not a safe haven against a good interceptor.
 pub const PASSER_DRAW_REWARD: f64 = -0.5;
 
-/// Reward of a trial outcome for `agent`: +1 own success, -1 opponent success; a draw is
-/// [`PASSER_DRAW_REWARD`] for the passer and 0 for the interceptor (it kept the pass way shut).
-pub fn terminal_reward(agent: Agent, outcome: u8) -> f64 {
-    match (agent, Outcome::try_from(outcome).ok()) {
-        (Agent::Passer, Some(Outcome::PasserSuccess)) | (Agent::Interceptor, Some(Outcome::InterceptorSuccess)) => 1.0,
-        (Agent::Passer, Some(Outcome::InterceptorSuccess)) | (Agent::Interceptor, Some(Outcome::PasserSuccess)) => -1.0,
-        (Agent::Passer, Some(Outcome::Draw)) => PASSER_DRAW_REWARD,
-        _ => 0.0,
+/// The task as a learner meets it: the choices the paper leaves open in its rewards and in what
+/// the passer's approach macro does. `rivals-agent --task KEY=VALUE` sets them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Task {
+    /// The passer's reward for a draw. Default [`PASSER_DRAW_REWARD`] (ours; 0 is the plain
+    /// reading of "positive when it kicks to a receiver").
+    pub passer_draw_reward: f64,
+    /// The approach macro aims (turns to the receiver behind the ball and slides to keep the
+    /// ball on its heading) when a receiver is in the centre sector; false: straight at the
+    /// ball, the paper's "approaching the ball to kick it". Default true (ours).
+    pub aimed_approach: bool,
+}
+
+impl Default for Task {
+    fn default() -> Self {
+        Task { passer_draw_reward: PASSER_DRAW_REWARD, aimed_approach: true }
     }
+}
+
+impl Task {
+    /// The default task with `key=value` settings applied (see [`rivals_learning::settings::apply`]).
+    pub fn with_settings<S: AsRef<str>>(settings: &[S]) -> Result<Task, LearningError> {
+        let task: Task = rivals_learning::settings::apply(&Task::default(), settings)?;
+        if !task.passer_draw_reward.is_finite() {
+            return Err(LearningError::Setting { setting: "passer_draw_reward".into(), message: "must be finite".into() });
+        }
+        Ok(task)
+    }
+
+    /// Reward of a trial outcome for `agent`: +1 own success, -1 opponent success; a draw is
+    /// `passer_draw_reward` for the passer and 0 for the interceptor (it kept the pass way shut).
+    pub fn terminal_reward(&self, agent: Agent, outcome: u8) -> f64 {
+        match (agent, Outcome::try_from(outcome).ok()) {
+            (Agent::Passer, Some(Outcome::PasserSuccess)) | (Agent::Interceptor, Some(Outcome::InterceptorSuccess)) => 1.0,
+            (Agent::Passer, Some(Outcome::InterceptorSuccess)) | (Agent::Interceptor, Some(Outcome::PasserSuccess)) => -1.0,
+            (Agent::Passer, Some(Outcome::Draw)) => self.passer_draw_reward,
+            _ => 0.0,
+        }
+    }
+}
+
+/// Reward of a trial outcome for `agent` under the default [`Task`].
+pub fn terminal_reward(agent: Agent, outcome: u8) -> f64 {
+    Task::default().terminal_reward(agent, outcome)
 }
 
 /// A running macro action.
@@ -153,7 +194,7 @@ mod discount_tests {
 
     #[test]
     fn a_macro_steps_rewards_are_discounted_frame_by_frame() {
-        let config = LearningConfig { initial_modules: 1, max_modules: 1, ..LearningConfig::default() };
+        let config = LearningConfig::monolithic();
         let gamma = config.gamma;
         let system = LearningSystem::new(config, 4, 2, 1).unwrap();
         let mut l = Learner::new(system, true, 60);
@@ -168,5 +209,17 @@ mod discount_tests {
         let pair = l.system().modules()[0].model.pair(0, l.last_decision().unwrap().action).unwrap();
         let expected = STEP_REWARD * (1.0 + gamma) + gamma.powi(2);
         assert!((pair.outcomes[0].reward_sum - expected).abs() < 1e-12, "{} vs {expected}", pair.outcomes[0].reward_sum);
+    }
+
+    #[test]
+    fn task_settings_change_the_draw_reward_and_bad_ones_are_named() {
+        let draw = Outcome::Draw as u8;
+        assert_eq!(terminal_reward(Agent::Passer, draw), PASSER_DRAW_REWARD);
+        let t = Task::with_settings(&["passer_draw_reward=0", "aimed_approach=false"]).unwrap();
+        assert_eq!((t.terminal_reward(Agent::Passer, draw), t.aimed_approach), (0.0, false));
+        assert_eq!(t.terminal_reward(Agent::Passer, Outcome::PasserSuccess as u8), 1.0);
+        let e = Task::with_settings(&["draw=0"]).unwrap_err().to_string();
+        assert!(e.contains("unknown key `draw`") && e.contains("passer_draw_reward"), "{e}");
+        assert!(Task::with_settings(&["aimed_approach=maybe"]).is_err());
     }
 }

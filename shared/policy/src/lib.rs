@@ -14,4 +14,4 @@ pub mod learner;
 
 pub use brain::{ActionSet, Brain, Policy, TrialRecord, agent_seed};
 pub use error::PolicyError;
-pub use learner::{Learner, fresh_learner, terminal_reward};
+pub use learner::{Learner, Task, fresh_learner, fresh_learner_with, terminal_reward};

@@ -2,6 +2,35 @@
 
 use serde::{Deserialize, Serialize};
 
+/// When the passer succeeds (the referee's rule).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PassSuccess {
+    /// The kicked ball reaches a receiver (within `receiver_catch_radius`) without
+    /// interception; a kick that misses is a draw. The default.
+    #[default]
+    Receiver,
+    /// The paper's Fig. 8 text: "the learning agent successfully kicked the ball without
+    /// interception by the opponent". Once the passer has kicked, the trial ends in its success
+    /// when the ball reaches a receiver, leaves the field, stops, or the time runs out, unless
+    /// the interceptor touches it first.
+    Kick,
+}
+
+impl PassSuccess {
+    /// The names accepted in scene files and on command lines.
+    pub const NAMES: [&'static str; 2] = ["receiver", "kick"];
+
+    /// The rule of a name in [`PassSuccess::NAMES`].
+    pub fn from_name(name: &str) -> Option<PassSuccess> {
+        match name {
+            "receiver" => Some(PassSuccess::Receiver),
+            "kick" => Some(PassSuccess::Kick),
+            _ => None,
+        }
+    }
+}
+
 /// World constants. Defaults describe a small field like the paper's Fig. 1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -34,6 +63,8 @@ pub struct WorldConfig {
     pub receiver_catch_radius: f64,
     /// Trial time-out (draw), frames. Default 300 (10 s at 30 Hz).
     pub timeout_frames: u32,
+    /// When the passer succeeds. Default [`PassSuccess::Receiver`].
+    pub pass_success: PassSuccess,
     /// Initial passer position (x, y) and heading.
     pub passer_start: [f64; 3],
     /// Initial ball position (x, y).
@@ -68,6 +99,7 @@ impl Default for WorldConfig {
             kick_half_angle: 0.5,
             receiver_catch_radius: 0.2,
             timeout_frames: 300,
+            pass_success: PassSuccess::Receiver,
             passer_start: [0.0, -1.1, up],
             ball_start: [0.0, -0.6],
             interceptor_start: [0.0, 0.3, -up],

@@ -14,6 +14,6 @@ mod config;
 mod geometry;
 mod sim;
 
-pub use config::{ConfigError, WorldConfig};
+pub use config::{ConfigError, PassSuccess, WorldConfig};
 pub use geometry::{Pose, Position, Vec2, angle_of, unit, wrap_angle};
 pub use sim::{Outcome, Robot, StepResult, World, primitive_action, PRIMITIVE_ACTIONS};

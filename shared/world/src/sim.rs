@@ -4,7 +4,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ConfigError, WorldConfig};
+use crate::config::{ConfigError, PassSuccess, WorldConfig};
 use crate::geometry::{Pose, Position, Vec2, unit, wrap_angle};
 
 /// The robots, in wire order.
@@ -212,6 +212,12 @@ impl World {
         }
     }
 
+    /// 0 if the ball is nearer the left receiver, else 1.
+    fn nearer_receiver(&self) -> u8 {
+        let d = |r: usize| (self.ball - self.robots[r].p).norm();
+        if d(2) <= d(3) { 0 } else { 1 }
+    }
+
     /// Advances one frame with the passer's and interceptor's commands `(x_d, y_d, w_d)`
     /// (m/s, m/s, rad/s, robot frame). Returns the outcome if the trial ended.
     pub fn step(&mut self, passer: [f64; 3], interceptor: [f64; 3]) -> StepResult {
@@ -261,12 +267,19 @@ impl World {
                 result.outcome = Some(if self.passer_kicked { Outcome::PasserSuccess { receiver: k } } else { Outcome::Draw });
             }
         }
+        // Under the kick rule a kicked ball that was not intercepted is a success however the
+        // trial ends; the receiver is the one nearer the ball.
+        let kicked_free = c.pass_success == PassSuccess::Kick && self.passer_kicked;
+        let unintercepted = if kicked_free { Outcome::PasserSuccess { receiver: self.nearer_receiver() } } else { Outcome::Draw };
         if result.outcome.is_none() && (self.ball.x.abs() > c.field_width / 2.0 || self.ball.y.abs() > c.field_length / 2.0) {
-            result.outcome = Some(Outcome::Draw);
+            result.outcome = Some(unintercepted);
+        }
+        if result.outcome.is_none() && kicked_free && self.ball_vel == Vec2::zeros() {
+            result.outcome = Some(unintercepted);
         }
         self.frame += 1;
         if result.outcome.is_none() && self.frame >= c.timeout_frames {
-            result.outcome = Some(Outcome::Draw);
+            result.outcome = Some(unintercepted);
         }
         result
     }
@@ -363,6 +376,33 @@ mod tests {
             }
         }
         assert_eq!(outcome, Some(Outcome::InterceptorSuccess));
+    }
+
+    fn outcome_of(mut w: World, frames: usize) -> Option<Outcome> {
+        (0..frames).find_map(|_| w.step(STILL, STILL).outcome)
+    }
+
+    fn kick_rule_world(passer: Pose, interceptor: Pose, ball: Position) -> World {
+        let mut w = World::new(WorldConfig { pass_success: PassSuccess::Kick, ..quiet() }, 1).unwrap();
+        w.start_trial();
+        let r = *w.poses();
+        w.set_state([passer, interceptor, r[2], r[3]], ball, Vec2::zeros());
+        w
+    }
+
+    #[test]
+    fn under_the_kick_rule_a_kick_that_misses_the_receivers_succeeds_unless_intercepted() {
+        // Kicked straight along +x from the middle: no receiver there; the ball leaves the field
+        // (or stops) untouched.
+        let passer = Pose::new(0.0, -0.6, 0.0);
+        let ball = Position::new(0.18, -0.6);
+        assert_eq!(outcome_of(world_with(passer, FAR, ball, Vec2::zeros()), 300), Some(Outcome::Draw), "the receiver rule: a miss is a draw");
+        assert_eq!(outcome_of(kick_rule_world(passer, FAR, ball), 300), Some(Outcome::PasserSuccess { receiver: 1 }), "the kick rule: kicked, not intercepted");
+        // The same kick into an interceptor standing on its line is an interception either way.
+        let block = Pose::new(1.0, -0.6, 0.0);
+        assert_eq!(outcome_of(kick_rule_world(passer, block, ball), 300), Some(Outcome::InterceptorSuccess));
+        // Without a kick, the kick rule changes nothing: the time-out is a draw.
+        assert_eq!(outcome_of(kick_rule_world(FAR, Pose::new(-1.8, -1.3, 0.0), Position::new(0.0, 0.0)), 300), Some(Outcome::Draw));
     }
 
     #[test]
