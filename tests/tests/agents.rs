@@ -45,6 +45,12 @@ fn a_run_leaves_results_and_resume_continues_from_the_checkpoint() {
     // What the run leaves for people.
     let trials = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
     assert_eq!(trials.lines().count(), 5, "header + 4 trials: {trials}");
+    // A receiver is named exactly on the passer's successes.
+    assert!(trials.starts_with("trial,outcome,frames,receiver\n"), "{trials}");
+    for row in trials.lines().skip(1) {
+        let f: Vec<&str> = row.split(',').collect();
+        assert_eq!(f[1] == "passer", f[3] == "left" || f[3] == "right", "{row}");
+    }
     assert!(dir.join("learning_curve.png").metadata().unwrap().len() > 1000);
     let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
     assert!(summary.contains("[results]") && summary.contains("trials = 4"), "{summary}");

@@ -21,7 +21,7 @@ const CONDITIONS: [(&str, &str, &str, &str); 4] = [
 /// The jobs of one condition.
 pub fn jobs(cx: &Context, cond: usize) -> Vec<Job> {
     let (_, name, modules, policy) = CONDITIONS[cond];
-    cx.seed_list()
+    cx.fig8_seed_list()
         .map(|seed| Job {
             run_id: cx.ws.run_id(&format!("f8-{name}-s{seed}")),
             trials: cx.trials,
@@ -57,12 +57,12 @@ struct SeedRow {
 pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let all = all_jobs(cx);
     let dirs = cx.ws.run(&format!("fig8: {} runs", all.len()), &all, &cx.bar)?;
-    let per = cx.seeds as usize;
+    let per = cx.fig8_seeds as usize;
     let mut curves = Vec::new();
     let mut seed_rows = Vec::new();
     for (c, chunk) in dirs.chunks(per).enumerate() {
         let mut seeds = Vec::new();
-        for (d, seed) in chunk.iter().zip(cx.seed_list()) {
+        for (d, seed) in chunk.iter().zip(cx.fig8_seed_list()) {
             let curve = window_rate(&outcomes(d)?, "passer", 50);
             let n = curve.len();
             let specialised = CONDITIONS[c].2 != "1" && specialises(&acting_modules(d, "passer")?, 501..=n as u32, &blocked_sides(d)?, 10);
@@ -85,8 +85,8 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let names: Vec<String> = curves.iter().map(|(label, _)| label.replace([',', ' '], "_")).collect();
     let spreads: Vec<_> = curves.iter().map(|(_, c)| c.clone()).collect();
     write_spread_csv(&cx.out().join("fig8.csv"), &names, &spreads)?;
-    let series: Vec<Series> = curves.iter().map(|(label, c)| spread_series(label.to_string(), c, cx.seeds > 1)).collect();
-    let title = format!("Fig. 8: passer success rate (last 50 trials), {} seed(s)", cx.seeds);
+    let series: Vec<Series> = curves.iter().map(|(label, c)| spread_series(label.to_string(), c, cx.fig8_seeds > 1)).collect();
+    let title = format!("Fig. 8: passer success rate (last 50 trials), {} seed(s)", cx.fig8_seeds);
     line_chart(&cx.out().join("fig8.png"), &Chart { title: &title, x_label: "trial", y_label: "passer success rate", y_range: Some((0.0, 1.0)), markers: vec![250.0, 500.0] }, &series)?;
 
     // Per condition and stage: the per-seed stage means.
@@ -95,7 +95,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let stage = |c: usize, k: usize| t_interval(&of(c, STAGES[k])).0;
     let mut md = String::new();
     let success = if cx.pass_success == "kick" { "kicked the ball without interception (`--pass-success kick`, the paper's definition)" } else { "the ball reached a receiver without interception (`--pass-success receiver`)" };
-    let _ = writeln!(md, "Passer learning with {} actions (`--actions {}`), {} trials, {} seed(s); success = {success}. Stage 1 = trials 1-250 (interceptor blocks right), stage 2 = 251-500 (blocks left), stage 3 = 501-{} (random side per trial). Per seed, the success rate over the last 50 trials averaged over each stage; the table gives the mean over seeds with its 95 % t-interval, and the seeds in which the passer's second module specialises (the module acting most in stage 3 differs by the blocked side):\n", cx.passer_actions, cx.passer_actions, cx.trials, cx.seeds, cx.trials);
+    let _ = writeln!(md, "Passer learning with {} actions (`--actions {}`), {} trials, {} seed(s) ({}-{}); success = {success}. Stage 1 = trials 1-250 (interceptor blocks right), stage 2 = 251-500 (blocks left), stage 3 = 501-{} (random side per trial). Per seed, the success rate over the last 50 trials averaged over each stage; the table gives the mean over seeds with its 95 % t-interval, and the seeds in which the passer's second module specialises (the module acting most in stage 3 differs by the blocked side):\n", cx.passer_actions, cx.passer_actions, cx.trials, cx.fig8_seeds, cx.first_seed, cx.first_seed + cx.fig8_seeds - 1, cx.trials);
     let _ = writeln!(md, "| condition | stage 1 | stage 2 | stage 3 | all trials | second module specialises |\n|---|---|---|---|---|---|");
     for (c, (label, _)) in curves.iter().enumerate() {
         let rows: Vec<&SeedRow> = seed_rows.iter().filter(|r| r.condition == CONDITIONS[c].0).collect();

@@ -108,6 +108,10 @@ pub struct ExperimentArgs {
     /// chosen on seeds 1-5 (tuning seeds); report on others, e.g. `--first-seed 101`.
     #[arg(long, default_value_t = 1)]
     first_seed: u32,
+    /// Seeds of Fig. 8 (default: `--seeds`). Its primitive-action runs have about three times
+    /// the frames of the others, so a time budget may give it fewer; the report says how many.
+    #[arg(long)]
+    fig8_seeds: Option<u32>,
     /// Learning trials per run.
     #[arg(long, default_value_t = 1500)]
     trials: u32,
@@ -141,6 +145,7 @@ pub struct ExperimentArgs {
 pub struct Context {
     ws: Workspace,
     seeds: u32,
+    fig8_seeds: u32,
     first_seed: u32,
     trials: u32,
     eval_trials: u32,
@@ -159,6 +164,11 @@ impl Context {
     /// The seeds of every condition, in order.
     fn seed_list(&self) -> impl Iterator<Item = u32> + '_ {
         self.first_seed..self.first_seed + self.seeds
+    }
+
+    /// The seeds of Fig. 8's conditions, in order.
+    fn fig8_seed_list(&self) -> impl Iterator<Item = u32> + '_ {
+        self.first_seed..self.first_seed + self.fig8_seeds
     }
 
     /// `rivals-agent` arguments of a learner: `base`, then every `--learning` setting.
@@ -237,6 +247,7 @@ pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
     let cx = Context {
         ws: Workspace { out: args.out.clone(), parallel, tag: tag_of(&args.out) },
         seeds: args.seeds,
+        fig8_seeds: args.fig8_seeds.unwrap_or(args.seeds).max(1),
         first_seed: args.first_seed,
         trials: args.trials,
         eval_trials: args.eval_trials,
@@ -255,7 +266,7 @@ pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
     let total: u64 = which
         .iter()
         .map(|w| match w {
-            Which::Fig8 => 4 * cx.seeds as u64,
+            Which::Fig8 => 4 * cx.fig8_seeds as u64,
             Which::Fig9 => 2,
             Which::Fig13 => cx.seeds as u64,
             Which::Table1 => 10 * cx.seeds as u64,
