@@ -2,8 +2,9 @@
 //! leaves (trials, learning curve, agent records) and `rivals experiment`.
 
 use std::path::Path;
+use std::process::Command;
 
-use rivals_tests::{Scratch, assert_nothing_left, logged_pids, rivals, unique_run_id};
+use rivals_tests::{Scratch, assert_nothing_left, bin, logged_pids, rivals, unique_run_id};
 
 fn launch_file(name: &str) -> String {
     format!("{}/../launch/{name}", env!("CARGO_MANIFEST_DIR"))
@@ -115,4 +116,76 @@ fn an_experiment_runs_the_launcher_and_writes_data_plots_and_a_report() {
     let r = rivals(&s, &["experiment", "fig13", "--seeds", "0", "--out", out_s]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("--seeds"));
+}
+
+/// Runs each line of `file` (in `dir`) two at a time with GNU parallel, or with `xargs -P 2`
+/// where GNU parallel is not installed (both run the plan's command lines as they are).
+fn run_stage(dir: &Path, file: &str, bin_dir: &Path) -> String {
+    let path = format!("{}:{}", bin_dir.display(), std::env::var("PATH").unwrap_or_default());
+    let gnu = Command::new("parallel").arg("--version").output().is_ok_and(|o| o.status.success());
+    let script = if gnu { format!("parallel -j2 --halt now,fail=1 < {file}") } else { format!("xargs -P 2 -I CMD sh -c CMD < {file}") };
+    let out = Command::new("sh").arg("-c").arg(&script).current_dir(dir).env("PATH", path).output().unwrap();
+    assert!(out.status.success(), "{script}: {}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    if gnu { "GNU parallel" } else { "xargs -P 2" }.to_string()
+}
+
+/// The report of `dir` without its first lines (how and how fast it was made).
+fn report_body(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("report.md")).unwrap().lines().skip(3).collect::<Vec<_>>().join("\n")
+}
+
+#[test]
+fn a_plan_run_by_a_scheduler_gives_the_same_report_and_its_report_names_missing_and_foreign_runs() {
+    let s = Scratch::new("plan");
+    let args = ["table1", "--seeds", "1", "--trials", "4", "--eval-trials", "2"];
+    let (direct, planned) = (s.path.join("direct"), s.path.join("planned"));
+    let experiment = |first: &[&str], dir: &Path| {
+        let all: Vec<&str> = first.iter().copied().chain(args).chain(["--out", dir.to_str().unwrap()]).collect();
+        rivals(&s, &all)
+    };
+    let r = experiment(&["experiment"], &direct);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = experiment(&["experiment", "plan"], &planned);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stage1 = std::fs::read_to_string(planned.join("stage-1.txt")).unwrap();
+    let stage2 = std::fs::read_to_string(planned.join("stage-2.txt")).unwrap();
+    assert_eq!((stage1.lines().count(), stage2.lines().count()), (1, 9), "one training, then nine evaluations");
+    assert!(stage2.lines().all(|l| l.starts_with("rivals launch launch/t1-s1-")), "{stage2}");
+
+    // Nothing ran yet: the report names every missing run and still writes.
+    let report = |dir: &Path| rivals(&s, &["experiment", "report", dir.to_str().unwrap()]);
+    let r = report(&planned);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(std::fs::read_to_string(planned.join("report.md")).unwrap().contains("not made"));
+
+    let bin_dir = bin("rivals").parent().unwrap().to_path_buf();
+    let how = run_stage(&planned, "stage-1.txt", &bin_dir);
+    run_stage(&planned, "stage-2.txt", &bin_dir);
+    eprintln!("the plan ran with {how}");
+    let r = report(&planned);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for csv in ["table1.csv", "table1_seeds.csv"] {
+        assert_eq!(std::fs::read_to_string(planned.join(csv)).unwrap(), std::fs::read_to_string(direct.join(csv)).unwrap(), "{csv}");
+    }
+    assert_eq!(report_body(&planned), report_body(&direct));
+
+    // One evaluation missing: the report says which and leaves Table I out.
+    let runs = planned.join("runs");
+    let gone = runs.join(stage2.lines().next().unwrap().split(' ').nth(4).unwrap());
+    let kept = s.path.join("kept-run");
+    std::fs::rename(&gone, &kept).unwrap();
+    let r = report(&planned);
+    assert!(r.status.success());
+    let text = std::fs::read_to_string(planned.join("report.md")).unwrap();
+    let id = gone.file_name().unwrap().to_str().unwrap();
+    assert!(text.contains("not made") && text.contains(id), "{text}");
+    // A directory holding another run under the plan's id is refused, naming it.
+    std::fs::rename(&kept, &gone).unwrap();
+    let manifest = gone.join("manifest.toml");
+    let edited = std::fs::read_to_string(&manifest).unwrap().replacen("trials = 2", "trials = 3", 1);
+    std::fs::write(&manifest, edited).unwrap();
+    let r = report(&planned);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains(id) && err.contains("not the run of this plan") && err.contains("trials = 3"), "{err}");
 }

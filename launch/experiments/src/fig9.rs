@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 
 use super::data::Table;
-use super::jobs::{AgentSpec, Job};
+use super::jobs::{AgentSpec, Job, checkpoint_of};
 use super::{Context, Section, check, fig8};
 use rivals::plot::{Chart, Series, line_chart};
 
@@ -18,19 +18,28 @@ const TRIALS: u32 = 20;
 /// Frames per second of the run (time axis).
 const FPS: f64 = 30.0;
 
-/// Trains (or reuses Fig. 8's run), evaluates with the alternating interceptor; returns the section.
-pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
-    let train = fig8::jobs(cx, 0).into_iter().next().ok_or_else(|| ExperimentError::Usage("fig9 needs at least one seed".into()))?;
-    let trained = cx.ws.run("fig9: training", std::slice::from_ref(&train), &cx.bar)?.remove(0);
-    let ckpt = trained.join("checkpoints").join("passer.ckpt").display().to_string();
-    let eval = Job {
+/// The training run: Fig. 8's multi-module schedule run of the first seed.
+pub fn train_job(cx: &Context) -> Result<Job, ExperimentError> {
+    fig8::jobs(cx, 0).into_iter().next().ok_or_else(|| ExperimentError::Usage("fig9 needs at least one seed".into()))
+}
+
+/// The evaluation run: the trained passer, frozen, against the alternating interceptor.
+pub fn eval_job(cx: &Context, train: &Job) -> Job {
+    Job {
         run_id: cx.ws.run_id("f9-eval"),
         trials: TRIALS,
         seed: 2000,
         sim: cx.sec4_sim(),
-        passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", cx.passer_actions, "--resume", &ckpt, "--eval", "--trace"])),
+        passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", cx.passer_actions, "--resume", &checkpoint_of(train, "passer"), "--eval", "--trace"])),
         interceptor: AgentSpec::new(&["--policy", "alternate", "--period", &PERIOD.to_string()]),
-    };
+    }
+}
+
+/// Trains (or reuses Fig. 8's run), evaluates with the alternating interceptor; returns the section.
+pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
+    let train = train_job(cx)?;
+    cx.ws.run("fig9: training", std::slice::from_ref(&train), &cx.bar)?;
+    let eval = eval_job(cx, &train);
     let dir = cx.ws.run("fig9: evaluation", std::slice::from_ref(&eval), &cx.bar)?.remove(0);
     let decisions = Table::read(&dir.join("agents").join("passer.decisions.csv"))?;
     let sides = Table::read(&dir.join("agents").join("interceptor.trials.csv"))?;

@@ -7,7 +7,7 @@ use std::process::{Command, Stdio};
 use crossbeam_channel::unbounded;
 use indicatif::ProgressBar;
 use rivals::launch_file::{LaunchFile, ProcessSpec, RunSettings};
-use rivals::run_dir::RunSummary;
+use rivals::run_dir::{Manifest, RunSummary};
 
 use crate::ExperimentError;
 
@@ -67,6 +67,22 @@ impl Job {
     }
 }
 
+/// The path of `agent`'s checkpoint after `train`, as a launch file in the experiment's
+/// `launch/` directory names it (`${launch_dir}/../runs/<id>/...`): the same text wherever the
+/// experiment directory is, so a plan runs on any host.
+pub fn checkpoint_of(train: &Job, agent: &str) -> String {
+    format!("${{launch_dir}}/../runs/{}/checkpoints/{agent}.ckpt", train.run_id)
+}
+
+/// Whether an experiment makes its runs or only reads them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Make every run not made before (`rivals experiment`).
+    Run,
+    /// Read runs made elsewhere (`rivals experiment report`, after a plan ran on a scheduler).
+    Report,
+}
+
 /// Where an experiment keeps its runs.
 pub struct Workspace {
     /// Output directory.
@@ -75,6 +91,8 @@ pub struct Workspace {
     pub parallel: usize,
     /// Short tag that keeps run ids of concurrent experiments apart.
     pub tag: String,
+    /// Make or only read the runs.
+    pub mode: Mode,
 }
 
 impl Workspace {
@@ -93,6 +111,9 @@ impl Workspace {
     /// Runs every job, `parallel` at a time; returns their run directories in job order. The
     /// first failure stops the experiment with the run's log directory in the error.
     pub fn run(&self, what: &str, jobs: &[Job], bar: &ProgressBar) -> Result<Vec<PathBuf>, ExperimentError> {
+        if self.mode == Mode::Report {
+            return self.found(what, jobs);
+        }
         let launch_dir = self.out.join("launch");
         std::fs::create_dir_all(&launch_dir).map_err(|source| ExperimentError::Io { path: launch_dir.clone(), source })?;
         let exe = rivals_exe()?;
@@ -138,6 +159,26 @@ impl Workspace {
         })
     }
 
+    /// Reporting: the run directories of `jobs`, each checked against its job; the runs not
+    /// there (or not finished successfully) are a [`ExperimentError::Missing`].
+    fn found(&self, what: &str, jobs: &[Job]) -> Result<Vec<PathBuf>, ExperimentError> {
+        let mut missing = Vec::new();
+        for job in jobs {
+            let dir = self.run_dir(&job.run_id);
+            if !RunSummary::read(&dir).is_ok_and(|s| s.succeeded()) || !dir.join("trials.csv").exists() {
+                missing.push(job.run_id.clone());
+                continue;
+            }
+            let manifest = Manifest::read(&dir).map_err(|e| ExperimentError::NotInPlan { dir: dir.clone(), message: e.to_string() })?;
+            let (found, wanted) = (portable(&manifest.launch.to_toml()), job.launch_file().to_toml());
+            if manifest.run_id != job.run_id || found != wanted {
+                let line = found.lines().zip(wanted.lines()).find(|(a, b)| a != b).map(|(a, b)| format!("it ran `{a}` where the plan has `{b}`")).unwrap_or_else(|| "its launch file differs from the plan's".into());
+                return Err(ExperimentError::NotInPlan { dir, message: line });
+            }
+        }
+        if missing.is_empty() { Ok(jobs.iter().map(|j| self.run_dir(&j.run_id)).collect()) } else { Err(ExperimentError::Missing { what: what.to_string(), run_ids: missing }) }
+    }
+
     /// True if `job` already ran to success with the same launch file (an earlier or
     /// interrupted invocation over the same output directory).
     fn done_before(&self, file: &Path, job: &Job) -> bool {
@@ -179,9 +220,40 @@ impl Workspace {
     }
 }
 
+/// A resolved launch file's text with the experiment directory's `launch/` path (wherever the
+/// run was made) written back as `${launch_dir}`, as the plan's launch files have it: a path
+/// `<dir>/../runs/` becomes `${launch_dir}/../runs/`.
+fn portable(resolved: &str) -> String {
+    const RUNS: &str = "/../runs/";
+    let mut out = String::with_capacity(resolved.len());
+    let mut rest = resolved;
+    while let Some(at) = rest.find(RUNS) {
+        // The path starts after the string's opening quote.
+        let start = rest[..at].rfind(['"', '\'']).map_or(0, |q| q + 1);
+        out.push_str(&rest[..start]);
+        out.push_str("${launch_dir}");
+        out.push_str(RUNS);
+        rest = &rest[at + RUNS.len()..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// The `rivals` launcher next to this program (`cargo build` puts the workspace's binaries
 /// together), or on `$PATH`.
 fn rivals_exe() -> Result<PathBuf, ExperimentError> {
     let base = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
     rivals::launch_file::resolve_exe(&base, "rivals").ok_or(ExperimentError::NoLauncher)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolved_checkpoint_paths_read_back_as_the_plan_writes_them() {
+        let resolved = "args = [\"--resume\", \"/home/me/exp/launch/../runs/f13-s1-abc/checkpoints/passer.ckpt\", \"--eval\"]\nx = '/srv/launch/../runs/t/c'\n";
+        assert_eq!(portable(resolved), "args = [\"--resume\", \"${launch_dir}/../runs/f13-s1-abc/checkpoints/passer.ckpt\", \"--eval\"]\nx = '${launch_dir}/../runs/t/c'\n");
+        assert_eq!(portable("seed = 3\n"), "seed = 3\n");
+    }
 }

@@ -11,6 +11,7 @@ mod fig13;
 mod fig8;
 mod fig9;
 pub mod jobs;
+pub mod plan;
 mod table1;
 
 use std::fmt::Write as _;
@@ -22,7 +23,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rivals::plot::{PlotError, Series};
 use rivals::results::ResultsError;
 
-use jobs::Workspace;
+use jobs::{Mode, Workspace};
 
 /// Why an experiment stopped.
 #[derive(Debug, thiserror::Error)]
@@ -65,6 +66,23 @@ pub enum ExperimentError {
     /// The `rivals` launcher is not installed next to this program.
     #[error("the rivals launcher was not found next to rivals-experiment or on $PATH; build it with `cargo build --release`")]
     NoLauncher,
+    /// Reporting: runs of a part of the experiment are not in the directory.
+    #[error("{what}: {} run(s) missing: {}", run_ids.len(), run_ids.join(", "))]
+    Missing {
+        /// The part.
+        what: String,
+        /// The runs not found.
+        run_ids: Vec<String>,
+    },
+    /// A run directory does not hold the run the plan names (another plan's, another version's,
+    /// or edited).
+    #[error("{}: not the run of this plan: {message}", dir.display())]
+    NotInPlan {
+        /// The run directory.
+        dir: PathBuf,
+        /// What differs.
+        message: String,
+    },
     /// A run of the experiment failed.
     #[error("run {run_id} failed ({status}): {stderr} (logs: {})", logs.display())]
     RunFailed {
@@ -95,7 +113,7 @@ pub enum Which {
 }
 
 /// Arguments of `rivals experiment`.
-#[derive(clap::Parser, Debug)]
+#[derive(clap::Parser, Debug, Clone)]
 #[command(name = "rivals experiment", version, about = "Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report.")]
 pub struct ExperimentArgs {
     /// The experiment.
@@ -221,7 +239,7 @@ fn spread_series(label: String, curve: &[(f64, f64, f64)], band: bool) -> Series
     }
 }
 
-fn tag_of(out: &Path) -> String {
+pub(crate) fn tag_of(out: &Path) -> String {
     let key = std::fs::canonicalize(out).unwrap_or_else(|_| out.to_path_buf());
     let mut h: u32 = 0x811c9dc5;
     for b in key.display().to_string().bytes() {
@@ -230,8 +248,9 @@ fn tag_of(out: &Path) -> String {
     format!("{:06x}", h & 0xff_ffff)
 }
 
-/// Runs the experiments and writes `report.md` into the output directory; returns its path.
-pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
+/// The context of `args` over `out` (its run ids tagged `tag`), its runs made (`Mode::Run`) or
+/// only read (`Mode::Report`).
+pub(crate) fn context(args: &ExperimentArgs, tag: String, mode: Mode) -> Result<Context, ExperimentError> {
     if args.seeds == 0 || args.trials == 0 || args.eval_trials == 0 || args.first_seed == 0 {
         return Err(ExperimentError::Usage("--seeds, --first-seed, --trials and --eval-trials must be at least 1".into()));
     }
@@ -240,12 +259,11 @@ pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
     }
     std::fs::create_dir_all(&args.out).map_err(|source| ExperimentError::Io { path: args.out.clone(), source })?;
     let parallel = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).max(1);
-    let bar = ProgressBar::with_draw_target(Some(0), if std::io::stderr().is_terminal() { ProgressDrawTarget::stderr_with_hz(4) } else { ProgressDrawTarget::hidden() });
+    let visible = std::io::stderr().is_terminal() && mode == Mode::Run;
+    let bar = ProgressBar::with_draw_target(Some(0), if visible { ProgressDrawTarget::stderr_with_hz(4) } else { ProgressDrawTarget::hidden() });
     bar.set_style(ProgressStyle::with_template("[rivals] {bar:30.cyan/blue} {pos}/{len} runs  {msg}  ({elapsed})").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
-    let passer_actions = if args.passer_actions == "primitive" { "primitive" } else { "macro" };
-    let pass_success = if args.pass_success == "kick" { "kick" } else { "receiver" };
     let cx = Context {
-        ws: Workspace { out: args.out.clone(), parallel, tag: tag_of(&args.out) },
+        ws: Workspace { out: args.out.clone(), parallel, tag, mode },
         seeds: args.seeds,
         fig8_seeds: args.fig8_seeds.unwrap_or(args.seeds).max(1),
         first_seed: args.first_seed,
@@ -253,15 +271,31 @@ pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
         eval_trials: args.eval_trials,
         eval_epsilon: args.eval_epsilon,
         learning: args.learning.clone(),
-        passer_actions,
-        pass_success,
+        passer_actions: if args.passer_actions == "primitive" { "primitive" } else { "macro" },
+        pass_success: if args.pass_success == "kick" { "kick" } else { "receiver" },
         bar,
     };
     cx.learning_config()?;
-    let which: Vec<Which> = match args.which {
+    Ok(cx)
+}
+
+/// The experiments `which` stands for, in the order they run.
+pub(crate) fn selection(which: Which) -> Vec<Which> {
+    match which {
         Which::All => vec![Which::Fig8, Which::Fig13, Which::Fig9, Which::Table1],
         w => vec![w],
-    };
+    }
+}
+
+/// Runs the experiments and writes `report.md` into the output directory; returns its path.
+pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
+    let cx = context(args, tag_of(&args.out), Mode::Run)?;
+    write_report(&cx, args)
+}
+
+/// Makes (or, reporting, reads) every section and writes `report.md`.
+pub(crate) fn write_report(cx: &Context, args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
+    let which = selection(args.which);
     // Progress total: every run the selection makes (cached ones count as done at once).
     let total: u64 = which
         .iter()
@@ -276,18 +310,26 @@ pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
     cx.bar.set_length(total);
     let started = std::time::Instant::now();
     let mut sections = Vec::new();
+    let mut missing = Vec::new();
     for w in &which {
         let r = match w {
-            Which::Fig8 => fig8::run(&cx),
-            Which::Fig9 => fig9::run(&cx),
-            Which::Fig13 => fig13::run(&cx),
-            Which::Table1 => table1::run(&cx),
+            Which::Fig8 => fig8::run(cx),
+            Which::Fig9 => fig9::run(cx),
+            Which::Fig13 => fig13::run(cx),
+            Which::Table1 => table1::run(cx),
             Which::All => unreachable!("expanded above"),
         };
         match r {
             Ok(s) => {
-                eprintln!("[rivals] {} done", s.title);
+                if cx.ws.mode == Mode::Run {
+                    eprintln!("[rivals] {} done", s.title);
+                }
                 sections.push(s);
+            }
+            // Reporting: a part whose runs are not all there is named, and the others are made.
+            Err(ExperimentError::Missing { what, run_ids }) if cx.ws.mode == Mode::Report => {
+                sections.push(Section { title: format!("{what}: not made"), markdown: format!("{} of its runs are missing from `runs/`: {}.\n", run_ids.len(), run_ids.join(", ")) });
+                missing.push((what, run_ids));
             }
             Err(e) => {
                 cx.bar.finish_and_clear();
@@ -297,19 +339,25 @@ pub fn run(args: &ExperimentArgs) -> Result<PathBuf, ExperimentError> {
     }
     cx.bar.finish_and_clear();
     let mut report = String::from("# Rivals: reproduction of the paper's experiments\n\n");
+    let made = match cx.ws.mode {
+        Mode::Run => format!("in {:.0} s", started.elapsed().as_secs_f64()),
+        Mode::Report => "from the runs found in the directory (`rivals experiment report`)".to_string(),
+    };
     let _ = writeln!(
         report,
-        "Generated by `rivals experiment {}` ({} seed(s): {}-{}, {} trials, {} evaluation trials, {} runs at once{}) in {:.0} s. Every number comes from real multi-process runs (sim, perception, two agent processes on iceoryx2) under `runs/`; CSV data next to each plot, per-seed values in the `*_seeds.csv` files. Means over seeds are given with their 95 % t-interval (`mean +- half-width`). See docs/reproduction.md for the open choices.\n",
+        "Generated by `rivals experiment {}` ({} seed(s): {}-{}, {} trials, {} evaluation trials, {} runs at once{}) {made}. Every number comes from real multi-process runs (sim, perception, two agent processes on iceoryx2) under `runs/`; CSV data next to each plot, per-seed values in the `*_seeds.csv` files. Means over seeds are given with their 95 % t-interval (`mean +- half-width`). See docs/reproduction.md for the open choices.\n",
         format!("{:?}", args.which).to_lowercase(),
         cx.seeds,
         cx.first_seed,
         cx.first_seed + cx.seeds - 1,
         cx.trials,
         cx.eval_trials,
-        parallel,
+        cx.ws.parallel,
         if cx.learning.is_empty() { String::new() } else { format!(", learning settings `{}`", cx.learning.join(" ")) },
-        started.elapsed().as_secs_f64()
     );
+    for (what, ids) in &missing {
+        eprintln!("[rivals] {what}: {} run(s) missing: {}", ids.len(), ids.join(" "));
+    }
     for s in &sections {
         let _ = writeln!(report, "## {}\n\n{}", s.title, s.markdown);
     }

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 
 use super::data::{module_experiences, outcomes, wilson};
-use super::jobs::{AgentSpec, Job};
+use super::jobs::{AgentSpec, Job, checkpoint_of};
 use super::{Context, ExperimentError, Section, check, fig13};
 
 /// Module sets of the table: label and `--use-modules` value.
@@ -87,41 +87,56 @@ impl Cell {
     }
 }
 
+/// Every evaluation run: `(seed, passer set, interceptor set, job)` for each seed and cell,
+/// from Fig. 13's trained checkpoints. A cell that needs a module training did not create (the
+/// creation rule) is left out when the table is made.
+pub fn eval_jobs(cx: &Context) -> Vec<(u32, usize, usize, Job)> {
+    let eval_epsilon = format!("eval_epsilon={}", cx.eval_epsilon);
+    let mut out = Vec::new();
+    for train in fig13::jobs(cx) {
+        for (pi, (_, pm)) in SETS.iter().enumerate() {
+            for (ii, (_, im)) in SETS.iter().enumerate() {
+                let job = Job {
+                    run_id: cx.ws.run_id(&format!("t1-s{}-p{pi}-i{ii}", train.seed)),
+                    trials: cx.eval_trials,
+                    seed: 1000 + train.seed,
+                    sim: Vec::new(),
+                    passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--resume", &checkpoint_of(&train, "passer"), "--eval", "--use-modules", pm, "--learning", &eval_epsilon])),
+                    interceptor: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--resume", &checkpoint_of(&train, "interceptor"), "--eval", "--use-modules", im, "--learning", &eval_epsilon])),
+                };
+                out.push((train.seed as u32, pi, ii, job));
+            }
+        }
+    }
+    out
+}
+
 /// Trains (or reuses Fig. 13's runs), evaluates every combination; returns the section.
 pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let trained = fig13::train(cx)?;
     let threshold = cx.learning_config()?.min_acting_experiences;
-    let eval_epsilon = format!("eval_epsilon={}", cx.eval_epsilon);
     let mut jobs = Vec::new();
     let mut cells = Vec::new();
     let mut missing = Vec::new();
     let mut counts = Vec::new();
     let mut degenerate_notes = Vec::new();
+    let all_cells = eval_jobs(cx);
     for (dir, seed) in trained.iter().zip(cx.seed_list()) {
         let modules = [module_experiences(dir, "passer")?, module_experiences(dir, "interceptor")?];
         counts.push((seed, modules.clone()));
-        for (pi, (_, pm)) in SETS.iter().enumerate() {
-            for (ii, (_, im)) in SETS.iter().enumerate() {
-                let exists = |have: &[u64], set: &str| set.split(',').all(|m| m.parse::<usize>().is_ok_and(|m| m < have.len()));
-                if !exists(&modules[0], pm) || !exists(&modules[1], im) {
-                    missing.push(format!("seed {seed}: passer modules {:?}, interceptor modules {:?}", modules[0], modules[1]));
-                    continue;
-                }
-                let ckpt = |agent: &str| dir.join("checkpoints").join(format!("{agent}.ckpt")).display().to_string();
-                jobs.push(Job {
-                    run_id: cx.ws.run_id(&format!("t1-s{seed}-p{pi}-i{ii}")),
-                    trials: cx.eval_trials,
-                    seed: 1000 + seed as u64,
-                    sim: Vec::new(),
-                    passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("passer"), "--eval", "--use-modules", pm, "--learning", &eval_epsilon])),
-                    interceptor: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--resume", &ckpt("interceptor"), "--eval", "--use-modules", im, "--learning", &eval_epsilon])),
-                });
-                let why: Vec<String> = [degenerate("passer", SETS[pi].0, pm, &modules[0], threshold), degenerate("interceptor", SETS[ii].0, im, &modules[1], threshold)].into_iter().flatten().collect();
-                if !why.is_empty() {
-                    degenerate_notes.push(format!("seed {seed}, {} vs {}: {}", SETS[pi].0, SETS[ii].0, why.join("; ")));
-                }
-                cells.push((seed, pi, ii, !why.is_empty()));
+        for (_, pi, ii, job) in all_cells.iter().filter(|c| c.0 == seed) {
+            let (pm, im) = (SETS[*pi].1, SETS[*ii].1);
+            let exists = |have: &[u64], set: &str| set.split(',').all(|m| m.parse::<usize>().is_ok_and(|m| m < have.len()));
+            if !exists(&modules[0], pm) || !exists(&modules[1], im) {
+                missing.push(format!("seed {seed}: passer modules {:?}, interceptor modules {:?}", modules[0], modules[1]));
+                continue;
             }
+            jobs.push(job.clone());
+            let why: Vec<String> = [degenerate("passer", SETS[*pi].0, pm, &modules[0], threshold), degenerate("interceptor", SETS[*ii].0, im, &modules[1], threshold)].into_iter().flatten().collect();
+            if !why.is_empty() {
+                degenerate_notes.push(format!("seed {seed}, {} vs {}: {}", SETS[*pi].0, SETS[*ii].0, why.join("; ")));
+            }
+            cells.push((seed, *pi, *ii, !why.is_empty()));
         }
     }
     missing.dedup();
