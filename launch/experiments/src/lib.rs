@@ -114,7 +114,12 @@ pub enum Which {
 
 /// Arguments of `rivals experiment`.
 #[derive(clap::Parser, Debug, Clone)]
-#[command(name = "rivals experiment", version, about = "Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report.")]
+#[command(
+    name = "rivals experiment",
+    version,
+    about = "Run the paper's experiments on the multi-process system: CSV, PNG and a markdown report.",
+    after_help = "Also: `rivals experiment plan <WHICH> [OPTIONS] --out DIR` writes the runs as command lines for a scheduler (GNU parallel, Slurm), `rivals experiment report DIR` builds the report from the runs in DIR/runs (docs/scheduling.md)."
+)]
 pub struct ExperimentArgs {
     /// The experiment.
     #[arg(value_enum)]
