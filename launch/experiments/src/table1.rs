@@ -191,7 +191,8 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     for m in &missing {
         let _ = writeln!(md, "\nCells needing a module that was never created are left out ({m}).");
     }
-    let _ = writeln!(md, "\nExperiences per module after training (a module acts once it has {threshold}; with fewer, a set containing it is the set without it):\n");
+    let rule = if threshold == 0 { "every module may act".to_string() } else { format!("a module acts once it has {threshold}; with fewer, a set containing it is the set without it") };
+    let _ = writeln!(md, "\nExperiences per module after training ({rule}):\n");
     let _ = writeln!(md, "| seed | passer | interceptor |\n|---|---|---|");
     for (seed, [p, i]) in &counts {
         let _ = writeln!(md, "| {seed} | {p:?} | {i:?} |");
