@@ -6,9 +6,9 @@
 use std::path::PathBuf;
 
 use rivals_contract::{Agent, Command, Outcome, Percept, TrialEvent, TrialEventKind, topics};
-use rivals_learning::{LearningConfig, checkpoint};
+use rivals_learning::{LearningConfig, LearningSystem, checkpoint};
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Settings};
-use rivals_policy::{ActionSet, Brain, Learner, Policy, Task, agent_seed, fresh_learner_with};
+use rivals_policy::{ActionSet, Brain, Learner, Policy, Task, agent_seed};
 
 use serde::{Deserialize, Serialize};
 
@@ -130,21 +130,17 @@ impl AgentNode {
         let o = &self.options;
         let learner = if o.policy == Policy::Learn {
             let (n_states, n_actions) = o.actions.space(o.agent).map_err(NodeError::logic)?;
+            let with_settings = |base: &LearningConfig| base.with_overrides(&o.learning).map_err(|e| NodeError::logic(format!("--learning: {e}")));
             let mut system = match &o.resume {
                 Some(path) => {
-                    let s = checkpoint::load(path).map_err(NodeError::logic)?;
+                    let mut s = checkpoint::load(path).map_err(NodeError::logic)?;
                     if s.n_states() != n_states || s.n_actions() != n_actions {
                         return Err(NodeError::logic(format!("{}: checkpoint is for {} x {}, this agent needs {n_states} x {n_actions}", path.display(), s.n_states(), s.n_actions())));
                     }
-                    let config = s.config().with_overrides(&o.learning).map_err(|e| NodeError::logic(format!("--learning: {e}")))?;
-                    let mut s = s;
-                    s.reconfigure(config).map_err(NodeError::logic)?;
+                    s.reconfigure(with_settings(s.config())?).map_err(NodeError::logic)?;
                     s
                 }
-                None => {
-                    let config = LearningConfig::with_modules(o.modules).with_overrides(&o.learning).map_err(|e| NodeError::logic(format!("--learning: {e}")))?;
-                    fresh_learner_with(o.agent, o.actions, config, o.max_macro_frames, seed).map_err(NodeError::logic)?.system().clone()
-                }
+                None => LearningSystem::new(with_settings(&LearningConfig::with_modules(o.modules))?, n_states, n_actions, seed).map_err(NodeError::logic)?,
             };
             system.set_frozen(o.eval);
             if !o.use_modules.is_empty() {
