@@ -9,6 +9,7 @@
 //! stop_timeout_ms = 2000 # SIGTERM -> SIGKILL grace per process
 //! recovery_every = 10    # stateful processes save a recovery state every N trials (0: off)
 //! external = []          # topics published from outside this file (a replay, another host)
+//! host = "robot"         # with [[host]] groups: the one this launcher runs (`rivals launch --host`)
 //!
 //! [[process]]
 //! name = "sim"
@@ -23,6 +24,10 @@
 //! health_timeout_s = 10.0 # a process whose heartbeat stops this long is killed (0: off)
 //! ends_run = true        # its clean exit ends the run
 //! # publishes / subscribes: optional; by default the launcher asks `exe args --ports`
+//!
+//! [[host]]               # optional: a run split over hosts, each running its own launcher
+//! name = "robot"
+//! processes = ["sim", "perception", "bridge-robot"]
 //! ```
 
 use std::collections::{BTreeMap, HashMap};
@@ -83,6 +88,21 @@ pub struct RunSettings {
     /// `--topics` are given.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub external: Vec<String>,
+    /// In a file with `[[host]]` groups: the host this launcher runs (`rivals launch --host`).
+    /// Only its processes start, and its part of the graph is checked on its own (a bridge
+    /// stands in for the other hosts' processes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
+}
+
+/// One `[[host]]` group: which processes run on that host.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostSpec {
+    /// The host's name (`rivals launch --host NAME`).
+    pub name: Spanned<String>,
+    /// The processes it runs, by name.
+    pub processes: Vec<Spanned<String>>,
 }
 
 fn default_mode() -> String {
@@ -123,6 +143,7 @@ impl Default for RunSettings {
             stop_timeout_ms: default_stop_timeout(),
             recovery_every: default_recovery_every(),
             external: Vec::new(),
+            host: None,
         }
     }
 }
@@ -226,6 +247,9 @@ pub struct LaunchFile {
     /// Processes, in start order.
     #[serde(default)]
     pub process: Vec<ProcessSpec>,
+    /// Hosts of a split run (none: every process runs here).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub host: Vec<HostSpec>,
 }
 
 impl LaunchFile {
@@ -445,9 +469,13 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
         }
     }
 
+    let selected = select_host(src, original, &parsed)?;
     let base = src.file.parent().unwrap_or(Path::new("."));
     let mut processes = Vec::new();
-    for (i, p) in parsed.process.iter().enumerate() {
+    // The index in the file of each entry of `processes` (for error locations).
+    let mut index_in_file = Vec::new();
+    for (i, p) in parsed.process.iter().enumerate().filter(|(i, _)| selected.contains(i)) {
+        index_in_file.push(i);
         let exe = resolve_exe(base, p.exe.get_ref()).ok_or_else(|| {
             src.error_at(
                 span_of(i, |p| p.exe.span()),
@@ -488,10 +516,12 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
     for info in rivals_contract::topics::ALL_TOPICS.iter().filter(|t| t.qos.single_writer()) {
         let writers: Vec<(usize, &str)> = processes.iter().enumerate().filter(|(_, p)| p.publishes.iter().any(|t| t == info.name)).map(|(i, p)| (i, p.spec.name.get_ref().as_str())).collect();
         if let [(_, first), (i, second), ..] = writers.as_slice() {
+            let i = &index_in_file[*i];
             let also_external = if parsed.run.external.iter().any(|t| t == info.name) { " (and it is listed as external)" } else { "" };
             return Err(src.error_at(span_of(*i, |p| p.name.span()), format!("topic {:?} has one writer per run, but processes {first:?} and {second:?} both publish it{also_external}", info.name)));
         }
         if let ([(i, only)], true) = (writers.as_slice(), parsed.run.external.iter().any(|t| t == info.name)) {
+            let i = &index_in_file[*i];
             return Err(src.error_at(span_of(*i, |p| p.name.span()), format!("topic {:?} has one writer per run: process {only:?} publishes it, so it cannot also be external", info.name)));
         }
     }
@@ -503,7 +533,7 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
             let published = processes.iter().any(|q| q.publishes.contains(topic)) || parsed.run.external.contains(topic);
             if !published {
                 let span = original
-                    .and_then(|o| o.process.get(i))
+                    .and_then(|o| o.process.get(index_in_file[i]))
                     .and_then(|o| o.subscribes.as_ref().and_then(|s| s.get(j)).map(|s| s.span()).or(Some(o.name.span())));
                 return Err(src.error_at(
                     span,
@@ -517,6 +547,58 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
     }
 
     Ok(Plan { file: src.file.to_path_buf(), run: parsed.run.clone(), processes, resolved: parsed })
+}
+
+/// The file's processes this launcher runs: all of them, or with `[[host]]` groups those of
+/// `run.host`. Every group is checked: known, unique names; each process on exactly one host.
+fn select_host(src: &Source, original: Option<&LaunchFile>, parsed: &LaunchFile) -> Result<Vec<usize>, LaunchError> {
+    let all: Vec<usize> = (0..parsed.process.len()).collect();
+    let host_span = |h: usize| original.and_then(|o| o.host.get(h)).map(|h| h.name.span());
+    if parsed.host.is_empty() {
+        return match &parsed.run.host {
+            Some(h) => Err(src.error_at(locate_key(src.text, "host"), format!("run.host = {h:?}, but the file declares no [[host]] groups"))),
+            None => Ok(all),
+        };
+    }
+    let mut owner: HashMap<&str, &str> = HashMap::new();
+    for (h, host) in parsed.host.iter().enumerate() {
+        let name = host.name.get_ref().as_str();
+        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+            return Err(src.error_at(host_span(h), format!("host.name {name:?}: use letters, digits, '-' and '_'")));
+        }
+        if parsed.host[..h].iter().any(|o| o.name.get_ref() == name) {
+            return Err(src.error_at(host_span(h), format!("host.name: duplicate host {name:?}")));
+        }
+        for (k, p) in host.processes.iter().enumerate() {
+            let span = original.and_then(|o| o.host.get(h)).and_then(|o| o.processes.get(k)).map(|p| p.span());
+            let p = p.get_ref().as_str();
+            if !parsed.process.iter().any(|q| q.name.get_ref() == p) {
+                return Err(src.error_at(span, format!("host {name:?}: no process named {p:?}")));
+            }
+            if let Some(other) = owner.insert(p, name) {
+                return Err(src.error_at(span, format!("process {p:?} is on two hosts, {other:?} and {name:?}")));
+            }
+        }
+    }
+    if let Some(p) = parsed.process.iter().find(|p| !owner.contains_key(p.name.get_ref().as_str())) {
+        return Err(src.error_at(None, format!("process {:?} is on no [[host]]: with host groups, every process names its host", p.name.get_ref())));
+    }
+    let names: Vec<&str> = parsed.host.iter().map(|h| h.name.get_ref().as_str()).collect();
+    let Some(chosen) = &parsed.run.host else {
+        return Err(src.error_at(None, format!("the file splits the run over the hosts {names:?}: choose the one this launcher runs with --host NAME")));
+    };
+    if !names.contains(&chosen.as_str()) {
+        return Err(src.error_at(locate_key(src.text, "host"), format!("run.host = {chosen:?}: the file's hosts are {names:?}")));
+    }
+    Ok(all.into_iter().filter(|&i| owner.get(parsed.process[i].name.get_ref().as_str()) == Some(&chosen.as_str())).collect())
+}
+
+/// The names of a launch file's `[[host]]` groups (empty for a one-host file); the file is
+/// only parsed (for `rivals check`, which checks every host's part).
+pub fn host_names(file: &Path) -> Vec<String> {
+    let parsed = std::fs::read_to_string(file).ok().and_then(|t| toml::from_str::<toml::Table>(&t).ok());
+    let hosts = parsed.as_ref().and_then(|t| t.get("host")).and_then(toml::Value::as_array);
+    hosts.into_iter().flatten().filter_map(|h| h.get("name").and_then(toml::Value::as_str).map(str::to_string)).collect()
 }
 
 fn locate_key(text: &str, key: &str) -> Option<std::ops::Range<usize>> {

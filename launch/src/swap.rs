@@ -150,7 +150,7 @@ mod tests {
     }
 
     fn plan(file: &str, processes: Vec<ResolvedProcess>) -> Plan {
-        Plan { file: file.into(), run: RunSettings::default(), processes, resolved: LaunchFile { args: None, run: RunSettings::default(), process: Vec::new() } }
+        Plan { file: file.into(), run: RunSettings::default(), processes, resolved: LaunchFile { args: None, run: RunSettings::default(), process: Vec::new(), host: Vec::new() } }
     }
 
     fn sim() -> Plan {

@@ -110,7 +110,7 @@ fn every_launch_file_key_is_in_the_reference() {
     p.publishes = Some(Vec::new());
     p.subscribes = Some(Vec::new());
     let run = RunSettings { external: vec!["world/trial_events".into()], ..RunSettings::default() };
-    let file = LaunchFile { args: Some(toml::Table::new()), run, process: vec![p] };
+    let file = LaunchFile { args: Some(toml::Table::new()), run, process: vec![p], host: Vec::new() };
     let table: toml::Table = toml::from_str(&file.to_toml()).unwrap();
     let mut keys: Vec<String> = table.keys().cloned().collect();
     keys.extend(table["run"].as_table().unwrap().keys().cloned());

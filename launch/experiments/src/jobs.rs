@@ -58,6 +58,7 @@ impl Job {
                 agent("passer", &self.passer),
                 agent("interceptor", &self.interceptor),
             ],
+            host: Vec::new(),
         }
     }
 

@@ -77,6 +77,9 @@ struct CheckArgs {
     /// With --against: the processes to compare (default: those named in both graphs).
     #[arg(long, value_delimiter = ',', requires = "against")]
     processes: Option<Vec<String>>,
+    /// A file split over `[[host]]` groups: check this host's part (default: each host's).
+    #[arg(long)]
+    host: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -103,6 +106,10 @@ struct LaunchArgs {
     /// Replace the run directory of the same id if it exists (its files are deleted first).
     #[arg(long, conflicts_with = "resume")]
     overwrite: bool,
+    /// A launch file split over `[[host]]` groups: run this host's processes (the same as
+    /// `--set run.host=NAME`). Each host runs its own launcher; bridges join them.
+    #[arg(long, conflicts_with = "resume")]
+    host: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -172,7 +179,9 @@ struct ReplayArgs {
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Cmd::Launch(args) => {
-            let opts = LaunchOptions { file: args.file.unwrap_or_default(), overrides: args.set, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet, resume: args.resume, overwrite: args.overwrite };
+            let mut overrides = args.set;
+            overrides.extend(args.host.map(|h| format!("run.host={h:?}")));
+            let opts = LaunchOptions { file: args.file.unwrap_or_default(), overrides, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet, resume: args.resume, overwrite: args.overwrite };
             return launch(&opts);
         }
         Cmd::Check(args) => check(&args),
@@ -208,7 +217,19 @@ fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
             println!("{}: a Cargo manifest, not a launch file: skipped", file.display());
             continue;
         }
-        match session::check(file, &args.set) {
+        // A split file is checked host by host: each host's part must be a whole graph.
+        let hosts = match &args.host {
+            Some(h) => vec![Some(h.clone())],
+            None => {
+                let names = rivals::launch_file::host_names(file);
+                if names.is_empty() { vec![None] } else { names.into_iter().map(Some).collect() }
+            }
+        };
+        for host in hosts {
+        let mut set = args.set.clone();
+        set.extend(host.as_ref().map(|h| format!("run.host={h:?}")));
+        let on = host.as_ref().map_or(String::new(), |h| format!(" (host {h})"));
+        match session::check(file, &set) {
             Ok(plan) => {
                 for p in &plan.processes {
                     println!("{} ({})", p.spec.name.get_ref(), p.exe.display());
@@ -219,12 +240,13 @@ fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
                         println!("  sub {t}");
                     }
                 }
-                println!("{}: ok", file.display());
+                println!("{}{on}: ok", file.display());
             }
             Err(e) => {
                 eprintln!("error: {e}");
                 failed += 1;
             }
+        }
         }
     }
     Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(2) })

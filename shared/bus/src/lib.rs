@@ -9,6 +9,7 @@
 //!   contract's plain types meet iceoryx2.
 //! * [`Waiter`]: blocks on several subscribers (and an optional realtime interval) without
 //!   spinning; SIGINT / SIGTERM end every wait with [`Wake::Stop`].
+//! * [`Wakeup`]: a wake source any thread can trigger (a node fed from a network link).
 //! * [`runner`]: a node in its own process (ports, settings, pacing, statistics).
 
 mod error;
@@ -17,20 +18,23 @@ mod ports;
 mod run;
 pub mod runner;
 mod wait;
+mod wakeup;
 
 pub use error::BusError;
-pub use ports::{Bus, CONNECT_TIMEOUT, Publisher, Received, Subscriber, Waitable, Wire};
+pub use ports::{Attachment, Bus, CONNECT_TIMEOUT, Publisher, Received, Subscriber, Waitable, Wire};
 pub use rivals_node::{ClockMode, Settings};
 pub use run::{DEFAULT_IPC_BASE, ENV_IPC_BASE, OWNER_FILE, RUN_DIR_FILE, RunContext, RunError, RunGuard, clean_stale_runs, live_runs, process_alive};
 pub use runner::{RunnerArgs, run};
 pub use wait::{DEFAULT_SPIN, Wake, Waiter, waitset};
+pub use wakeup::Wakeup;
 
 /// Routes all output (ours and iceoryx2's) into `tracing`, filtered by `RUST_LOG`
-/// (default `info`). iceoryx2's own messages are pre-filtered at Warn, so they stay quiet.
+/// (default `info`, with Zenoh's own chatter at `warn`). iceoryx2's own messages are
+/// pre-filtered at Warn, so they stay quiet.
 pub fn init_logging() {
     use tracing_subscriber::EnvFilter;
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn"));
     // Colour only on a terminal: a launched process's stderr is a pipe into its log file.
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).with_target(false).try_init();

@@ -9,6 +9,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::*;
+use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, monotonic_ns};
@@ -368,20 +369,30 @@ impl<T: Sample> Subscriber<T> {
     }
 }
 
-/// What a [`crate::Waiter`] needs of a subscriber, independent of its payload type.
+/// What a [`crate::Waiter`] needs of a subscriber (or another wake source), independent of its
+/// payload type.
 pub trait Waitable {
-    /// The listener woken by the publisher.
-    fn wait_listener(&self) -> &Listener<ipc::Service>;
+    /// What the WaitSet blocks on (a subscriber's listener, woken by the publisher).
+    fn attachment(&self) -> &dyn Attachment;
+    /// Consumes the pending notifications (mandatory after a wake: an undrained attachment
+    /// keeps the WaitSet awake).
+    fn drain(&self);
     /// True if data is queued.
     fn ready(&self) -> bool;
 }
 
+/// A file-descriptor based thing a WaitSet can block on.
+pub trait Attachment: SynchronousMultiplexing + std::fmt::Debug {}
+impl<T: SynchronousMultiplexing + std::fmt::Debug> Attachment for T {}
+
 impl<T: Sample> Waitable for Subscriber<T> {
-    fn wait_listener(&self) -> &Listener<ipc::Service> {
+    fn attachment(&self) -> &dyn Attachment {
         self.listener()
+    }
+    fn drain(&self) {
+        let _ = self.listener().try_wait(|_| {});
     }
     fn ready(&self) -> bool {
         self.has_data()
     }
 }
-

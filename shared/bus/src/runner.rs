@@ -169,12 +169,15 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
     for out in io.outputs() {
         wait_for_subscribers(&bus, out.topic(), || out.subscribers(), settings.expected_subscribers(out.topic()))?;
     }
+    // A node fed from outside its ports (a bridge) is also stepped when its waker is woken.
+    let wakeup = crate::wakeup::Wakeup::new()?;
+    let external = node.kind() == Kind::Reactive && node.attach_waker(&wakeup.waker());
     node.start(&settings)?;
     let started = Instant::now();
     let stall = Duration::from_secs_f64(args.stall_timeout_s);
     let (ended, mut stats) = match node.kind() {
         Kind::Source => run_source(node, &mut io, &transport, &bus, &settings, stall)?,
-        Kind::Reactive => (run_reactive(node, &mut io, &transport, &settings)?, SourceStats::default()),
+        Kind::Reactive => (run_reactive(node, &mut io, &transport, &settings, external.then_some(&wakeup))?, SourceStats::default()),
     };
     let summary = node.stop(&mut io, ended)?;
     let extra = format_stats(&settings, &stats.deadlines, &mut stats.latencies, node.kind(), &barrier_kind(&io));
@@ -242,15 +245,19 @@ fn waiter_for<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable
     })
 }
 
-fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport, settings: &Settings) -> Result<Ended, RunnerError> {
+fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport, settings: &Settings, wakeup: Option<&crate::wakeup::Wakeup>) -> Result<Ended, RunnerError> {
     let waking = transport.waitables(&[Role::Wake]);
-    let refs: Vec<&dyn Waitable> = waking.iter().map(|w| w.as_ref()).collect();
+    let mut refs: Vec<&dyn Waitable> = waking.iter().map(|w| w.as_ref()).collect();
+    refs.extend(wakeup.map(|w| w as &dyn Waitable));
     let ws = waitset()?;
     let waiter = waiter_for(&ws, &refs, settings)?;
     let timeout = node.poll_interval().unwrap_or(Duration::from_secs(3600));
     loop {
         if waiter.wait(timeout)? == Wake::Stop {
             return Ok(Ended::Stopped);
+        }
+        if let Some(w) = wakeup {
+            w.take();
         }
         if node.step(io)? == Flow::Finished {
             return Ok(Ended::Finished);

@@ -52,7 +52,7 @@ impl<'a> Waiter<'a> {
         for s in subscribers {
             guards.push(
                 waitset
-                    .attach_notification(s.wait_listener())
+                    .attach_notification(s.attachment())
                     .map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?,
             );
         }
@@ -83,7 +83,7 @@ impl<'a> Waiter<'a> {
     fn drain_listeners(&self) {
         for s in &self.subscribers {
             // Draining is mandatory: an undrained listener keeps the WaitSet awake (100% CPU).
-            let _ = s.wait_listener().try_wait(|_| {});
+            s.drain();
         }
     }
 

@@ -55,8 +55,9 @@ pub trait Io {
     /// Returns false if none was queued.
     fn recv_bytes(&mut self, input: AnyInput, f: &mut dyn FnMut(&Header, &[u8])) -> Result<bool, NodeError>;
 
-    /// Publishes recorded payload bytes (at most the type's size) on an untyped output.
-    fn send_bytes(&mut self, output: AnyOutput, frame: u64, payload: &[u8]) -> Result<(), NodeError>;
+    /// Publishes payload bytes (at most the type's size: a recorded or bridged sample) on an
+    /// untyped output. `origin_ns` as in [`Io::send_with`] (a bridge keeps the original's).
+    fn send_bytes(&mut self, output: AnyOutput, frame: u64, origin_ns: Option<u64>, payload: &[u8]) -> Result<(), NodeError>;
 
     /// Samples lost on `input` so far (sequence gaps).
     fn gaps(&self, input: AnyInput) -> u64;
@@ -141,7 +142,7 @@ pub trait OutputPort {
     /// Receivers connected now.
     fn subscribers(&self) -> usize;
     /// Publishes payload bytes.
-    fn send_bytes(&mut self, frame: u64, payload: &[u8]) -> Result<Header, NodeError>;
+    fn send_bytes(&mut self, frame: u64, origin_ns: Option<u64>, payload: &[u8]) -> Result<Header, NodeError>;
     /// For the typed access.
     fn as_any_mut(&mut self) -> &mut dyn Any;
 }
@@ -233,11 +234,11 @@ impl<T: Sample, R: RawOutput<T>> OutputPort for OutPort<T, R> {
     fn subscribers(&self) -> usize {
         self.raw.subscribers()
     }
-    fn send_bytes(&mut self, frame: u64, payload: &[u8]) -> Result<Header, NodeError> {
+    fn send_bytes(&mut self, frame: u64, origin_ns: Option<u64>, payload: &[u8]) -> Result<Header, NodeError> {
         if payload.len() > core::mem::size_of::<T>() {
             return Err(NodeError::port(self.topic, format!("payload of {} bytes is larger than {} ({} bytes)", payload.len(), T::TYPE_NAME, core::mem::size_of::<T>())));
         }
-        self.raw.send_with(frame, None, &mut |slot| {
+        self.raw.send_with(frame, origin_ns, &mut |slot| {
             bytemuck::bytes_of_mut(slot)[..payload.len()].copy_from_slice(payload);
             Ok(())
         })
@@ -370,9 +371,9 @@ impl<X: Transport> Io for Wired<X> {
         port.recv_bytes(f)
     }
 
-    fn send_bytes(&mut self, output: AnyOutput, frame: u64, payload: &[u8]) -> Result<(), NodeError> {
+    fn send_bytes(&mut self, output: AnyOutput, frame: u64, origin_ns: Option<u64>, payload: &[u8]) -> Result<(), NodeError> {
         let port = self.outputs.get_mut(output.0).ok_or_else(|| NodeError::logic(format!("output #{} is not declared", output.0)))?;
-        port.send_bytes(frame, payload)?;
+        port.send_bytes(frame, origin_ns, payload)?;
         self.note_sent(frame);
         Ok(())
     }

@@ -26,6 +26,30 @@ pub use io::{Delivered, Io, Transport, Wired};
 pub use ports::{AnyInput, AnyOutput, Input, Output, PortDecl, PortsDecl, Ports, Role};
 pub use settings::{ClockMode, ClockModeError, Settings, SettingsError};
 
+/// Wakes a node that is fed from outside its ports (a network link, a device thread): calling
+/// [`Waker::wake`] from any thread makes the runtime step the node soon (see
+/// [`Node::attach_waker`]). Wakes coalesce: several before a step cause one step.
+#[derive(Clone)]
+pub struct Waker(std::sync::Arc<dyn Fn() + Send + Sync>);
+
+impl Waker {
+    /// A waker that runs `wake` (the runtime's signal) on every [`Waker::wake`].
+    pub fn new(wake: impl Fn() + Send + Sync + 'static) -> Waker {
+        Waker(std::sync::Arc::new(wake))
+    }
+
+    /// Asks the runtime to step the node.
+    pub fn wake(&self) {
+        (self.0)()
+    }
+}
+
+impl std::fmt::Debug for Waker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Waker")
+    }
+}
+
 /// How a runtime paces a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
@@ -76,6 +100,14 @@ pub trait Node {
     /// stepped on input only. The in-process runtime ([`local::Local`]) steps on input only.
     fn poll_interval(&self) -> Option<std::time::Duration> {
         None
+    }
+
+    /// A reactive node fed from outside its ports (a bridge's network link) keeps a clone of
+    /// the runtime's `waker` and returns true; the runtime then also steps it whenever the waker
+    /// is woken. Called once, before [`Node::start`]. The default (false): fed by its ports
+    /// alone. The in-process runtime ([`local::Local`]) does not offer a waker.
+    fn attach_waker(&mut self, _waker: &Waker) -> bool {
+        false
     }
 
     /// A realtime source that learned where the run ends (a camera reading the referee's run

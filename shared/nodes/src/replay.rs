@@ -126,7 +126,7 @@ impl Node for ReplayNode {
                     std::thread::sleep(due - now);
                 }
             }
-            io.send_bytes(m.output, m.frame, &m.payload)?;
+            io.send_bytes(m.output, m.frame, None, &m.payload)?;
             self.next += 1;
         }
         Ok(if self.next == self.items.len() { Flow::Finished } else { Flow::Continue })
