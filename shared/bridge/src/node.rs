@@ -65,6 +65,8 @@ pub struct BridgeNode {
     pending: VecDeque<(usize, Vec<u8>)>,
     run_end_sent: bool,
     run_end_received: bool,
+    /// When the remote was last heard from (a sample or its arrival).
+    last_heard: Instant,
     tally: Tally,
 }
 
@@ -121,6 +123,7 @@ impl BridgeNode {
             pending: VecDeque::new(),
             run_end_sent: false,
             run_end_received: false,
+            last_heard: Instant::now(),
             tally: Tally::default(),
         })
     }
@@ -141,23 +144,26 @@ impl BridgeNode {
                     io.send_bytes(output, checked.header.frame, Some(checked.header.origin_ns), checked.payload)?;
                     self.tally.received += 1;
                     self.run_end_received |= checked.ends_run;
+                    self.last_heard = Instant::now();
                 }
                 Event::Up => {
                     if !self.remote_up && self.tally.losses > 0 {
                         tracing::info!("{} is back", self.remote());
                     }
                     self.remote_up = true;
+                    self.last_heard = Instant::now();
                 }
                 Event::Down => {
                     self.remote_up = false;
+                    let silent = format!("last heard from {} ms before", self.last_heard.elapsed().as_millis());
                     if self.state == State::Connected {
                         self.state = State::Waiting(Instant::now());
                         if !self.run_over() {
                             self.tally.losses += 1;
                             if self.lockstep {
-                                return Err(NodeError::Stalled(format!("the {} went away (it stopped, died, or its link was silent for the lease of {:?}); this lockstep run waits on it", self.remote(), self.options.endpoints.lease)));
+                                return Err(NodeError::Stalled(format!("the {} went away ({silent}; it stopped, died, or its link was silent for the lease of {:?}); this lockstep run waits on it", self.remote(), self.options.endpoints.lease)));
                             }
-                            tracing::warn!("the {} went away; waiting for it to come back", self.remote());
+                            tracing::warn!("the {} went away ({silent}); waiting for it to come back", self.remote());
                         }
                     }
                 }
