@@ -119,3 +119,38 @@ fn check_has_no_run_id_flag() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unexpected argument '--run-id'"), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+/// A file split over hosts: two fixtures that feed each other, one per host.
+const SPLIT: &str = "[[process]]\nname = \"clock\"\nexe = \"fixture-clock\"\n\n[[process]]\nname = \"follower\"\nexe = \"fixture-follower\"\n";
+
+#[test]
+fn split_file_without_a_chosen_host() {
+    check(&format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n\n[[host]]\nname = \"b\"\nprocesses = [\"follower\"]\n"), &["bad.toml", "splits the run over the hosts [\"a\", \"b\"]", "--host NAME"]);
+}
+
+#[test]
+fn host_names_an_unknown_process() {
+    check(&format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\", \"follower\", \"ghost\"]\n"), &["bad.toml:11:35", "host \"a\": no process named \"ghost\""]);
+}
+
+#[test]
+fn process_on_two_hosts_or_on_none() {
+    check(&format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n\n[[host]]\nname = \"b\"\nprocesses = [\"clock\"]\n"), &["bad.toml:15:14", "process \"clock\" is on two hosts, \"a\" and \"b\""]);
+    check(&format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n"), &["process \"follower\" is on no [[host]]"]);
+}
+
+#[test]
+fn a_host_part_must_be_a_whole_graph() {
+    // Host "a" alone: the clock's input comes from the follower, which runs elsewhere, and no
+    // bridge stands in for it.
+    let s = Scratch::new("bad");
+    let file = s.write("split.toml", &format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n\n[[host]]\nname = \"b\"\nprocesses = [\"follower\"]\n"));
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--host", "a"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("process \"clock\" subscribes to \"test/ack\", but no process in this launch file publishes it"), "{stderr}");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--host", "c"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() == Some(2) && stderr.contains("run.host = \"c\": the file's hosts are [\"a\", \"b\"]"), "{stderr}");
+    assert!(!s.path.join("runs").exists(), "nothing starts for a bad file");
+}

@@ -18,7 +18,7 @@ fn dependencies(package: &str) -> Vec<String> {
 
 #[test]
 fn pure_crates_do_not_depend_on_iceoryx2() {
-    for package in ["rivals-contract", "rivals-world", "rivals-vision", "rivals-learning", "rivals-policy", "rivals-recording", "rivals-node", "rivals-nodes"] {
+    for package in ["rivals-contract", "rivals-world", "rivals-vision", "rivals-learning", "rivals-policy", "rivals-recording", "rivals-node", "rivals-nodes", "rivals-bridge"] {
         let deps = dependencies(package);
         assert!(deps.iter().any(|d| d == package), "{package}: cargo tree listed {deps:?}");
         let ipc: Vec<&String> = deps.iter().filter(|d| d.starts_with("iceoryx2")).collect();
@@ -28,7 +28,7 @@ fn pure_crates_do_not_depend_on_iceoryx2() {
 
 #[test]
 fn node_logic_does_not_depend_on_the_bus() {
-    for package in ["rivals-node", "rivals-nodes"] {
+    for package in ["rivals-node", "rivals-nodes", "rivals-bridge"] {
         let deps = dependencies(package);
         assert!(!deps.iter().any(|d| d == "rivals-bus"), "{package} depends on rivals-bus");
     }

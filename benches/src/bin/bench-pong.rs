@@ -1,6 +1,7 @@
 //! Benchmark helper: the far end of a ping-pong. Modes: `bus` (our blocking transport),
 //! `raw` (plain iceoryx2 publish + notify, blocking listener), `idle` (a subscriber that only
-//! waits, to measure idle CPU).
+//! waits, to measure idle CPU), `relay` (contract services from one run into another with
+//! our bus alone: the bridge benchmark's baseline).
 
 use std::time::Duration;
 
@@ -19,6 +20,12 @@ struct Args {
     /// Spin before blocking, in microseconds (bus mode).
     #[arg(long, default_value_t = 20)]
     spin_us: u64,
+    /// Relay mode: the run the services are republished in.
+    #[arg(long)]
+    to: Option<String>,
+    /// Relay mode: the contract services relayed (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    topics: Vec<String>,
 }
 
 fn main() {
@@ -30,6 +37,7 @@ fn main() {
         "raw" => raw(&ctx),
         "raw-poll" => raw_poll(&ctx),
         "idle" => idle(&ctx),
+        "relay" => relay(&ctx, &RunContext::new(args.to.as_deref().expect("--to RUN")).expect("run id"), &args.topics),
         m => panic!("unknown mode {m}"),
     }
 }
@@ -124,6 +132,64 @@ fn idle(ctx: &RunContext) {
                     }
                 }
             }
+        }
+    }
+}
+
+/// One relayed service: its subscriber in the first run and publisher in the second.
+trait Hop {
+    fn forward(&self);
+    fn waitable(&self) -> &dyn rivals_bus::Waitable;
+}
+
+struct TypedHop<T: rivals_contract::Sample> {
+    sub: rivals_bus::Subscriber<T>,
+    publ: rivals_bus::Publisher<T>,
+}
+
+impl<T: rivals_contract::Sample> Hop for TypedHop<T> {
+    /// Republishes every queued sample's used bytes, keeping its frame and origin time (what
+    /// the bridge does, without the network).
+    fn forward(&self) {
+        while let Some(s) = self.sub.try_recv().unwrap() {
+            let header = *s.user_header();
+            let used = s.payload().used_bytes();
+            let bytes = &bytemuck::bytes_of(s.payload())[..used];
+            self.publ
+                .send_in_place(header.frame, Some(header.origin_ns), |slot: &mut T| {
+                    bytemuck::bytes_of_mut(slot)[..used].copy_from_slice(bytes);
+                    Ok::<(), rivals_bus::BusError>(())
+                })
+                .unwrap();
+        }
+    }
+    fn waitable(&self) -> &dyn rivals_bus::Waitable {
+        &self.sub
+    }
+}
+
+struct MakeHop<'a>(&'a Bus, &'a Bus);
+impl rivals_contract::TopicVisitor for MakeHop<'_> {
+    type Output = Box<dyn Hop>;
+    fn visit<T: rivals_contract::Sample>(self, topic: &rivals_contract::Topic<T>) -> Box<dyn Hop> {
+        Box::new(TypedHop { sub: self.0.subscriber(topic).unwrap(), publ: self.1.publisher(topic).unwrap() })
+    }
+}
+
+fn relay(from: &RunContext, to: &RunContext, topics: &[String]) {
+    let a = Bus::join(from, "relay").unwrap();
+    let b = Bus::join(to, "relay").unwrap();
+    let hops: Vec<Box<dyn Hop>> = topics.iter().map(|t| rivals_contract::topics::visit(t, MakeHop(&a, &b)).expect("a contract topic")).collect();
+    let ws = waitset().unwrap();
+    let waitables: Vec<&dyn rivals_bus::Waitable> = hops.iter().map(|h| h.waitable()).collect();
+    let waiter = Waiter::new(&ws, &waitables).unwrap();
+    println!("relay-ready");
+    loop {
+        if waiter.wait(Duration::from_secs(3600)).unwrap() == Wake::Stop {
+            return;
+        }
+        for h in &hops {
+            h.forward();
         }
     }
 }

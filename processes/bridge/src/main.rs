@@ -39,8 +39,9 @@ struct Args {
     /// A remote silent this long is gone (Zenoh's lease), ms.
     #[arg(long, default_value_t = 2000)]
     lease_ms: u64,
-    /// How long to wait for the remote at start, s.
-    #[arg(long, default_value_t = 60.0)]
+    /// How long to wait for the remote at start, s (less than a lockstep source's
+    /// `--stall-timeout-s`, so a missing remote is named rather than its missing samples).
+    #[arg(long, default_value_t = 25.0)]
     connect_timeout_s: f64,
     #[command(flatten)]
     runner: RunnerArgs,

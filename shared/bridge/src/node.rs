@@ -55,7 +55,7 @@ pub struct BridgeNode {
     ports: Ports,
     options: BridgeOptions,
     outgoing: Vec<(AnyInput, &'static TopicInfo)>,
-    incoming: Vec<(AnyOutput, &'static TopicInfo)>,
+    incoming: Vec<(AnyOutput, wire::Checker)>,
     waker: Option<Waker>,
     link: Option<Link>,
     link_name: String,
@@ -107,7 +107,7 @@ impl BridgeNode {
         let mut incoming = Vec::new();
         for name in &options.incoming {
             let info = topic_info(name, "--in")?;
-            incoming.push((ports.output_named(info.name)?, info));
+            incoming.push((ports.output_named(info.name)?, wire::Checker::new(info.name)?));
         }
         Ok(BridgeNode {
             ports,
@@ -139,8 +139,9 @@ impl BridgeNode {
         for event in events {
             match event {
                 Event::Sample { index, schema, bytes } => {
-                    let (output, info) = *self.incoming.get(index).ok_or_else(|| NodeError::logic(format!("incoming service #{index} is not declared")))?;
-                    let checked = wire::check(info.name, schema.as_deref(), &bytes)?;
+                    let (output, checker) = self.incoming.get_mut(index).ok_or_else(|| NodeError::logic(format!("incoming service #{index} is not declared")))?;
+                    let output = *output;
+                    let checked = checker.check(schema.as_deref(), &bytes)?;
                     io.send_bytes(output, checked.header.frame, Some(checked.header.origin_ns), checked.payload)?;
                     self.tally.received += 1;
                     self.run_end_received |= checked.ends_run;
@@ -213,11 +214,11 @@ impl BridgeNode {
             }
             let Some((i, _)) = next else { break };
             let (input, info) = self.outgoing[i];
+            // The port that received it checked it already (layout version, contract check).
             let mut message = None;
-            io.recv_bytes(input, &mut |header, payload| message = Some(wire::encode(header, payload)))?;
-            let Some(bytes) = message else { continue };
-            let checked = wire::check(info.name, Some(info.type_name), &bytes)?;
-            self.run_end_sent |= checked.ends_run;
+            io.recv_bytes(input, &mut |header, payload| message = Some((wire::encode(header, payload), wire::ends_run(info.name, payload))))?;
+            let Some((bytes, ends_run)) = message else { continue };
+            self.run_end_sent |= ends_run;
             self.pending.push_back((i, bytes));
             if self.pending.len() > PENDING_MAX {
                 self.pending.pop_front();
@@ -260,7 +261,7 @@ impl Node for BridgeNode {
         self.link_name = self.options.link.clone().unwrap_or_else(|| settings.run_id.clone());
         self.lockstep = settings.mode.is_lockstep();
         let outgoing: Vec<(&str, &str)> = self.outgoing.iter().map(|(_, i)| (i.name, i.type_name)).collect();
-        let incoming: Vec<&str> = self.incoming.iter().map(|(_, i)| i.name).collect();
+        let incoming: Vec<&str> = self.options.incoming.iter().map(String::as_str).collect();
         let link = Link::open(&self.options.endpoints, &self.link_name, &self.options.side, &self.options.remote, &outgoing, &incoming, waker).map_err(NodeError::from)?;
         self.link = Some(link);
         self.state = State::Waiting(Instant::now());

@@ -3,6 +3,7 @@
 //! versioned type name as the Zenoh encoding's schema. The receiving side checks all of it
 //! before anything is published locally ([`check`]).
 
+use bytemuck::Zeroable;
 use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, TopicVisitor, topics};
 
 use crate::BridgeError;
@@ -39,30 +40,61 @@ pub struct Checked<'a> {
     pub ends_run: bool,
 }
 
-/// Checks a message received for `topic`: the sender's type name (`schema`) must be this
-/// build's, the header's layout version this build's, the payload no larger than the type and
-/// exactly its used bytes, and the sample must pass the contract's own [`Sample::check`].
-/// Anything else is a remote built from another version (or garbage), and is refused.
-pub fn check<'a>(topic: &'static str, schema: Option<&str>, bytes: &'a [u8]) -> Result<Checked<'a>, BridgeError> {
-    topics::visit(topic, Check { schema, bytes }).unwrap_or_else(|| Err(BridgeError::topic(topic, "no such topic in the contract")))
+/// Checks the messages received for one service: the sender's type name (`schema`) must be
+/// this build's, the header's layout version this build's, the payload no larger than the type
+/// and exactly its used bytes, and the sample must pass the contract's own [`Sample::check`].
+/// Anything else is a remote built from another version (or garbage), and is refused. The
+/// sample is checked in a buffer allocated once (a camera frame type is most of a megabyte).
+pub struct Checker {
+    topic: &'static str,
+    typed: Box<dyn TypedCheck>,
 }
 
-struct Check<'s, 'a> {
-    schema: Option<&'s str>,
-    bytes: &'a [u8],
+impl Checker {
+    /// The checker of `topic`.
+    pub fn new(topic: &str) -> Result<Checker, BridgeError> {
+        let info = topics::find(topic).ok_or_else(|| BridgeError::topic(topic, "no such topic in the contract"))?;
+        let typed = topics::visit(info.name, MakeCheck).ok_or_else(|| BridgeError::topic(topic, "no such topic in the contract"))?;
+        Ok(Checker { topic: info.name, typed })
+    }
+
+    /// Checks one message (see the type's docs).
+    pub fn check<'a>(&mut self, schema: Option<&str>, bytes: &'a [u8]) -> Result<Checked<'a>, BridgeError> {
+        self.typed.check(self.topic, schema, bytes)
+    }
 }
 
-impl<'a> TopicVisitor for Check<'_, 'a> {
-    type Output = Result<Checked<'a>, BridgeError>;
-    fn visit<T: Sample>(self, topic: &Topic<T>) -> Self::Output {
-        let refuse = |why: String| Err(BridgeError::mismatch(topic.name, why));
-        match self.schema {
+impl std::fmt::Debug for Checker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Checker({})", self.topic)
+    }
+}
+
+trait TypedCheck: Send {
+    fn check<'a>(&mut self, topic: &str, schema: Option<&str>, bytes: &'a [u8]) -> Result<Checked<'a>, BridgeError>;
+}
+
+/// The scratch sample of one type.
+struct Scratch<T: Sample>(Box<T>);
+
+struct MakeCheck;
+impl TopicVisitor for MakeCheck {
+    type Output = Box<dyn TypedCheck>;
+    fn visit<T: Sample>(self, _topic: &Topic<T>) -> Self::Output {
+        Box::new(Scratch::<T>(bytemuck::zeroed_box()))
+    }
+}
+
+impl<T: Sample> TypedCheck for Scratch<T> {
+    fn check<'a>(&mut self, topic: &str, schema: Option<&str>, bytes: &'a [u8]) -> Result<Checked<'a>, BridgeError> {
+        let refuse = |why: String| Err(BridgeError::mismatch(topic, why));
+        match schema {
             Some(s) if s == T::TYPE_NAME => {}
             Some(s) => return refuse(format!("the remote sends {s}, this build has {} (rebuild both hosts from the same source)", T::TYPE_NAME)),
             None => return refuse(format!("the remote sends no type name (this build has {})", T::TYPE_NAME)),
         }
-        let Some((head, payload)) = self.bytes.split_at_checked(HEADER_BYTES) else {
-            return refuse(format!("{} bytes: shorter than the {HEADER_BYTES}-byte header", self.bytes.len()));
+        let Some((head, payload)) = bytes.split_at_checked(HEADER_BYTES) else {
+            return refuse(format!("{} bytes: shorter than the {HEADER_BYTES}-byte header", bytes.len()));
         };
         let header: Header = bytemuck::pod_read_unaligned(head);
         if header.layout_version != LAYOUT_VERSION {
@@ -71,8 +103,10 @@ impl<'a> TopicVisitor for Check<'_, 'a> {
         if payload.len() > size_of::<T>() {
             return refuse(format!("a payload of {} bytes, larger than {} ({} bytes)", payload.len(), T::TYPE_NAME, size_of::<T>()));
         }
-        let mut sample = T::zeroed();
-        bytemuck::bytes_of_mut(&mut sample)[..payload.len()].copy_from_slice(payload);
+        // Bytes past the payload keep an earlier sample's: the used bytes are all a sample
+        // means, and they are checked below.
+        bytemuck::bytes_of_mut(self.0.as_mut())[..payload.len()].copy_from_slice(payload);
+        let sample: &T = &self.0;
         if sample.used_bytes() != payload.len() {
             return refuse(format!("{} payload bytes where the sample uses {}", payload.len(), sample.used_bytes()));
         }
@@ -83,10 +117,21 @@ impl<'a> TopicVisitor for Check<'_, 'a> {
     }
 }
 
+/// True if `payload` (a sample of `topic`, already checked by the port that received it) ends
+/// the run: only trial events can.
+pub fn ends_run(topic: &str, payload: &[u8]) -> bool {
+    if topic != topics::TRIAL_EVENTS.name {
+        return false;
+    }
+    let mut event = rivals_contract::TrialEvent::zeroed();
+    let n = payload.len().min(size_of::<rivals_contract::TrialEvent>());
+    bytemuck::bytes_of_mut(&mut event)[..n].copy_from_slice(&payload[..n]);
+    rivals_contract::Sample::ends_run(&event)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bytemuck::Zeroable;
     use rivals_contract::{Command, TrialEvent};
 
     fn header(frame: u64) -> Header {
@@ -97,7 +142,7 @@ mod tests {
     fn a_message_round_trips_and_keeps_its_header() {
         let command = Command::zeroed();
         let bytes = encode(&header(5), bytemuck::bytes_of(&command));
-        let checked = check(topics::COMMAND_PASSER.name, Some(Command::TYPE_NAME), &bytes).unwrap();
+        let checked = Checker::new(topics::COMMAND_PASSER.name).unwrap().check(Some(Command::TYPE_NAME), &bytes).unwrap();
         assert_eq!(checked.header, header(5));
         assert_eq!(checked.payload, bytemuck::bytes_of(&command));
         assert!(!checked.ends_run);
@@ -107,20 +152,25 @@ mod tests {
     fn another_type_name_layout_version_or_size_is_refused_naming_the_topic() {
         let command = Command::zeroed();
         let good = encode(&header(1), bytemuck::bytes_of(&command));
-        let topic = topics::COMMAND_PASSER.name;
-        let e = check(topic, Some("rivals/Command/v0"), &good).unwrap_err().to_string();
+        let mut c = Checker::new(topics::COMMAND_PASSER.name).unwrap();
+        let e = c.check( Some("rivals/Command/v0"), &good).unwrap_err().to_string();
         assert!(e.contains("command/passer") && e.contains("rivals/Command/v0") && e.contains(Command::TYPE_NAME), "{e}");
         let mut old = header(1);
         old.layout_version = LAYOUT_VERSION + 1;
-        let e = check(topic, Some(Command::TYPE_NAME), &encode(&old, bytemuck::bytes_of(&command))).unwrap_err().to_string();
+        let e = c.check(Some(Command::TYPE_NAME), &encode(&old, bytemuck::bytes_of(&command))).unwrap_err().to_string();
         assert!(e.contains("layout version"), "{e}");
         let mut long = good.clone();
         long.push(0);
-        assert!(check(topic, Some(Command::TYPE_NAME), &long).unwrap_err().to_string().contains("larger than"));
-        assert!(check(topic, Some(Command::TYPE_NAME), &good[..10]).unwrap_err().to_string().contains("shorter"));
-        assert!(check(topic, None, &good).is_err());
+        assert!(c.check(Some(Command::TYPE_NAME), &long).unwrap_err().to_string().contains("larger than"));
+        assert!(c.check(Some(Command::TYPE_NAME), &good[..10]).unwrap_err().to_string().contains("shorter"));
+        assert!(c.check(None, &good).is_err());
         // Another topic's type under this topic's key.
-        assert!(check(topics::TRIAL_EVENTS.name, Some(Command::TYPE_NAME), &good).is_err());
-        let _ = TrialEvent::zeroed();
+        assert!(Checker::new(topics::TRIAL_EVENTS.name).unwrap().check(Some(Command::TYPE_NAME), &good).is_err());
+        assert!(Checker::new("no/such").is_err());
+        let mut end = TrialEvent::zeroed();
+        assert!(!ends_run(topics::TRIAL_EVENTS.name, bytemuck::bytes_of(&end)));
+        end.kind = rivals_contract::TrialEventKind::RunEnd as u8;
+        assert!(ends_run(topics::TRIAL_EVENTS.name, bytemuck::bytes_of(&end)));
+        assert!(!ends_run(topics::COMMAND_PASSER.name, bytemuck::bytes_of(&end)));
     }
 }
