@@ -37,8 +37,33 @@ fn floor(trials: u32, seed: u64) -> (u64, f64) {
     (p.frames(), start.elapsed().as_secs_f64())
 }
 
-/// Runs the main job through the launcher; returns the sim's final line and the wall time.
-fn launch(runs: &Path, sets: &[&str]) -> (String, f64) {
+/// Where each process's wall time went in a run (`stats/<process>.toml`): its steps, its waits,
+/// the rest, and its wake-up latency.
+fn breakdown(run: &Path) -> Vec<String> {
+    let mut lines = Vec::new();
+    for process in ["sim", "perception", "passer", "interceptor"] {
+        let Ok(text) = std::fs::read_to_string(rivals_node::stats::NodeReport::path(run, process)) else { continue };
+        let Ok(r) = toml::from_str::<rivals_node::stats::NodeReport>(&text) else { continue };
+        let (Some(t), wake) = (r.time, r.wake) else { continue };
+        let other = (r.wall_s - t.step_s - t.wait_s).max(0.0);
+        let pct = |x: f64| 100.0 * x / r.wall_s.max(1e-9);
+        let wake = wake.map_or("-".to_string(), |w| format!("p50 {:.0} us, p99 {:.0} us", w.p50_us, w.p99_us));
+        lines.push(format!(
+            "{process:<12} steps {:>7.1} s ({:>4.1} %, {:>6.1} us each)  waits {:>6.1} s ({:>4.1} %)  other {:>5.1} s  wake-up {wake}",
+            t.step_s,
+            pct(t.step_s),
+            1e6 * t.step_s / t.steps.max(1) as f64,
+            t.wait_s,
+            pct(t.wait_s),
+            other
+        ));
+    }
+    lines
+}
+
+/// Runs the main job through the launcher; returns the sim's final line, the wall time and the
+/// per-process breakdown.
+fn launch(runs: &Path, sets: &[&str]) -> (String, f64, Vec<String>) {
     let rivals = helper("rivals");
     assert!(rivals.exists(), "{} is missing: run `cargo build --release` first", rivals.display());
     let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml");
@@ -54,7 +79,7 @@ fn launch(runs: &Path, sets: &[&str]) -> (String, f64) {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let log = std::fs::read_to_string(runs.join(&id).join("logs").join("sim.log")).expect("sim log");
     let line = log.lines().rev().find(|l| l.contains("sim: ")).expect("sim summary line").to_string();
-    (line, wall)
+    (line, wall, breakdown(&runs.join(&id)))
 }
 
 /// `frames` and `frames/s` of a sim line.
@@ -72,16 +97,18 @@ fn main() {
     let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
     let (mut floors, mut multis) = (Vec::new(), Vec::new());
     let mut last_line = String::new();
+    let mut last_breakdown = Vec::new();
     for round in 1..=rounds {
         let (floor_frames, floor_s) = floor(trials, 1);
         let floor_fps = floor_frames as f64 / floor_s;
-        let (line, wall) = launch(&runs, &[&format!("run.trials={trials}")]);
+        let (line, wall, breakdown) = launch(&runs, &[&format!("run.trials={trials}")]);
         let (mp_frames, mp_fps) = sim_fps(&line);
         assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
         println!("  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s; {mp_frames} frames");
         floors.push(floor_fps);
         multis.push(mp_fps);
         last_line = line;
+        last_breakdown = breakdown;
     }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
@@ -90,10 +117,14 @@ fn main() {
     let (f, m) = (median(&mut floors), median(&mut multis));
     println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 0.8", m / f);
     println!("  [sim] {last_line}");
+    println!("  where the time went (last multi-process round; wake-up: from the publish of the sample that made a process runnable to its step):");
+    for l in &last_breakdown {
+        println!("    {l}");
+    }
     if realtime_frames > 0 {
         println!("realtime at 30 Hz, learning on, {realtime_frames} frames ({:.0} s)", realtime_frames as f64 / 30.0);
         let frames_arg = format!("process.sim.args=[\"--frames\", \"{realtime_frames}\"]");
-        let (line, _) = launch(&runs, &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg]);
+        let (line, _, _) = launch(&runs, &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg]);
         println!("  [sim] {line}");
         println!("  goals: 0 deadline misses over 10,000 frames, frame-to-command p99 < 2 ms");
     }

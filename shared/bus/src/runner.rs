@@ -15,7 +15,7 @@ use iceoryx2::prelude::{WaitSet, ipc};
 
 use rivals_contract::{Ack, Header, Sample, Topic, topics};
 use rivals_node::io::{RawInput, RawOutput, Transport, Wired};
-use rivals_node::stats::{DeadlineStats, InputReport, Latencies, NodeReport, round};
+use rivals_node::stats::{DeadlineStats, InputReport, Latencies, NodeReport, TimeReport, round};
 use rivals_node::{Ended, Flow, Kind, Node, NodeError, Role, Settings};
 
 use crate::error::BusError;
@@ -177,7 +177,7 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
     let stall = Duration::from_secs_f64(args.stall_timeout_s);
     let (ended, mut stats) = match node.kind() {
         Kind::Source => run_source(node, &mut io, &transport, &bus, &settings, stall)?,
-        Kind::Reactive => (run_reactive(node, &mut io, &transport, &settings, external.then_some(&wakeup))?, SourceStats::default()),
+        Kind::Reactive => run_reactive(node, &mut io, &transport, &settings, external.then_some(&wakeup))?,
     };
     let summary = node.stop(&mut io, ended)?;
     let extra = format_stats(&settings, &stats.deadlines, &mut stats.latencies, node.kind(), &barrier_kind(&io));
@@ -189,14 +189,49 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
     Ok(())
 }
 
-/// What a source's loop measured.
+/// What a node's loop measured.
 #[derive(Debug, Default)]
-struct SourceStats {
+struct LoopStats {
+    /// Realtime sources: deadline misses.
     deadlines: DeadlineStats,
+    /// Sources: frame-to-barrier-input latencies.
     latencies: Latencies,
+    /// From the publish of the sample that made the node runnable to its step.
+    wake: Latencies,
+    /// Time in the node's steps, in waits, and the steps taken.
+    step: Duration,
+    wait: Duration,
+    steps: u64,
 }
 
-fn report(io: &Wired<IoxTransport>, settings: &Settings, ended: Ended, wall: Duration, stats: &mut SourceStats, kind: Kind) -> NodeReport {
+impl LoopStats {
+    /// Runs `f` as a wait, counting its time.
+    fn waiting<T>(&mut self, f: impl FnOnce() -> T) -> T {
+        let t = Instant::now();
+        let r = f();
+        self.wait += t.elapsed();
+        r
+    }
+
+    /// Runs `f` as a step of the node, counting its time.
+    fn stepping<T>(&mut self, f: impl FnOnce() -> T) -> T {
+        let t = Instant::now();
+        let r = f();
+        self.step += t.elapsed();
+        self.steps += 1;
+        r
+    }
+
+    /// Records the wake-up latency of a step that `publish_ns` (the oldest waking sample's
+    /// publish time) made runnable.
+    fn woken_by(&mut self, publish_ns: Option<u64>) {
+        if let Some(p) = publish_ns {
+            self.wake.record(rivals_contract::monotonic_ns().saturating_sub(p));
+        }
+    }
+}
+
+fn report(io: &Wired<IoxTransport>, settings: &Settings, ended: Ended, wall: Duration, stats: &mut LoopStats, kind: Kind) -> NodeReport {
     let frames = io.last_sent().map_or(0, |f| f + 1);
     let wall_s = wall.as_secs_f64();
     let realtime_source = kind == Kind::Source && !settings.mode.is_lockstep();
@@ -207,6 +242,8 @@ fn report(io: &Wired<IoxTransport>, settings: &Settings, ended: Ended, wall: Dur
         frames_per_s: round(frames as f64 / wall_s.max(1e-9), 1),
         deadline_misses: realtime_source.then_some(stats.deadlines),
         latency: stats.latencies.report(),
+        time: Some(TimeReport { step_s: round(stats.step.as_secs_f64(), 3), wait_s: round(stats.wait.as_secs_f64(), 3), steps: stats.steps }),
+        wake: stats.wake.report(),
         inputs: io.inputs().iter().map(|p| (p.topic().to_string(), InputReport { received: p.received(), lost: p.gaps(), rejected: p.rejected() })).collect(),
     }
 }
@@ -245,25 +282,39 @@ fn waiter_for<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable
     })
 }
 
-fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport, settings: &Settings, wakeup: Option<&crate::wakeup::Wakeup>) -> Result<Ended, RunnerError> {
+fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport, settings: &Settings, wakeup: Option<&crate::wakeup::Wakeup>) -> Result<(Ended, LoopStats), RunnerError> {
     let waking = transport.waitables(&[Role::Wake]);
     let mut refs: Vec<&dyn Waitable> = waking.iter().map(|w| w.as_ref()).collect();
     refs.extend(wakeup.map(|w| w as &dyn Waitable));
     let ws = waitset()?;
     let waiter = waiter_for(&ws, &refs, settings)?;
     let timeout = node.poll_interval().unwrap_or(Duration::from_secs(3600));
+    let mut stats = LoopStats::default();
     loop {
-        if waiter.wait(timeout)? == Wake::Stop {
-            return Ok(Ended::Stopped);
+        if stats.waiting(|| waiter.wait(timeout))? == Wake::Stop {
+            return Ok((Ended::Stopped, stats));
         }
         if let Some(w) = wakeup {
             w.take();
         }
-        if node.step(io)? == Flow::Finished {
-            return Ok(Ended::Finished);
+        stats.woken_by(oldest_waking(io)?);
+        if stats.stepping(|| node.step(io))? == Flow::Finished {
+            return Ok((Ended::Finished, stats));
         }
         inject_fault(io, settings);
     }
+}
+
+/// The publish time of the oldest sample waiting on a waking input (it is held for the node's
+/// next receive, which it does not change).
+fn oldest_waking(io: &mut Wired<IoxTransport>) -> Result<Option<u64>, NodeError> {
+    let mut oldest: Option<u64> = None;
+    for port in io.inputs_mut().iter_mut().filter(|p| p.role() == Role::Wake && p.has_data()) {
+        if let Some(h) = port.peek()? {
+            oldest = Some(oldest.map_or(h.publish_ns, |o| o.min(h.publish_ns)));
+        }
+    }
+    Ok(oldest)
 }
 
 /// Fault injection ([`Settings::kill_at_frame`], [`Settings::stop_at_frame`]): once this
@@ -292,7 +343,7 @@ fn run_source<N: Node>(
     bus: &Bus,
     settings: &Settings,
     stall: Duration,
-) -> Result<(Ended, SourceStats), RunnerError> {
+) -> Result<(Ended, LoopStats), RunnerError> {
     let barriers = transport.waitables(&[Role::Barrier]);
     let refs: Vec<&dyn Waitable> = barriers.iter().map(|w| w.as_ref()).collect();
     let ws = waitset()?;
@@ -314,19 +365,18 @@ fn run_source<N: Node>(
         None => None,
     };
     let mut acked: Option<u64> = None;
-    let mut deadlines = DeadlineStats::default();
+    let mut stats = LoopStats::default();
     // Realtime: a frame's deadline is judged at the next tick but counted after the next step,
     // which may learn that the run ended at or before it (then the frame had no deadline).
     let mut judged: Option<(u64, bool)> = None;
-    let mut latencies = Latencies::default();
     let ended = loop {
         let next = io.last_sent().map_or(0, |f| f + 1);
         if let (Some(a), Some(w)) = (&acks, &ack_waiter) {
-            if wait_for_recorder(a, &mut acked, w, next, stall)? == Wake::Stop {
+            if stats.waiting(|| wait_for_recorder(a, &mut acked, w, next, stall))? == Wake::Stop {
                 break Ended::Stopped;
             }
         }
-        let flow = node.step(io)?;
+        let flow = stats.stepping(|| node.step(io))?;
         if let Some((frame, on_time)) = judged.take() {
             // A source that learned of the run's end in this step: the frame in flight when
             // the run ended has no deadline (its consumers may already have stopped).
@@ -334,7 +384,7 @@ fn run_source<N: Node>(
                 if !on_time {
                     tracing::debug!("deadline miss: frame {frame} (its barrier inputs were late)");
                 }
-                deadlines.record(on_time);
+                stats.deadlines.record(on_time);
             }
         }
         if flow == Flow::Finished {
@@ -347,11 +397,12 @@ fn run_source<N: Node>(
             loop {
                 let missing = barrier_missing(io, frame)?;
                 if missing.is_empty() {
-                    record_latencies(io, frame, &mut latencies)?;
+                    let newest = record_latencies(io, frame, &mut stats.latencies)?;
+                    stats.woken_by(newest);
                     break;
                 }
-                match waiter.wait(deadline.saturating_duration_since(Instant::now()))? {
-                    Wake::Stop => return Ok((Ended::Stopped, SourceStats { deadlines, latencies })),
+                match stats.waiting(|| waiter.wait(deadline.saturating_duration_since(Instant::now())))? {
+                    Wake::Stop => return Ok((Ended::Stopped, stats)),
                     Wake::Timeout => return Err(NodeError::Stalled(format!("no sample of frame {frame} on {missing:?} within {stall:?}")).into()),
                     _ => {}
                 }
@@ -359,17 +410,17 @@ fn run_source<N: Node>(
         } else {
             // Sleep until the next tick; whatever arrived for this frame by then counts.
             loop {
-                match waiter.wait(Duration::from_secs(3600))? {
-                    Wake::Stop => return Ok((Ended::Stopped, SourceStats { deadlines, latencies })),
+                match stats.waiting(|| waiter.wait(Duration::from_secs(3600)))? {
+                    Wake::Stop => return Ok((Ended::Stopped, stats)),
                     Wake::Tick => break,
                     _ => {}
                 }
             }
             judged = Some((frame, barrier_missing(io, frame)?.is_empty()));
-            record_latencies(io, frame, &mut latencies)?;
+            record_latencies(io, frame, &mut stats.latencies)?;
         }
     };
-    Ok((ended, SourceStats { deadlines, latencies }))
+    Ok((ended, stats))
 }
 
 /// Waits for the next period boundary since the run's epoch, so every realtime source of a run
@@ -435,13 +486,16 @@ fn barrier_missing(io: &mut Wired<IoxTransport>, frame: u64) -> Result<Vec<&'sta
 
 /// Records the frame-to-input latency of every barrier input holding its sample of `frame`:
 /// the camera frame's publish time (the sample's `origin_ns`) to the sample's publish time.
-fn record_latencies(io: &mut Wired<IoxTransport>, frame: u64, latencies: &mut Latencies) -> Result<(), NodeError> {
+/// Returns the newest of those samples' publish times (the one the source waited for last).
+fn record_latencies(io: &mut Wired<IoxTransport>, frame: u64, latencies: &mut Latencies) -> Result<Option<u64>, NodeError> {
+    let mut newest: Option<u64> = None;
     for port in io.inputs_mut().iter_mut().filter(|p| p.role() == Role::Barrier) {
         if let Some(h) = port.peek()?.filter(|h| h.frame == frame) {
             latencies.record(h.publish_ns.saturating_sub(h.origin_ns));
+            newest = Some(newest.map_or(h.publish_ns, |n| n.max(h.publish_ns)));
         }
     }
-    Ok(())
+    Ok(newest)
 }
 
 /// Waits until the recorder acknowledged frame `next - RECORDER_LAG` (at most that many frames

@@ -127,8 +127,27 @@ pub struct NodeReport {
     /// Sources: the frame-to-command latency of their barrier inputs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub latency: Option<LatencyReport>,
+    /// Where the node's wall time went (see [`TimeReport`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time: Option<TimeReport>,
+    /// Wake-up latency: from the publish of the sample that made the node runnable (the
+    /// newest barrier sample of a frame, for a source) to the start of the step it caused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wake: Option<LatencyReport>,
     /// Every input by topic.
     pub inputs: BTreeMap<String, InputReport>,
+}
+
+/// Where a node's wall time went: its own steps (compute), its waits (spinning, then blocked in
+/// the kernel), and the rest (start, stop, the runtime's bookkeeping between the two).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TimeReport {
+    /// Seconds inside the node's steps.
+    pub step_s: f64,
+    /// Seconds waiting for input (or a tick).
+    pub wait_s: f64,
+    /// Steps taken.
+    pub steps: u64,
 }
 
 impl NodeReport {
