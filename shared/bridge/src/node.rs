@@ -9,8 +9,9 @@ use rivals_node::{AnyInput, AnyOutput, Ended, Flow, Io, Node, NodeError, Ports, 
 use crate::link::{Endpoints, Event, Link};
 use crate::wire;
 
-/// Local samples kept while the remote is away (realtime); older ones are dropped and counted.
-const PENDING_MAX: usize = 256;
+/// Local samples a lockstep bridge holds while its remote connects (realtime keeps only the
+/// newest of each service, dropping and counting the rest).
+const PENDING_MAX: usize = 1024;
 
 /// How a bridge is built (the process's arguments).
 #[derive(Debug, Clone)]
@@ -219,10 +220,18 @@ impl BridgeNode {
             io.recv_bytes(input, &mut |header, payload| message = Some((wire::encode(header, payload), wire::ends_run(info.name, payload))))?;
             let Some((bytes, ends_run)) = message else { continue };
             self.run_end_sent |= ends_run;
+            if self.state != State::Connected && !self.lockstep {
+                // Realtime: the newest sample wins; older ones of the service would arrive stale.
+                let before = self.pending.len();
+                self.pending.retain(|(j, _)| *j != i);
+                self.tally.dropped_while_away += (before - self.pending.len()) as u64;
+            }
             self.pending.push_back((i, bytes));
             if self.pending.len() > PENDING_MAX {
-                self.pending.pop_front();
-                self.tally.dropped_while_away += 1;
+                // Lockstep holds back at most a frame's samples while the remote connects:
+                // more means the graph publishes without waiting, and dropping would change
+                // the run.
+                return Err(NodeError::Stalled(format!("{} local samples wait for the {}, which is not connected", self.pending.len(), self.remote())));
             }
         }
         if self.state == State::Connected {
@@ -294,3 +303,52 @@ impl Node for BridgeNode {
     }
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn options(outgoing: &[&str], incoming: &[&str]) -> BridgeOptions {
+        BridgeOptions {
+            side: "robot".into(),
+            remote: "workstation".into(),
+            outgoing: outgoing.iter().map(|s| s.to_string()).collect(),
+            incoming: incoming.iter().map(|s| s.to_string()).collect(),
+            link: None,
+            endpoints: Endpoints::default(),
+            connect_timeout: Duration::from_secs(1),
+        }
+    }
+
+    #[test]
+    fn the_ports_are_the_services_the_options_name() {
+        let node = BridgeNode::new(options(&["percept/passer", "world/trial_events"], &["command/passer"])).unwrap();
+        let decl = node.ports().decl();
+        let inputs: Vec<&str> = decl.inputs.iter().map(|p| p.topic.as_str()).collect();
+        let outputs: Vec<&str> = decl.outputs.iter().map(|p| p.topic.as_str()).collect();
+        assert_eq!((inputs, outputs), (vec!["percept/passer", "world/trial_events"], vec!["command/passer"]));
+        assert_eq!(decl.outputs[0].type_name, "rivals/Command/v1");
+    }
+
+    #[test]
+    fn bad_options_are_refused_naming_what_is_wrong() {
+        let e = |o: BridgeOptions| BridgeNode::new(o).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e(options(&["percept/nobody"], &[])).contains("--out: no such service"));
+        assert!(e(options(&[], &["command/nobody"])).contains("--in: no such service"));
+        assert!(e(options(&["command/passer"], &["command/passer"])).contains("both --out and --in"));
+        assert!(e(options(&[], &[])).contains("needs services"));
+        let mut same = options(&["command/passer"], &[]);
+        same.remote = "robot".into();
+        assert!(e(same).contains("two different sides"));
+        let mut bad = options(&["command/passer"], &[]);
+        bad.link = Some("a/b".into());
+        assert!(e(bad).contains("--link"));
+    }
+
+    #[test]
+    fn it_needs_a_runtime_that_wakes_it() {
+        let mut node = BridgeNode::new(options(&["command/passer"], &[])).unwrap();
+        let settings = Settings::from_vars(|name| (name == Settings::RUN_ID).then(|| "r1".to_string())).unwrap();
+        assert!(node.start(&settings).unwrap_err().to_string().contains("wakes it"));
+    }
+}
