@@ -109,7 +109,14 @@ fn check_takes_the_whole_launch_directory() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("Cargo.toml: a Cargo manifest, not a launch file: skipped"), "{stdout}");
-    assert_eq!(stdout.matches(": ok").count(), files.len() - 1, "{stdout}");
+    for f in files.iter().filter(|f| !f.ends_with("Cargo.toml")) {
+        assert!(stdout.lines().any(|l| l.starts_with(f.as_str()) && l.ends_with(": ok")), "{f} not checked: {stdout}");
+    }
+    // A file split over hosts is checked host by host.
+    let split = files.iter().find(|f| f.ends_with("split.toml")).expect("launch/split.toml");
+    for host in ["robot", "workstation"] {
+        assert!(stdout.contains(&format!("{split} (host {host}): ok")), "{stdout}");
+    }
     // A bad file among good ones fails the check, and the good ones are still checked.
     let bad = s.write("bad.toml", "[run]\nsped = 1\n");
     let out = rivals(&s, &["check", &files[files.len() - 1], bad.to_str().unwrap()]);
