@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Command, GroundTruth, Outcome, TrialEvent, TrialEventKind, monotonic_ns, topics};
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Kind, Node, NodeError, Output, Ports, Settings};
-use rivals_vision::{SceneConfig, render_front, render_omni, robot, scene};
+use rivals_vision::{Drawn, SceneConfig, render_front_over, render_omni_over, robot, scene};
 use rivals_world::World;
 use serde::{Deserialize, Serialize};
 
@@ -63,6 +63,10 @@ pub struct SimNode {
     boundaries: Option<Boundaries>,
     /// The frame to publish first (a resumed run starts mid-way).
     first_frame: u64,
+    /// What was drawn into each loaned slot, by camera and slot address: a publisher's slots
+    /// are reused, and a slot that holds this camera's earlier render is redrawn only where
+    /// discs were and are (the same bytes as a full render; a slot not seen yet is drawn whole).
+    drawn: std::collections::HashMap<(usize, usize), Drawn>,
 }
 
 fn velocity(c: &Command) -> [f64; 3] {
@@ -109,6 +113,7 @@ impl SimNode {
             started: None,
             boundaries: None,
             first_frame: 0,
+            drawn: std::collections::HashMap::new(),
         }
     }
 
@@ -144,7 +149,8 @@ impl SimNode {
 
     fn publish_frame<I: Io>(&mut self, io: &mut I, frame: u64) -> Result<(), NodeError> {
         let world = self.world.as_ref().ok_or_else(|| NodeError::logic("the simulator was not started"))?;
-        for (agent, kind, out) in &self.cameras {
+        let drawn = &mut self.drawn;
+        for (index, (agent, kind, out)) in self.cameras.iter().enumerate() {
             let seen = scene(world, robot(*agent));
             let (cams, agent, kind) = (&self.cfg.cameras, *agent, *kind);
             let (width, height) = match kind {
@@ -152,11 +158,14 @@ impl SimNode {
                 CameraKind::Omni => (cams.omni.size, cams.omni.size),
             };
             io.send_with(*out, frame, None, |slot| {
+                let key = (index, std::ptr::from_ref(&*slot) as usize);
                 let image = slot.set_meta(CameraFrameMeta { agent, camera: kind, width, height, capture_ns: monotonic_ns() }).map_err(NodeError::logic)?;
-                match kind {
-                    CameraKind::Front => render_front(&cams.front, &seen, image),
-                    CameraKind::Omni => render_omni(&cams.omni, &seen, image),
-                }
+                let previous = drawn.get(&key);
+                let now = match kind {
+                    CameraKind::Front => render_front_over(&cams.front, &seen, image, previous),
+                    CameraKind::Omni => render_omni_over(&cams.omni, &seen, image, previous),
+                };
+                drawn.insert(key, now);
                 Ok(())
             })?;
         }

@@ -208,8 +208,18 @@ fn fill_field(image: &mut [u8]) {
     }
 }
 
-/// Draws an anti-aliased disc (coverage-weighted blend with what is below).
-fn disc(image: &mut [u8], width: usize, height: usize, p: Projection, colour: [u8; 3]) {
+/// A pixel box, `x0..x1` by `y0..y1`.
+type PixelBox = (usize, usize, usize, usize);
+
+/// What a render drew over the plain field: the pixel boxes of its discs. Filling them with the
+/// field again restores the plain field, so a later render into the same image need only
+/// redraw where discs were and are ([`render_front_over`], [`render_omni_over`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Drawn(Vec<PixelBox>);
+
+/// Draws an anti-aliased disc (coverage-weighted blend with what is below); returns the box of
+/// pixels it may have changed.
+fn disc(image: &mut [u8], width: usize, height: usize, p: Projection, colour: [u8; 3]) -> PixelBox {
     let (x0, x1) = ((p.u - p.radius - 1.0).floor().max(0.0) as usize, ((p.u + p.radius + 1.0).ceil() as usize).min(width));
     let (y0, y1) = ((p.v - p.radius - 1.0).floor().max(0.0) as usize, ((p.v + p.radius + 1.0).ceil() as usize).min(height));
     for y in y0..y1 {
@@ -225,28 +235,50 @@ fn disc(image: &mut [u8], width: usize, height: usize, p: Projection, colour: [u
             }
         }
     }
+    (x0, x1.max(x0), y0, y1.max(y0))
 }
 
-/// Renders `viewer`'s front camera into `image` (RGB8, `width * height * 3` bytes), in place.
-pub fn render_front(cam: &FrontCamera, objects: &[Seen], image: &mut [u8]) {
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    debug_assert_eq!(image.len(), w * h * 3);
-    fill_field(image);
-    for o in objects {
-        if let Some(p) = cam.project(o.local, o.size) {
-            disc(image, w, h, p, o.class.colour());
+/// The plain field in the image: everywhere (`previous` = `None`: the image holds anything),
+/// or only in the boxes an earlier render into this image drew.
+fn clear(image: &mut [u8], width: usize, previous: Option<&Drawn>) {
+    match previous {
+        None => fill_field(image),
+        Some(Drawn(boxes)) => {
+            for &(x0, x1, y0, y1) in boxes {
+                for y in y0..y1 {
+                    fill_field(&mut image[(y * width + x0) * 3..(y * width + x1) * 3]);
+                }
+            }
         }
     }
 }
 
+/// Renders `viewer`'s front camera into `image` (RGB8, `width * height * 3` bytes), in place.
+pub fn render_front(cam: &FrontCamera, objects: &[Seen], image: &mut [u8]) {
+    render_front_over(cam, objects, image, None);
+}
+
+/// [`render_front`] into an image that holds an earlier render of this camera, which drew
+/// `previous` (`None`: the image holds anything): the same bytes, written only where discs
+/// were or are. Returns what this render drew.
+pub fn render_front_over(cam: &FrontCamera, objects: &[Seen], image: &mut [u8], previous: Option<&Drawn>) -> Drawn {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    debug_assert_eq!(image.len(), w * h * 3);
+    clear(image, w, previous);
+    Drawn(objects.iter().filter_map(|o| cam.project(o.local, o.size).map(|p| disc(image, w, h, p, o.class.colour()))).collect())
+}
+
 /// Renders `viewer`'s omni camera into `image` (RGB8, `size * size * 3` bytes), in place.
 pub fn render_omni(cam: &OmniCamera, objects: &[Seen], image: &mut [u8]) {
+    render_omni_over(cam, objects, image, None);
+}
+
+/// [`render_omni`] over an earlier render of this camera (see [`render_front_over`]).
+pub fn render_omni_over(cam: &OmniCamera, objects: &[Seen], image: &mut [u8], previous: Option<&Drawn>) -> Drawn {
     let s = cam.size as usize;
     debug_assert_eq!(image.len(), s * s * 3);
-    fill_field(image);
-    for o in objects {
-        disc(image, s, s, cam.project(o.local, o.size), o.class.colour());
-    }
+    clear(image, s, previous);
+    Drawn(objects.iter().map(|o| disc(image, s, s, cam.project(o.local, o.size), o.class.colour())).collect())
 }
 
 #[cfg(test)]
@@ -261,6 +293,34 @@ mod tests {
         let down = cam.mount_height * c - local.x * s;
         let f = cam.focal();
         (z >= 0.05).then(|| (cam.width as f64 / 2.0 - f * local.y / z, cam.height as f64 / 2.0 + f * down / z))
+    }
+
+    /// Rendering over an earlier render of the same camera gives the bytes of a full render,
+    /// whatever earlier render each image holds (images reused out of order, as a publisher's
+    /// slots are), with discs near the edges and leaving the view.
+    #[test]
+    fn a_render_over_an_earlier_one_equals_a_full_render() {
+        let (front, omni) = (FrontCamera::default(), OmniCamera::default());
+        let classes = [Class::Ball, Class::Passer, Class::Interceptor, Class::ReceiverLeft];
+        let scene_at = |t: usize| -> Vec<Seen> {
+            (0..4).map(|k| {
+                let a = 0.37 * t as f64 + 1.7 * k as f64;
+                Seen { class: classes[k], local: Vec2::new(0.2 + 1.4 * (a.sin() + 1.0), 1.6 * (1.3 * a).cos()), size: 0.02 + 0.03 * k as f64 }
+            }).take(1 + t % 4).collect()
+        };
+        let fs = front.width as usize * front.height as usize * 3;
+        let os = omni.size as usize * omni.size as usize * 3;
+        let mut slots: Vec<(Vec<u8>, Option<Drawn>, Vec<u8>, Option<Drawn>)> = (0..3).map(|_| (vec![7u8; fs], None, vec![9u8; os], None)).collect();
+        let (mut full_front, mut full_omni) = (vec![0u8; fs], vec![0u8; os]);
+        for t in 0..200 {
+            let seen = scene_at(t);
+            let slot = &mut slots[(t * 7 + t / 3) % 3];
+            slot.1 = Some(render_front_over(&front, &seen, &mut slot.0, slot.1.as_ref()));
+            slot.3 = Some(render_omni_over(&omni, &seen, &mut slot.2, slot.3.as_ref()));
+            render_front(&front, &seen, &mut full_front);
+            render_omni(&omni, &seen, &mut full_omni);
+            assert!(slot.0 == full_front && slot.2 == full_omni, "scene {t}: the render over an earlier one differs");
+        }
     }
 
     #[test]

@@ -12,7 +12,7 @@ pub mod states;
 
 pub use config::{SceneConfig, SceneError};
 pub use percept::to_percept;
-pub use camera::{Class, FrontCamera, OmniCamera, render_front, render_omni, scene};
+pub use camera::{Class, Drawn, FrontCamera, OmniCamera, render_front, render_front_over, render_omni, render_omni_over, scene};
 pub use features::{Cameras, Features, opponent};
 pub use states::{INTERCEPTOR_MACRO, PASSER_MACRO, PRIMITIVE, StateSpace, interceptor_macro, passer_macro, passer_primitive};
 
