@@ -15,6 +15,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use rivals_benches::{Percentiles, helper};
+use rivals_tests::free_port;
 use bytemuck::Zeroable;
 use rivals_bus::{Bus, Publisher, RunContext, RunGuard, Settings, Subscriber, Wake, Waiter, waitset};
 use rivals_contract::{Agent, CameraFrame, CameraKind, Command as Cmd, monotonic_ns, topics};
@@ -33,10 +34,6 @@ impl Drop for Proc {
         unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
         let _ = self.0.wait();
     }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).unwrap()
 }
 
 fn bridge(run: &RunContext, side: &str, remote: &str, link: &str, role: &[&str]) -> Proc {

@@ -441,8 +441,7 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
     let mut seen: HashMap<&str, usize> = HashMap::new();
     for (i, p) in parsed.process.iter().enumerate() {
         let name = p.name.get_ref().as_str();
-        let valid = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-        if !valid {
+        if !valid_name(name) {
             return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process.name {name:?}: use letters, digits, '-' and '_'")));
         }
         if let Some(first) = seen.insert(name, i) {
@@ -549,6 +548,16 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
     Ok(Plan { file: src.file.to_path_buf(), run: parsed.run.clone(), processes, resolved: parsed })
 }
 
+/// A process or host name: letters, digits, `-` and `_`.
+fn valid_name(name: &str) -> bool {
+    !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+/// The override that makes a launcher run `host`'s part of a split file (`--host NAME`).
+pub fn host_override(host: &str) -> String {
+    format!("run.host={host:?}")
+}
+
 /// The file's processes this launcher runs: all of them, or with `[[host]]` groups those of
 /// `run.host`. Every group is checked: known, unique names; each process on exactly one host.
 fn select_host(src: &Source, original: Option<&LaunchFile>, parsed: &LaunchFile) -> Result<Vec<usize>, LaunchError> {
@@ -563,7 +572,7 @@ fn select_host(src: &Source, original: Option<&LaunchFile>, parsed: &LaunchFile)
     let mut owner: HashMap<&str, &str> = HashMap::new();
     for (h, host) in parsed.host.iter().enumerate() {
         let name = host.name.get_ref().as_str();
-        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+        if !valid_name(name) {
             return Err(src.error_at(host_span(h), format!("host.name {name:?}: use letters, digits, '-' and '_'")));
         }
         if parsed.host[..h].iter().any(|o| o.name.get_ref() == name) {

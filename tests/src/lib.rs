@@ -72,6 +72,11 @@ impl Drop for Scratch {
     }
 }
 
+/// A loopback TCP port nobody listens on now (a bridge listens on it next).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("a free loopback port")
+}
+
 /// A fresh, unique run id for one test.
 pub fn unique_run_id(tag: &str) -> String {
     rivals_bus::RunContext::unique(tag).run_id().to_string()

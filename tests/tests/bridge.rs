@@ -5,15 +5,10 @@
 
 use std::process::{Child, Command, Output, Stdio};
 
-use rivals_tests::{Scratch, assert_nothing_left, bin, logged_pids, unique_run_id};
+use rivals_tests::{Scratch, assert_nothing_left, bin, free_port, logged_pids, unique_run_id};
 
 fn launch_file(name: &str) -> String {
     format!("{}/../launch/{name}", env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A loopback port nobody listens on now (the robot's bridge listens on it next).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("a free loopback port")
 }
 
 /// One host's launcher of `launch/split.toml`, started, not waited for.

@@ -180,7 +180,7 @@ pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Cmd::Launch(args) => {
             let mut overrides = args.set;
-            overrides.extend(args.host.map(|h| format!("run.host={h:?}")));
+            overrides.extend(args.host.as_deref().map(rivals::launch_file::host_override));
             let opts = LaunchOptions { file: args.file.unwrap_or_default(), overrides, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet, resume: args.resume, overwrite: args.overwrite };
             return launch(&opts);
         }
@@ -226,30 +226,38 @@ fn check(args: &CheckArgs) -> anyhow::Result<ExitCode> {
             }
         };
         for host in hosts {
-        let mut set = args.set.clone();
-        set.extend(host.as_ref().map(|h| format!("run.host={h:?}")));
-        let on = host.as_ref().map_or(String::new(), |h| format!(" (host {h})"));
-        match session::check(file, &set) {
-            Ok(plan) => {
-                for p in &plan.processes {
-                    println!("{} ({})", p.spec.name.get_ref(), p.exe.display());
-                    for t in &p.publishes {
-                        println!("  pub {t}");
-                    }
-                    for t in &p.subscribes {
-                        println!("  sub {t}");
-                    }
-                }
-                println!("{}{on}: ok", file.display());
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
+            if !check_one(file, &args.set, host.as_deref()) {
                 failed += 1;
             }
         }
-        }
     }
     Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(2) })
+}
+
+/// Checks `file` (with `host`'s part, for a split file) and prints its graph; false if it fails.
+fn check_one(file: &Path, set: &[String], host: Option<&str>) -> bool {
+    let mut set = set.to_vec();
+    set.extend(host.map(rivals::launch_file::host_override));
+    let on = host.map_or(String::new(), |h| format!(" (host {h})"));
+    match session::check(file, &set) {
+        Ok(plan) => {
+            for p in &plan.processes {
+                println!("{} ({})", p.spec.name.get_ref(), p.exe.display());
+                for t in &p.publishes {
+                    println!("  pub {t}");
+                }
+                for t in &p.subscribes {
+                    println!("  sub {t}");
+                }
+            }
+            println!("{}{on}: ok", file.display());
+            true
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            false
+        }
+    }
 }
 
 /// `rivals check FILE --against OTHER`: the swap checker ([`rivals::swap`]).
