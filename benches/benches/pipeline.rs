@@ -10,8 +10,8 @@
 //! frames / 30 seconds).
 
 use std::path::Path;
-use std::process::Command;
-use std::time::Instant;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 use rivals_benches::helper;
 use rivals_contract::Agent;
@@ -64,22 +64,52 @@ fn breakdown(run: &Path) -> Vec<String> {
 /// Runs the main job through the launcher; returns the sim's final line, the wall time and the
 /// per-process breakdown.
 fn launch(runs: &Path, sets: &[&str]) -> (String, f64, Vec<String>) {
+    launch_file(runs, "sim.toml", sets, None)
+}
+
+/// Runs `file` (in `launch/`) through the launcher; with `hz_topic`, `rivals hz` watches that
+/// service live for the whole run. Returns the sim's final line, the wall time and the
+/// per-process breakdown (and prints the watcher's last line).
+fn launch_file(runs: &Path, file: &str, sets: &[&str], hz_topic: Option<&str>) -> (String, f64, Vec<String>) {
     let rivals = helper("rivals");
     assert!(rivals.exists(), "{} is missing: run `cargo build --release` first", rivals.display());
-    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml");
+    let file = format!("{}/../launch/{file}", env!("CARGO_MANIFEST_DIR"));
     let id = rivals_bus::RunContext::unique("bench").run_id().to_string();
     let mut cmd = Command::new(&rivals);
-    cmd.args(["launch", file, "--quiet", "--run-id", &id, "--runs-dir"]).arg(runs);
+    cmd.args(["launch", &file, "--quiet", "--run-id", &id, "--runs-dir"]).arg(runs).stdout(Stdio::null()).stderr(Stdio::piped());
     for s in sets {
         cmd.args(["--set", s]);
     }
     let start = Instant::now();
-    let out = cmd.output().expect("run rivals");
+    let mut child = cmd.spawn().expect("run rivals");
+    let watcher = hz_topic.map(|topic| watch_hz(&rivals, &id, topic, &mut child));
+    let out = child.wait_with_output().expect("run rivals");
     let wall = start.elapsed().as_secs_f64();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    if let Some(w) = watcher {
+        let text = String::from_utf8_lossy(&w.wait_with_output().expect("rivals hz").stdout).to_string();
+        let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+        println!("  [rivals hz] {} lines, the last: {}", lines.len(), lines.last().unwrap_or(&"(none)"));
+    }
     let log = std::fs::read_to_string(runs.join(&id).join("logs").join("sim.log")).expect("sim log");
     let line = log.lines().rev().find(|l| l.contains("sim: ")).expect("sim summary line").to_string();
     (line, wall, breakdown(&runs.join(&id)))
+}
+
+/// Starts `rivals hz` on `topic` of run `id` once the run is live (it refuses a run that is not
+/// up yet: retried every 100 ms while the launcher runs, for up to 30 s).
+fn watch_hz(rivals: &Path, id: &str, topic: &str, launcher: &mut Child) -> Child {
+    let start = Instant::now();
+    loop {
+        let mut hz = Command::new(rivals).args(["hz", "--run", id, topic, "--seconds", "100000"]).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().expect("start rivals hz");
+        // A watcher still running after 100 ms has attached; one that ended had no run to attach to.
+        std::thread::sleep(Duration::from_millis(100));
+        if hz.try_wait().expect("rivals hz").is_none() {
+            return hz;
+        }
+        assert!(launcher.try_wait().expect("launcher").is_none(), "the run ended before rivals hz could attach");
+        assert!(start.elapsed() < Duration::from_secs(30), "rivals hz could not attach to run {id} within 30 s");
+    }
 }
 
 /// `frames` and `frames/s` of a sim line.
@@ -122,11 +152,14 @@ fn main() {
         println!("    {l}");
     }
     if realtime_frames > 0 {
-        println!("realtime at 30 Hz, learning on, {realtime_frames} frames ({:.0} s)", realtime_frames as f64 / 30.0);
+        println!("realtime at 30 Hz with everything on: learning, the recorder of every service (launch/record.toml), `rivals hz` watching camera/passer/omni live; {realtime_frames} frames ({:.0} s)", realtime_frames as f64 / 30.0);
         let frames_arg = format!("process.sim.args=[\"--frames\", \"{realtime_frames}\"]");
-        let (line, _, _) = launch(&runs, &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg]);
+        let (line, _, breakdown) = launch_file(&runs, "record.toml", &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg], Some("camera/passer/omni"));
         println!("  [sim] {line}");
-        println!("  goals: 0 deadline misses over 10,000 frames, frame-to-command p99 < 2 ms");
+        for l in &breakdown {
+            println!("    {l}");
+        }
+        println!("  goals: 0 deadline misses over 10,000 frames, frame-to-command p99 < 1 ms");
     }
     let _ = std::fs::remove_dir_all(&runs);
 }

@@ -1,16 +1,29 @@
 //! The recorder's cost: the same lockstep run (the main job's pipeline, learning on) with and
 //! without `rivals-logger` recording every service, in one benchmark run, and the throughput it
-//! sustained with no loss (MB/s and samples/s), with all topics and without the camera frames.
+//! sustained with no loss (MB/s and samples/s), with all topics and without the camera frames;
+//! then the recorder's CPU per recorded MB next to this machine's floors for the same bytes
+//! (the camera frames of the recording): `memcpy`, zstd level 1 (the chunk compression) and the
+//! recorder's delta coder.
 //!
 //! `cargo build --release && cargo bench -p rivals-benches --bench recording`
-//! Environment: `RECORDING_TRIALS` (default 100).
+//! Environment: `RECORDING_TRIALS` (default 100), `RECORDING_ROUNDS` (default 3).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::time::Instant;
 
 use rivals_benches::helper;
 
-fn launch(runs: &Path, file: &str, sets: &[String]) -> (String, String) {
+/// What one launch reported: the sim's and the logger's summary lines, the logger's CPU
+/// seconds, the run directory.
+struct Launched {
+    sim: String,
+    logger: String,
+    logger_cpu_s: f64,
+    dir: PathBuf,
+}
+
+fn launch(runs: &Path, file: &str, sets: &[String]) -> Launched {
     let rivals = helper("rivals");
     assert!(rivals.exists(), "{} is missing: run `cargo build --release` first", rivals.display());
     let id = rivals_bus::RunContext::unique("benchrec").run_id().to_string();
@@ -21,13 +34,71 @@ fn launch(runs: &Path, file: &str, sets: &[String]) -> (String, String) {
     }
     let out = cmd.output().expect("run rivals");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let logs = runs.join(&id).join("logs");
+    let dir = runs.join(&id);
+    let logs = dir.join("logs");
     let line = |name: &str, has: &str| std::fs::read_to_string(logs.join(name)).ok().and_then(|t| t.lines().rev().find(|l| l.contains(has)).map(str::to_string)).unwrap_or_default();
-    (line("sim.log", "sim: "), line("logger.log", "logger: "))
+    let report = std::fs::read_to_string(rivals_node::stats::NodeReport::path(&dir, "logger")).ok().and_then(|t| toml::from_str::<rivals_node::stats::NodeReport>(&t).ok());
+    let logger_cpu_s = report.and_then(|r| r.time).map_or(0.0, |t| t.cpu_s);
+    Launched { sim: line("sim.log", "sim: "), logger: line("logger.log", "logger: "), logger_cpu_s, dir }
 }
 
 fn field(line: &str, before: &str, after: &str) -> f64 {
     line.split(after).next().and_then(|s| s.rsplit(before).next()).and_then(|v| v.trim().parse().ok()).unwrap_or(0.0)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Up to `n` camera frames of one channel of a recording, decoded (header + payload).
+fn camera_frames(recording: &Path, n: usize) -> Vec<Vec<u8>> {
+    let mut r = rivals_recording::Recording::open(recording).expect("open the recording");
+    let mut frames = Vec::new();
+    r.scan(|m| {
+        if m.channel.topic == "camera/passer/omni" && frames.len() < n {
+            frames.push(m.data.to_vec());
+        }
+    });
+    frames
+}
+
+/// MB/s of `f` over `frames` (repeated for about half a second).
+fn throughput(frames: &[Vec<u8>], mut f: impl FnMut(&[u8])) -> f64 {
+    let bytes: usize = frames.iter().map(Vec::len).sum();
+    let start = Instant::now();
+    let mut passes = 0;
+    while start.elapsed().as_secs_f64() < 0.5 {
+        for fr in frames {
+            f(fr);
+        }
+        passes += 1;
+    }
+    (bytes * passes) as f64 / 1e6 / start.elapsed().as_secs_f64()
+}
+
+fn floors(frames: &[Vec<u8>]) {
+    if frames.len() < 2 {
+        println!("  (no camera frames in the recording: floors not measured)");
+        return;
+    }
+    let mut dst = vec![0u8; frames[0].len()];
+    let memcpy = throughput(frames, |f| {
+        dst.resize(f.len(), 0);
+        dst.copy_from_slice(f);
+        std::hint::black_box(&dst);
+    });
+    let mut z = zstd::bulk::Compressor::new(1).expect("zstd");
+    let zstd1 = throughput(frames, |f| {
+        std::hint::black_box(z.compress(f).expect("compress"));
+    });
+    let (mut base, mut out) = (Vec::new(), Vec::new());
+    let delta = throughput(frames, |f| {
+        out.clear();
+        rivals_recording::delta::encode(&mut base, f, &mut out);
+        std::hint::black_box(&out);
+    });
+    println!("  floors on this machine, one core, over {} recorded 128x128 camera frames: memcpy {memcpy:.0} MB/s, zstd level 1 {zstd1:.0} MB/s, the recorder's delta coder {delta:.0} MB/s", frames.len());
 }
 
 fn main() {
@@ -45,21 +116,26 @@ fn main() {
     // run-to-run noise is about +-10 %).
     let rounds: usize = std::env::var("RECORDING_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3).max(1);
     let mut base = Vec::new();
-    let mut per_case: Vec<Vec<(f64, f64, f64, f64)>> = vec![Vec::new(); cases.len()];
+    /// Per round of a case: frames/s, MB/s, samples/s, lost, recorder CPU ms per recorded MB.
+    type Round = (f64, f64, f64, f64, f64);
+    let mut per_case: Vec<Vec<Round>> = vec![Vec::new(); cases.len()];
+    let mut frames = Vec::new();
     for _ in 0..rounds {
-        let (plain, _) = launch(&runs, &format!("{dir}sim.toml"), std::slice::from_ref(&trials_set));
-        base.push(field(&plain, "(", " frames/s)"));
+        let plain = launch(&runs, &format!("{dir}sim.toml"), std::slice::from_ref(&trials_set));
+        base.push(field(&plain.sim, "(", " frames/s)"));
         for (i, (_, sets)) in cases.iter().enumerate() {
-            let (sim, logger) = launch(&runs, &format!("{dir}record.toml"), sets);
-            let secs = field(&sim, "frames in", " s (");
-            let mb = field(&logger, "(", " MB before");
-            per_case[i].push((field(&sim, "(", " frames/s)"), mb / secs.max(1e-9), field(&logger, "logger:", " samples") / secs.max(1e-9), field(&logger, ",", " lost")));
+            let run = launch(&runs, &format!("{dir}record.toml"), sets);
+            let secs = field(&run.sim, "frames in", " s (");
+            let mb = field(&run.logger, "(", " MB before");
+            if frames.is_empty() && i == 0 {
+                frames = camera_frames(&run.dir.join("recording.mcap"), 300);
+            }
+            let per_mb = 1e3 * run.logger_cpu_s / mb.max(1e-9);
+            per_case[i].push((field(&run.sim, "(", " frames/s)"), mb / secs.max(1e-9), field(&run.logger, "logger:", " samples") / secs.max(1e-9), field(&run.logger, ",", " lost"), per_mb));
+            let _ = std::fs::remove_dir_all(&run.dir);
         }
+        let _ = std::fs::remove_dir_all(&plain.dir);
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     let base_fps = median(base.clone());
     println!("  without the recorder:        {base_fps:.0} frames/s (median of {rounds}: {base:.0?})");
     for ((label, _), runs) in cases.iter().zip(per_case) {
@@ -67,8 +143,14 @@ fn main() {
         let mbs = median(runs.iter().map(|r| r.1).collect());
         let sps = median(runs.iter().map(|r| r.2).collect());
         let lost: f64 = runs.iter().map(|r| r.3).sum();
-        println!("  recording {label:<28} {fps:.0} frames/s ({:+.0} %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs", 100.0 * (fps / base_fps - 1.0));
+        let cpu = median(runs.iter().map(|r| r.4).collect());
+        println!(
+            "  recording {label:<28} {fps:.0} frames/s ({:+.0} %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
+            100.0 * (fps / base_fps - 1.0),
+            1e3 / cpu.max(1e-9)
+        );
     }
-    println!("  goal: under 10 % slower");
+    println!("  goals: without camera frames at most 5 % slower, every service at most 20 % slower, 0 lost");
+    floors(&frames);
     let _ = std::fs::remove_dir_all(&runs);
 }

@@ -63,9 +63,12 @@ fn next<T: rivals_contract::Sample>(sub: &Subscriber<T>, until: Instant) -> anyh
             return Ok(newest);
         }
         let left = until.saturating_duration_since(Instant::now());
-        if left.is_zero() || !sub.wait_timeout(left)? {
+        if left.is_zero() {
             return Ok(None);
         }
+        // A wake without a sample (a notification of a send before this subscriber was
+        // connected) is no answer yet: wait on until `until`.
+        sub.wait_timeout(left)?;
     }
 }
 

@@ -13,6 +13,7 @@
 //! * [`runner`]: a node in its own process (ports, settings, pacing, statistics).
 
 mod error;
+mod flow;
 pub mod health;
 mod ports;
 mod run;

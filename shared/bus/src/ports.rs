@@ -12,6 +12,7 @@ use iceoryx2::prelude::*;
 use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use rivals_contract::topics::DRAINED_BUFFER;
 use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, monotonic_ns};
 use rivals_node::Settings;
 
@@ -90,7 +91,7 @@ impl Bus {
             .service_builder(&name)
             .publish_subscribe::<Wire<T>>()
             .user_header::<Wire<Header>>()
-            .subscriber_max_buffer_size(topic.qos.subscriber_buffer)
+            .subscriber_max_buffer_size(topic.qos.subscriber_buffer.max(DRAINED_BUFFER))
             .history_size(topic.qos.history)
             .max_subscribers(topic.qos.max_subscribers)
             .max_publishers(topic.qos.max_publishers)
@@ -162,16 +163,33 @@ impl Bus {
 
     /// A subscriber on `topic` that can block until data arrives (see [`crate::Waiter`]).
     pub fn subscriber<T: Sample>(&self, topic: &Topic<T>) -> Result<Subscriber<T>, BusError> {
-        let service = self.open_pubsub(topic)?;
-        let subscriber = service
-            .subscriber_builder()
-            .create()
-            .map_err(|e| BusError::new(topic.name, format!("cannot create subscriber: {e:?}")))?;
+        let mut sub = self.open_subscriber(topic, None, topic.qos.subscriber_buffer)?;
+        // The listener after the subscriber: a notification it gets is of a sample sent while
+        // the subscriber existed.
         let listener = self
             .open_event(topic.name)?
             .listener_builder()
             .create()
             .map_err(|e| BusError::new(topic.name, format!("cannot create listener: {e:?}")))?;
+        sub.listener = Some(listener);
+        Ok(sub)
+    }
+
+    /// A subscriber on `topic` that is only read, never waited on, and drained in batches (a
+    /// recorder's passive inputs): it has no listener, so the publisher's notification after
+    /// each send is not sent to it (one system call fewer per sample for the publisher, and no
+    /// wake-up of this process), and its queue holds [`DRAINED_BUFFER`] samples.
+    pub fn passive_subscriber<T: Sample>(&self, topic: &Topic<T>) -> Result<Subscriber<T>, BusError> {
+        self.open_subscriber(topic, None, topic.qos.subscriber_buffer.max(DRAINED_BUFFER))
+    }
+
+    fn open_subscriber<T: Sample>(&self, topic: &Topic<T>, listener: Option<Listener<ipc::Service>>, buffer: usize) -> Result<Subscriber<T>, BusError> {
+        let service = self.open_pubsub(topic)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .map_err(|e| BusError::new(topic.name, format!("cannot create subscriber: {e:?}")))?;
         Ok(Subscriber { topic: topic.name, subscriber, listener, last_seq: std::cell::RefCell::new(Vec::new()), gaps: Cell::new(0), received: Cell::new(0), connection_warned: Cell::new(false) })
     }
 
@@ -288,7 +306,8 @@ impl<T: Sample> rivals_node::Delivered<T> for Received<T> {
 pub struct Subscriber<T: Sample> {
     topic: &'static str,
     subscriber: IoxSubscriber<ipc::Service, Wire<T>, Wire<Header>>,
-    listener: Listener<ipc::Service>,
+    /// `None` for a passive subscriber (nothing to block on).
+    listener: Option<Listener<ipc::Service>>,
     /// The last sequence number seen of each publisher (a restarted or second publisher counts
     /// from 0 on its own).
     last_seq: std::cell::RefCell<Vec<(iceoryx2::identifiers::UniquePublisherId, u64)>>,
@@ -348,8 +367,11 @@ impl<T: Sample> Subscriber<T> {
         if self.has_data() {
             return Ok(true);
         }
+        let Some(listener) = &self.listener else {
+            return Err(BusError::new(self.topic, "a passive subscriber cannot wait (it has no listener)".to_string()));
+        };
         // An interrupted wait (EINTR) is a wake like any other.
-        let _ = self.listener.timed_wait(|_| {}, timeout);
+        let _ = listener.timed_wait(|_| {}, timeout);
         Ok(self.has_data())
     }
 
@@ -363,17 +385,14 @@ impl<T: Sample> Subscriber<T> {
         self.received.get()
     }
 
-    /// The listener a [`crate::Waiter`] blocks on.
-    pub(crate) fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
-    }
 }
 
 /// What a [`crate::Waiter`] needs of a subscriber (or another wake source), independent of its
 /// payload type.
 pub trait Waitable {
-    /// What the WaitSet blocks on (a subscriber's listener, woken by the publisher).
-    fn attachment(&self) -> &dyn Attachment;
+    /// What the WaitSet blocks on (a subscriber's listener, woken by the publisher); `None` for
+    /// a passive subscriber.
+    fn attachment(&self) -> Option<&dyn Attachment>;
     /// Consumes the pending notifications (mandatory after a wake: an undrained attachment
     /// keeps the WaitSet awake).
     fn drain(&self);
@@ -386,11 +405,13 @@ pub trait Attachment: SynchronousMultiplexing + std::fmt::Debug {}
 impl<T: SynchronousMultiplexing + std::fmt::Debug> Attachment for T {}
 
 impl<T: Sample> Waitable for Subscriber<T> {
-    fn attachment(&self) -> &dyn Attachment {
-        self.listener()
+    fn attachment(&self) -> Option<&dyn Attachment> {
+        self.listener.as_ref().map(|l| l as &dyn Attachment)
     }
     fn drain(&self) {
-        let _ = self.listener().try_wait(|_| {});
+        if let Some(l) = &self.listener {
+            let _ = l.try_wait(|_| {});
+        }
     }
     fn ready(&self) -> bool {
         self.has_data()

@@ -13,18 +13,18 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 use iceoryx2::prelude::{WaitSet, ipc};
 
-use rivals_contract::{Ack, Header, Sample, Topic, topics};
+use rivals_contract::{Header, Sample, Topic};
 use rivals_node::io::{RawInput, RawOutput, Transport, Wired};
 use rivals_node::stats::{DeadlineStats, InputReport, Latencies, NodeReport, TimeReport, round};
 use rivals_node::{Ended, Flow, Kind, Node, NodeError, Role, Settings};
 
 use crate::error::BusError;
+use crate::flow::RecorderFlow;
 use crate::ports::{Bus, Publisher, Received, Subscriber, Waitable};
 use crate::run::RunContext;
 use crate::wait::{Wake, Waiter, waitset};
 
-/// Frames a lockstep source may run ahead of a recorder's acknowledgements (camera queues hold 4).
-pub const RECORDER_LAG: u64 = 3;
+pub use crate::flow::{DRAIN_AT, RECORDER_LAG};
 
 /// What the runner takes from a process's command line.
 #[derive(Debug, Clone, clap::Args)]
@@ -118,6 +118,10 @@ impl Transport for IoxTransport<'_> {
     type Out<T: Sample> = Publisher<T>;
 
     fn open_input<T: Sample>(&self, topic: &Topic<T>, role: Role) -> Result<SharedSubscriber<T>, NodeError> {
+        // A passive input is read at the node's steps and never waited on: no listener.
+        if role == Role::Passive {
+            return Ok(SharedSubscriber(Rc::new(self.bus.passive_subscriber(topic)?)));
+        }
         let sub = Rc::new(self.bus.subscriber(topic)?);
         self.waitables.borrow_mut().push((role, Rc::clone(&sub) as Rc<dyn Waitable>));
         Ok(SharedSubscriber(sub))
@@ -242,10 +246,21 @@ fn report(io: &Wired<IoxTransport>, settings: &Settings, ended: Ended, wall: Dur
         frames_per_s: round(frames as f64 / wall_s.max(1e-9), 1),
         deadline_misses: realtime_source.then_some(stats.deadlines),
         latency: stats.latencies.report(),
-        time: Some(TimeReport { step_s: round(stats.step.as_secs_f64(), 3), wait_s: round(stats.wait.as_secs_f64(), 3), steps: stats.steps }),
+        time: Some(TimeReport { step_s: round(stats.step.as_secs_f64(), 3), wait_s: round(stats.wait.as_secs_f64(), 3), steps: stats.steps, cpu_s: round(process_cpu_s(), 3) }),
         wake: stats.wake.report(),
         inputs: io.inputs().iter().map(|p| (p.topic().to_string(), InputReport { received: p.received(), lost: p.gaps(), rejected: p.rejected() })).collect(),
     }
+}
+
+/// CPU seconds this process used so far (all threads, user and system).
+fn process_cpu_s() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {
+        return 0.0;
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    secs(usage.ru_utime) + secs(usage.ru_stime)
 }
 
 /// Writes the node's report; a failure is logged, it does not fail the node.
@@ -275,7 +290,10 @@ fn wait_for_subscribers(bus: &Bus, topic: &str, count: impl Fn() -> usize, want:
 
 /// A waiter on `subscribers` with the run's spin setting.
 fn waiter_for<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable], settings: &Settings) -> Result<Waiter<'a>, BusError> {
-    let w = Waiter::new(ws, subscribers)?;
+    // Lockstep waits yield while they poll (measured: a recorder of the small services cost
+    // the pipeline 19 % with spinning polls, 1 % with yielding ones). Realtime waits spin:
+    // with yielding polls the emulated robot's servo watchdog tripped (tests/operator.rs).
+    let w = Waiter::new(ws, subscribers)?.yielding(settings.mode.is_lockstep());
     Ok(match settings.spin_us {
         Some(us) => w.with_spin(Duration::from_micros(us)),
         None => w,
@@ -354,25 +372,22 @@ fn run_source<N: Node>(
             waiter_for(&ws, &refs, settings)?.with_interval(p)?
         }
     };
-    // A recorder in a lockstep run: pace on its acknowledgements, so the recording loses nothing.
-    let acks: Option<Subscriber<Ack>> = match &settings.flow_control {
-        Some(t) if settings.mode.is_lockstep() && t == topics::LOG_ACK.name => Some(bus.subscriber(&topics::LOG_ACK)?),
+    // A recorder in the run: lockstep paces on its acknowledgements, so the recording loses
+    // nothing; both modes ask it to drain in batches.
+    let recorder = RecorderFlow::open(bus, settings)?;
+    let ack_ws = waitset()?;
+    let ack_waiter = match &recorder {
+        Some(f) if settings.mode.is_lockstep() => Some(waiter_for(&ack_ws, &[f.acks()], settings)?),
         _ => None,
     };
-    let ack_ws = waitset()?;
-    let ack_waiter = match &acks {
-        Some(a) => Some(waiter_for(&ack_ws, &[a as &dyn Waitable], settings)?),
-        None => None,
-    };
-    let mut acked: Option<u64> = None;
     let mut stats = LoopStats::default();
     // Realtime: a frame's deadline is judged at the next tick but counted after the next step,
     // which may learn that the run ended at or before it (then the frame had no deadline).
     let mut judged: Option<(u64, bool)> = None;
     let ended = loop {
         let next = io.last_sent().map_or(0, |f| f + 1);
-        if let (Some(a), Some(w)) = (&acks, &ack_waiter) {
-            if stats.waiting(|| wait_for_recorder(a, &mut acked, w, next, stall))? == Wake::Stop {
+        if let (Some(f), Some(w)) = (&recorder, &ack_waiter) {
+            if stats.waiting(|| f.before_frame(next, w, stall))? == Wake::Stop {
                 break Ended::Stopped;
             }
         }
@@ -392,6 +407,9 @@ fn run_source<N: Node>(
         }
         inject_fault(io, settings);
         let Some(frame) = io.last_sent() else { continue };
+        if let Some(f) = recorder.as_ref().filter(|_| !settings.mode.is_lockstep()) {
+            f.after_frame(frame)?;
+        }
         if settings.mode.is_lockstep() {
             let deadline = Instant::now() + stall;
             loop {
@@ -498,21 +516,3 @@ fn record_latencies(io: &mut Wired<IoxTransport>, frame: u64, latencies: &mut La
     Ok(newest)
 }
 
-/// Waits until the recorder acknowledged frame `next - RECORDER_LAG` (at most that many frames
-/// unacknowledged, fewer than the camera queues hold).
-pub fn wait_for_recorder(acks: &Subscriber<Ack>, acked: &mut Option<u64>, waiter: &Waiter, next: u64, stall: Duration) -> Result<Wake, RunnerError> {
-    let deadline = Instant::now() + stall;
-    loop {
-        while let Some(s) = acks.try_recv()? {
-            *acked = Some(acked.unwrap_or(0).max(s.payload().frame));
-        }
-        if next < RECORDER_LAG || acked.is_some_and(|a| a + RECORDER_LAG >= next) {
-            return Ok(Wake::Data);
-        }
-        match waiter.wait(deadline.saturating_duration_since(Instant::now()))? {
-            Wake::Stop => return Ok(Wake::Stop),
-            Wake::Timeout => return Err(NodeError::Stalled(format!("the recorder acknowledged no frame after {acked:?} within {stall:?}")).into()),
-            _ => {}
-        }
-    }
-}

@@ -43,6 +43,7 @@ pub struct Waiter<'a> {
     guards: Vec<WaitSetGuard<'a, 'a, ipc::Service>>,
     interval: Option<WaitSetGuard<'a, 'static, ipc::Service>>,
     spin: Duration,
+    yielding: bool,
 }
 
 impl<'a> Waiter<'a> {
@@ -50,13 +51,10 @@ impl<'a> Waiter<'a> {
     pub fn new(waitset: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable]) -> Result<Self, BusError> {
         let mut guards = Vec::with_capacity(subscribers.len());
         for s in subscribers {
-            guards.push(
-                waitset
-                    .attach_notification(s.attachment())
-                    .map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?,
-            );
+            let attachment = s.attachment().ok_or_else(|| BusError::new("waitset", "cannot attach a passive subscriber (it has no listener)".to_string()))?;
+            guards.push(waitset.attach_notification(attachment).map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?);
         }
-        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, interval: None, spin: DEFAULT_SPIN })
+        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, interval: None, spin: DEFAULT_SPIN, yielding: false })
     }
 
     /// Adds a periodic tick (realtime clock).
@@ -73,6 +71,14 @@ impl<'a> Waiter<'a> {
     /// Sets the bounded spin before blocking (zero: block at once).
     pub fn with_spin(mut self, spin: Duration) -> Self {
         self.spin = spin;
+        self
+    }
+
+    /// Yields the CPU between the spin's polls instead of spinning on it: with more processes
+    /// than cores (a lockstep pipeline and its recorder on two cores) a waiter that spun would
+    /// hold a core another process needs; a yield hands it over.
+    pub fn yielding(mut self, yielding: bool) -> Self {
+        self.yielding = yielding;
         self
     }
 
@@ -99,7 +105,11 @@ impl<'a> Waiter<'a> {
                 if self.any_ready() {
                     return Ok(Wake::Data);
                 }
-                std::hint::spin_loop();
+                if self.yielding {
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
             }
         }
         let deadline = Instant::now() + timeout;

@@ -71,8 +71,8 @@ impl Wakeup {
 }
 
 impl Waitable for Wakeup {
-    fn attachment(&self) -> &dyn Attachment {
-        &self.view
+    fn attachment(&self) -> Option<&dyn Attachment> {
+        Some(&self.view)
     }
     fn drain(&self) {
         let mut count: u64 = 0;

@@ -398,6 +398,17 @@ wire! {
         /// Samples the recorder received so far (all topics).
         pub samples: u64,
     }
+
+    /// A source's request to a recorder to drain its queues now: sent when the source has run
+    /// half its lag ahead of the acknowledgements (lockstep) or after every frame (realtime),
+    /// so the recorder wakes once per batch of frames instead of at every sample (see
+    /// `log/drain`).
+    pub struct DrainRequest {
+        /// The newest frame the source has published.
+        pub frame: u64,
+        /// The newest frame the recorder had acknowledged to the source (`u64::MAX`: none).
+        pub acked: u64,
+    }
 }
 
 wire_enum! {
@@ -599,6 +610,7 @@ macro_rules! sample {
 
 sample!(Header, "rivals/Header/v1");
 sample!(Ack, "rivals/Ack/v1");
+sample!(DrainRequest, "rivals/DrainRequest/v1");
 
 impl Sample for Percept {
     const TYPE_NAME: &'static str = "rivals/Percept/v1";
@@ -726,6 +738,7 @@ assert_layout!(Command, 20 + 4 * MAX_MODULES, 4);
 assert_layout!(GroundTruth, 8 + 16 + 48, 4);
 assert_layout!(TrialEvent, 16, 4);
 assert_layout!(Ack, 16, 8);
+assert_layout!(DrainRequest, 16, 8);
 assert_layout!(WheelSpeeds, 4 + 16 + 12, 4);
 assert_layout!(EStop, 8, 4);
 assert_layout!(TrialRequest, 8, 4);

@@ -46,6 +46,8 @@ impl Qos {
     };
     /// Acknowledgements: small, and every recorder of a run may send its own.
     pub const ACKS: Qos = Qos { max_publishers: 4, ..Qos::STATE };
+    /// Drain requests: small, and every source of a run (a robot's cameras) may send its own.
+    pub const DRAINS: Qos = Qos { max_publishers: 8, ..Qos::STATE };
     /// Requests several operators may send, each one acted on once.
     pub const REQUESTS: Qos = Qos { max_publishers: 4, on_demand: true, ..Qos::EVENTS };
     /// A state republished at every frame; a late subscriber gets the newest at once.
@@ -60,6 +62,12 @@ impl Qos {
         on_demand: false,
     };
 }
+
+/// Samples the queue of a subscriber that drains in batches holds (a recorder's passive
+/// inputs): every service admits queues this deep, while a consumer that wakes at each sample
+/// keeps its [`Qos::subscriber_buffer`]. A lockstep source runs at most this many frames minus
+/// one ahead of a recorder's acknowledgements, so the recorder can wake once per batch.
+pub const DRAINED_BUFFER: usize = 16;
 
 /// A typed service of the run.
 #[derive(Debug)]
@@ -183,7 +191,13 @@ topics! {
     REFEREE_STATE: RefereeState = "referee/state", STATUS;
     /// Flow control of a recorder: a lockstep source waits for it (see [`Ack`]).
     LOG_ACK: Ack = "log/ack", ACKS;
+    /// Flow control of a recorder: a source asks it to drain its queues (see [`DrainRequest`]).
+    LOG_DRAIN: DrainRequest = "log/drain", DRAINS;
 }
+
+/// The flow-control services between sources and a recorder: not run data, so neither
+/// recorded by default nor replayed.
+pub const FLOW_CONTROL: [&str; 2] = [LOG_ACK.name, LOG_DRAIN.name];
 
 /// The camera topic of an agent's camera.
 pub fn camera(agent: Agent, camera: CameraKind) -> Topic<CameraFrame> {

@@ -148,6 +148,10 @@ pub struct TimeReport {
     pub wait_s: f64,
     /// Steps taken.
     pub steps: u64,
+    /// CPU seconds the whole process used (every thread, user and system: a recorder's writer
+    /// thread, the spinning of its waits).
+    #[serde(default)]
+    pub cpu_s: f64,
 }
 
 impl NodeReport {

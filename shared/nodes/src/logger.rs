@@ -17,9 +17,9 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use rivals_contract::{Ack, Sample as _, TopicInfo, TrialEvent, monotonic_ns, topics};
+use rivals_contract::{Ack, DrainRequest, Sample as _, TopicInfo, TrialEvent, monotonic_ns, topics};
 use rivals_node::{AnyInput, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Role, Settings};
-use rivals_recording::{Sample as Record, Writer};
+use rivals_recording::{Stamp, Writer};
 use serde::{Deserialize, Serialize};
 
 use crate::boundary::Boundaries;
@@ -50,9 +50,9 @@ pub struct LoggerOptions {
     pub attach: bool,
 }
 
-/// The services a recorder records by default: every one of the contract but its own acks.
+/// The services a recorder records by default: every one of the contract but flow control.
 pub fn run_topics() -> Vec<&'static TopicInfo> {
-    topics::ALL_TOPICS.iter().filter(|t| t.name != topics::LOG_ACK.name).collect()
+    topics::ALL_TOPICS.iter().filter(|t| !topics::FLOW_CONTROL.contains(&t.name)).collect()
 }
 
 /// The services `names` selects (all run services when empty); an unknown name is an error.
@@ -85,6 +85,8 @@ pub struct LoggerNode {
     selected: Vec<&'static TopicInfo>,
     taps: Vec<Tap>,
     events: Option<Input<TrialEvent>>,
+    /// The sources' drain requests (a recorder the run planned for).
+    drains: Option<Input<DrainRequest>>,
     acks: Option<Output<Ack>>,
     writer: Option<Writer>,
     out: PathBuf,
@@ -97,12 +99,21 @@ pub struct LoggerNode {
     pending: Vec<LoggerState>,
 }
 
-/// The topics whose arrival wakes the recorder: the last samples of a frame (commands, else
-/// percepts, else whatever is recorded) and the trial events; every wake drains every queue.
-/// Fewer wakes leave the cores to the pipeline.
-fn wakes(selected: &[&TopicInfo], name: &str) -> bool {
+/// The topics whose arrival wakes the recorder; every wake drains every queue, and fewer
+/// wakes leave the cores to the pipeline. The trial events always wake it. A recorder the run
+/// planned for is otherwise woken by the sources' drain requests (`log/drain`, once per batch
+/// of frames; its other inputs are passive, with queues deep enough for the batch); one
+/// attached to a running run by the last samples of a frame (commands, else percepts, else
+/// whatever is recorded).
+fn wakes(selected: &[&TopicInfo], name: &str, attach: bool) -> bool {
+    if name == topics::TRIAL_EVENTS.name {
+        return true;
+    }
+    if !attach {
+        return false;
+    }
     let first = ["command/", "percept/", "world/ground_truth", "camera/"].into_iter().find(|p| selected.iter().any(|t| t.name.starts_with(p)));
-    name == topics::TRIAL_EVENTS.name || first.is_none_or(|p| name.starts_with(p))
+    first.is_none_or(|p| name.starts_with(p))
 }
 
 impl LoggerNode {
@@ -111,9 +122,18 @@ impl LoggerNode {
         let selected = select(&options.topics)?;
         let every_service = options.topics.is_empty();
         let mut ports = Ports::new();
+        // Declared first, so it is open before the first sample a source could ask about.
+        let drains = if options.attach {
+            None
+        } else {
+            let d = ports.input(&topics::LOG_DRAIN);
+            // A run without a source (a recorder next to a replay of another kind) has no requests.
+            ports.optional(d.any());
+            Some(d)
+        };
         let mut taps = Vec::new();
         for info in &selected {
-            let role = if wakes(&selected, info.name) { Role::Wake } else { Role::Passive };
+            let role = if wakes(&selected, info.name, options.attach) { Role::Wake } else { Role::Passive };
             let input = ports.input_named(info.name, role)?;
             if every_service {
                 ports.optional(input);
@@ -123,11 +143,15 @@ impl LoggerNode {
         // The run's end is announced on the trial events: watch them even if they are not recorded.
         let events = if selected.iter().any(|t| t.name == topics::TRIAL_EVENTS.name) { None } else { Some(ports.input(&topics::TRIAL_EVENTS)) };
         let acks = if options.attach { None } else { Some(ports.output(&topics::LOG_ACK)) };
-        Ok(LoggerNode { ports, options, selected, taps, events, acks, writer: None, out: PathBuf::new(), run_id: String::new(), total: 0, acked: None, run_ended: false, boundaries: None, pending: Vec::new() })
+        Ok(LoggerNode { ports, options, selected, taps, events, drains, acks, writer: None, out: PathBuf::new(), run_id: String::new(), total: 0, acked: None, run_ended: false, boundaries: None, pending: Vec::new() })
     }
 
     fn drain<I: Io>(&mut self, io: &mut I) -> Result<(), NodeError> {
-        let writer = self.writer.as_ref().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
+        // A request only says "drain now": this is the drain.
+        if let Some(drains) = self.drains {
+            while io.recv(drains)?.is_some() {}
+        }
+        let writer = self.writer.as_mut().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
         let mut failure = None;
         let boundaries = self.boundaries.as_ref();
         let pending = &mut self.pending;
@@ -144,9 +168,6 @@ impl LoggerNode {
                             pending.push(b);
                         }
                     }
-                    let mut data = Vec::with_capacity(core::mem::size_of_val(h) + payload.len());
-                    data.extend_from_slice(bytemuck::bytes_of(h));
-                    data.extend_from_slice(payload);
                     if let Some(last) = tap.last_seq {
                         if h.seq > last + 1 {
                             tap.missing += h.seq - last - 1;
@@ -157,7 +178,8 @@ impl LoggerNode {
                     }
                     tap.last_seq = Some(h.seq);
                     tap.last_frame = Some(h.frame);
-                    if let Err(e) = writer.write(Record { channel: tap.channel, recv_ns, publish_ns: h.publish_ns, seq: h.seq, data }) {
+                    let stamp = Stamp { channel: tap.channel, recv_ns, publish_ns: h.publish_ns, seq: h.seq };
+                    if let Err(e) = writer.write(stamp, bytemuck::bytes_of(h), payload) {
                         failure.get_or_insert(e);
                     }
                 })?;
@@ -202,7 +224,7 @@ impl LoggerNode {
     }
 
     fn save_boundary(&mut self, b: LoggerState) -> Result<(), NodeError> {
-        let writer = self.writer.as_ref().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
+        let writer = self.writer.as_mut().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
         writer.boundary(b.trial, b.frame).map_err(NodeError::logic)?;
         match self.boundaries.as_mut() {
             Some(bs) => bs.save(b.trial, &b),
@@ -296,9 +318,10 @@ impl Node for LoggerNode {
             eprintln!("recovery: {}", b.report());
         }
         Ok(format!(
-            "logger: {} samples ({:.1} MB before compression) in {}, {missing} lost{}",
+            "logger: {} samples ({:.1} MB before compression, {:.1} MB stored after delta coding) in {}, {missing} lost{}",
             self.total,
             stats.bytes as f64 / 1e6,
+            stats.stored as f64 / 1e6,
             self.out.display(),
             if missing > 0 { " (gaps are recorded in the file)" } else { "" }
         ))

@@ -59,7 +59,7 @@ impl ReplayNode {
         let mut outputs: HashMap<String, AnyOutput> = HashMap::new();
         let mut items = Vec::new();
         let mut failure = None;
-        let wanted = |t: &str| if options.topics.is_empty() { topics::find(t).is_some() && t != topics::LOG_ACK.name } else { options.topics.iter().any(|w| w == t) };
+        let wanted = |t: &str| if options.topics.is_empty() { topics::find(t).is_some() && !topics::FLOW_CONTROL.contains(&t) } else { options.topics.iter().any(|w| w == t) };
         rec.scan(|m| {
             let header = core::mem::size_of::<Header>();
             if !wanted(&m.channel.topic) || m.data.len() < header {

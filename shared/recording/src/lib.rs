@@ -9,7 +9,9 @@
 //!   ([`rivals_contract::layout`]);
 //! * a message = the 40-byte user header followed by the payload bytes (a camera frame: only
 //!   the used part of the image); log time = receive time, publish time = the header's
-//!   `publish_ns` (CLOCK_MONOTONIC);
+//!   `publish_ns` (CLOCK_MONOTONIC); camera frame channels are delta-coded against the
+//!   channel's previous frame (encoding [`DELTA_ENCODING`], see [`delta`]): the reader hands
+//!   out the decoded bytes;
 //! * sequence gaps seen by the recorder are messages on [`GAP_TOPIC`] (JSON);
 //! * a finished recording ends with a metadata record [`SUMMARY_NAME`] (counts, gaps, run id);
 //!   a recording without it was cut short (the recorder was killed), and is read up to its
@@ -20,6 +22,7 @@
 //!   first segment reads the chain as one recording ([`Recording::open`]).
 
 pub mod decode;
+pub mod delta;
 pub mod error;
 pub mod foxglove;
 pub mod reader;
@@ -28,10 +31,19 @@ pub mod writer;
 pub use decode::{Decoded, Schema};
 pub use error::RecordingError;
 pub use reader::{ChannelInfo, Recording};
-pub use writer::{Sample, Writer, WriterStats};
+pub use writer::{Stamp, Writer, WriterStats};
 
 /// Message encoding of the sample channels.
 pub const MESSAGE_ENCODING: &str = "rivals-raw";
+/// Message encoding of the delta-coded sample channels (camera frames): the header as in
+/// [`MESSAGE_ENCODING`], the payload coded against the channel's previous one ([`delta`]).
+pub const DELTA_ENCODING: &str = "rivals-delta";
+
+/// True for the sample types a recording delta-codes: camera frames (large, and mostly the
+/// same from one frame to the next).
+pub fn delta_coded(type_name: &str) -> bool {
+    type_name == <rivals_contract::CameraFrame as rivals_contract::Sample>::TYPE_NAME
+}
 /// Schema encoding of the sample types.
 pub const SCHEMA_ENCODING: &str = "rivals-layout+json";
 /// Channel of the recorder's gap reports.

@@ -20,7 +20,8 @@ pub struct ChannelInfo {
     pub type_name: String,
     /// Parsed schema (sample channels).
     pub schema: Option<Schema>,
-    /// Message encoding (`rivals-raw` for the recorder's sample channels).
+    /// Message encoding in the file (`rivals-raw` for the recorder's sample channels,
+    /// `rivals-delta` for its camera frames; messages are handed out decoded).
     pub encoding: String,
     /// Messages.
     pub count: u64,
@@ -42,7 +43,7 @@ impl ChannelInfo {
     /// True for a channel of the recorder's own conventions (header + payload samples); other
     /// channels (another tool's, a Foxglove export's) are listed but not checked for gaps.
     pub fn is_rivals(&self) -> bool {
-        self.encoding == crate::MESSAGE_ENCODING
+        self.encoding == crate::MESSAGE_ENCODING || self.encoding == crate::DELTA_ENCODING
     }
 }
 
@@ -104,6 +105,9 @@ pub struct Segment {
     /// How this segment joins the next one, for reports.
     pub join: Option<String>,
 }
+
+/// Bytes of the sample header every recorded message starts with.
+const HEADER: usize = core::mem::size_of::<rivals_contract::Header>();
 
 /// Opcode of a chunk record.
 const OP_CHUNK: u8 = 0x06;
@@ -206,7 +210,6 @@ fn first_frame(segment: &Segment) -> Option<u64> {
 /// event of those trials (not the run's end, which a stopped simulator announces), or any other
 /// sample of a frame before the boundary. Gap reports are kept.
 fn kept(topic: &str, data: &[u8], (trial, frame): (u32, u64)) -> bool {
-    const HEADER: usize = core::mem::size_of::<rivals_contract::Header>();
     if topic == GAP_TOPIC {
         return true;
     }
@@ -338,6 +341,9 @@ impl Recording {
             for c in channels.values_mut() {
                 c.last_seq = None;
             }
+            // Delta-coded channels of this file: the previous payload of each, decoded.
+            let mut bases: BTreeMap<u16, Vec<u8>> = BTreeMap::new();
+            let mut decoded = Vec::new();
             let stream = match mcap::MessageStream::new_with_options(&seg.bytes, Options::IgnoreEndMagic | Options::ValidateChunkCrcs) {
                 Ok(s) => s,
                 Err(e) => {
@@ -357,7 +363,25 @@ impl Recording {
                         break;
                     }
                 };
-                if seg.keep_until.is_some_and(|keep| !kept(&m.channel.topic, &m.data, keep)) {
+                // Decoded before the segment's cut: a later message is coded against this one.
+                let data: &[u8] = if m.channel.message_encoding == crate::DELTA_ENCODING {
+                    let base = bases.entry(m.channel.id).or_default();
+                    let Some(coded) = m.data.get(HEADER..) else {
+                        self.damage.get_or_insert(format!("{}: a message shorter than its header", m.channel.topic));
+                        break;
+                    };
+                    if let Err(e) = crate::delta::decode(base, coded) {
+                        self.damage.get_or_insert(format!("{}: {e}", m.channel.topic));
+                        break;
+                    }
+                    decoded.clear();
+                    decoded.extend_from_slice(&m.data[..HEADER]);
+                    decoded.extend_from_slice(base);
+                    &decoded
+                } else {
+                    &m.data
+                };
+                if seg.keep_until.is_some_and(|keep| !kept(&m.channel.topic, data, keep)) {
                     continue;
                 }
                 let id = *ids.entry(m.channel.id).or_insert_with(|| match channels.iter().find(|(_, c)| c.topic == m.channel.topic) {
@@ -374,10 +398,10 @@ impl Recording {
                     ..ChannelInfo::default()
                 });
                 info.count += 1;
-                info.bytes += m.data.len() as u64;
+                info.bytes += data.len() as u64;
                 info.last_ns = m.log_time;
                 if info.is_rivals() {
-                    if let Some(seq) = seq_of(&m.data) {
+                    if let Some(seq) = seq_of(data) {
                         if let Some(last) = info.last_seq {
                             info.missing += seq.saturating_sub(last + 1);
                         }
@@ -385,7 +409,7 @@ impl Recording {
                         info.last_seq = Some(seq);
                     }
                 }
-                visit(Message { channel: info, log_time: m.log_time, publish_time: m.publish_time, data: &m.data });
+                visit(Message { channel: info, log_time: m.log_time, publish_time: m.publish_time, data });
             }
         }
         channels

@@ -1,5 +1,7 @@
 //! The writer: an MCAP file written by its own thread, fed through a channel, so the
-//! receive path only copies bytes.
+//! receive path only copies bytes. Samples are handed over in batches (one contiguous buffer,
+//! reused), so the writer thread wakes once per batch rather than once per sample: on two
+//! cores a wake-up per sample cost the recorded run more than the copies and the compression.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -7,17 +9,17 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
-use crossbeam_channel::{Sender, unbounded};
+use crossbeam_channel::{Receiver, Sender, bounded, unbounded};
 use mcap::records::{MessageHeader, Metadata};
 use rivals_contract::TopicInfo;
 use rivals_contract::layout::schema_json;
 
 use crate::RecordingError;
-use crate::{BOUNDARY_NAME, GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_ENCODING, SUMMARY_NAME};
+use crate::{BOUNDARY_NAME, DELTA_ENCODING, GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_ENCODING, SUMMARY_NAME};
 
-/// One received sample, ready to be written.
-#[derive(Debug, Clone)]
-pub struct Sample {
+/// Where a received sample goes and its times: everything of a message but its bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stamp {
     /// Channel id from [`Writer::create`]'s map.
     pub channel: u16,
     /// Receive time (CLOCK_MONOTONIC ns).
@@ -26,13 +28,68 @@ pub struct Sample {
     pub publish_ns: u64,
     /// The header's sequence number (low 32 bits go into the MCAP sequence field).
     pub seq: u64,
-    /// Header bytes followed by payload bytes.
-    pub data: Vec<u8>,
+}
+
+/// A batch is handed to the writer thread once it holds this many bytes...
+const BATCH_BYTES: usize = 256 * 1024;
+/// ...or this many messages...
+const BATCH_MESSAGES: usize = 1024;
+/// ...or its first message was received this long before the newest (a slow stream's samples
+/// reach the file within this bound).
+const BATCH_SPAN_NS: u64 = 50_000_000;
+
+/// One message of a batch: its stamp and where its bytes end in the batch's buffer.
+#[derive(Debug, Clone, Copy)]
+enum Item {
+    Sample { stamp: Stamp, end: usize },
+    /// A gap report (JSON bytes) at a receive time.
+    Gap { at_ns: u64, end: usize },
+}
+
+/// Messages in receive order with their bytes in one buffer.
+#[derive(Debug, Default)]
+struct Batch {
+    bytes: Vec<u8>,
+    items: Vec<Item>,
+    first_ns: u64,
+}
+
+impl Batch {
+    fn clear(&mut self) {
+        self.bytes.clear();
+        self.items.clear();
+    }
+
+    fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    fn note_time(&mut self, ns: u64) {
+        if self.items.is_empty() {
+            self.first_ns = ns;
+        }
+    }
+
+    fn full(&self, newest_ns: u64) -> bool {
+        self.bytes.len() >= BATCH_BYTES || self.items.len() >= BATCH_MESSAGES || newest_ns.saturating_sub(self.first_ns) >= BATCH_SPAN_NS
+    }
+
+    /// Each message with its bytes.
+    fn messages(&self) -> impl Iterator<Item = (Item, &[u8])> {
+        let mut start = 0;
+        self.items.iter().map(move |item| {
+            let end = match *item {
+                Item::Sample { end, .. } | Item::Gap { end, .. } => end,
+            };
+            let bytes = &self.bytes[start..end];
+            start = end;
+            (*item, bytes)
+        })
+    }
 }
 
 enum Msg {
-    Sample(Sample),
-    Gap { at_ns: u64, json: String },
+    Batch(Batch),
     Finish(BTreeMap<String, String>),
     Boundary { trial: u32, frame: u64, done: Sender<Result<(), String>> },
 }
@@ -42,13 +99,22 @@ enum Msg {
 pub struct WriterStats {
     /// Messages written (samples and gap reports).
     pub messages: u64,
-    /// Payload bytes written (before compression).
+    /// Sample bytes recorded (header and payload, as received).
     pub bytes: u64,
+    /// Message bytes stored: after delta coding, before compression.
+    pub stored: u64,
 }
 
 /// A recording being written.
 pub struct Writer {
     tx: Sender<Msg>,
+    /// Batches the writer thread is done with, for reuse (no allocation per batch).
+    recycled: Receiver<Batch>,
+    batch: Batch,
+    /// Delta-coded channels and the payload each last wrote.
+    bases: Vec<(u16, Vec<u8>)>,
+    /// Sample bytes handed to [`Writer::write`].
+    recorded: u64,
     thread: Option<JoinHandle<Result<WriterStats, RecordingError>>>,
     path: PathBuf,
 }
@@ -71,7 +137,7 @@ impl Writer {
         let file = File::create(path).map_err(|source| RecordingError::Io { path: path.to_path_buf(), source })?;
         let compression = if compress { Some(mcap::Compression::Zstd) } else { None };
         // Small chunks: a killed recorder loses at most one chunk.
-        let options = mcap::WriteOptions::new().compression(compression).chunk_size(Some(1 << 20)).compression_level(1).profile("rivals").library(concat!("rivals-recording ", env!("CARGO_PKG_VERSION")));
+        let options = mcap::WriteOptions::new().compression(compression).compression_threads(0).chunk_size(Some(1 << 20)).compression_level(1).profile("rivals").library(concat!("rivals-recording ", env!("CARGO_PKG_VERSION")));
         let mut w = options.create(BufWriter::new(file)).map_err(|e| mcap_err(path, e))?;
         let mut ids = Vec::new();
         for t in topics {
@@ -81,8 +147,11 @@ impl Writer {
             meta.insert("type_name".to_string(), t.type_name.to_string());
             meta.insert("payload_size".to_string(), t.size.to_string());
             meta.insert("layout_version".to_string(), rivals_contract::LAYOUT_VERSION.to_string());
-            ids.push(w.add_channel(sid, t.name, MESSAGE_ENCODING, &meta).map_err(|e| mcap_err(path, e))?);
+            let encoding = if crate::delta_coded(t.type_name) { DELTA_ENCODING } else { MESSAGE_ENCODING };
+            ids.push(w.add_channel(sid, t.name, encoding, &meta).map_err(|e| mcap_err(path, e))?);
         }
+        // The channel ids that are delta-coded, each with its previous payload.
+        let bases = topics.iter().zip(&ids).filter(|(t, _)| crate::delta_coded(t.type_name)).map(|(_, &id)| (id, Vec::new())).collect();
         let gap_schema = w.add_schema("rivals/Gap", "jsonschema", br#"{"type":"object","properties":{"topic":{"type":"string"},"first_missing_seq":{"type":"integer"},"missing":{"type":"integer"}}}"#).map_err(|e| mcap_err(path, e))?;
         let gap_channel = w.add_channel(gap_schema, GAP_TOPIC, "json", &BTreeMap::new()).map_err(|e| mcap_err(path, e))?;
         // The two clocks together: log times are monotonic, this dates them.
@@ -91,6 +160,7 @@ impl Writer {
         let clock = BTreeMap::from([("realtime_ns".to_string(), realtime_ns.to_string()), ("monotonic_ns".to_string(), monotonic_ns.to_string())]);
         w.write_metadata(&Metadata { name: crate::CLOCK_NAME.into(), metadata: clock }).map_err(|e| mcap_err(path, e))?;
         let (tx, rx) = unbounded::<Msg>();
+        let (recycle, recycled) = bounded::<Batch>(2);
         let out = path.to_path_buf();
         let thread = std::thread::Builder::new()
             .name("mcap-writer".into())
@@ -99,17 +169,23 @@ impl Writer {
                 let mut gaps = 0u32;
                 for msg in rx {
                     match msg {
-                        Msg::Sample(s) => {
-                            let header = MessageHeader { channel_id: s.channel, sequence: s.seq as u32, log_time: s.recv_ns, publish_time: s.publish_ns };
-                            w.write_to_known_channel(&header, &s.data).map_err(|e| mcap_err(&out, e))?;
-                            stats.messages += 1;
-                            stats.bytes += s.data.len() as u64;
-                        }
-                        Msg::Gap { at_ns, json } => {
-                            let header = MessageHeader { channel_id: gap_channel, sequence: gaps, log_time: at_ns, publish_time: at_ns };
-                            gaps += 1;
-                            w.write_to_known_channel(&header, json.as_bytes()).map_err(|e| mcap_err(&out, e))?;
-                            stats.messages += 1;
+                        Msg::Batch(mut batch) => {
+                            for (item, bytes) in batch.messages() {
+                                let header = match item {
+                                    Item::Sample { stamp: s, .. } => {
+                                        stats.stored += bytes.len() as u64;
+                                        MessageHeader { channel_id: s.channel, sequence: s.seq as u32, log_time: s.recv_ns, publish_time: s.publish_ns }
+                                    }
+                                    Item::Gap { at_ns, .. } => {
+                                        gaps += 1;
+                                        MessageHeader { channel_id: gap_channel, sequence: gaps - 1, log_time: at_ns, publish_time: at_ns }
+                                    }
+                                };
+                                w.write_to_known_channel(&header, bytes).map_err(|e| mcap_err(&out, e))?;
+                                stats.messages += 1;
+                            }
+                            batch.clear();
+                            let _ = recycle.try_send(batch);
                         }
                         Msg::Boundary { trial, frame, done } => {
                             let mut metadata = BTreeMap::new();
@@ -131,26 +207,51 @@ impl Writer {
                 Ok(stats)
             })
             .map_err(|e| stopped(path, &format!("could not start: {e}")))?;
-        Ok((Writer { tx, thread: Some(thread), path: path.to_path_buf() }, ids))
+        Ok((Writer { tx, recycled, batch: Batch::default(), bases, recorded: 0, thread: Some(thread), path: path.to_path_buf() }, ids))
     }
 
-    /// Queues a sample (never blocks).
-    pub fn write(&self, s: Sample) -> Result<(), RecordingError> {
-        self.tx.send(Msg::Sample(s)).map_err(|_| stopped(&self.path, "stopped"))
+    /// Queues a sample (its header's bytes, then its payload's); never blocks. A delta-coded
+    /// channel's payload is coded here, against the channel's previous one. It reaches the
+    /// writer thread with its batch (see [`Writer::flush`]).
+    pub fn write(&mut self, stamp: Stamp, header: &[u8], payload: &[u8]) -> Result<(), RecordingError> {
+        self.batch.note_time(stamp.recv_ns);
+        self.recorded += (header.len() + payload.len()) as u64;
+        self.batch.bytes.extend_from_slice(header);
+        match self.bases.iter_mut().find(|(id, _)| *id == stamp.channel) {
+            Some((_, base)) => crate::delta::encode(base, payload, &mut self.batch.bytes),
+            None => self.batch.bytes.extend_from_slice(payload),
+        }
+        self.batch.items.push(Item::Sample { stamp, end: self.batch.bytes.len() });
+        if self.batch.full(stamp.recv_ns) { self.flush() } else { Ok(()) }
     }
 
-    /// Records a sequence gap on `topic`.
-    pub fn gap(&self, at_ns: u64, topic: &str, first_missing_seq: u64, missing: u64) -> Result<(), RecordingError> {
-        let json = format!("{{\"topic\":\"{topic}\",\"first_missing_seq\":{first_missing_seq},\"missing\":{missing}}}");
-        self.tx.send(Msg::Gap { at_ns, json }).map_err(|_| stopped(&self.path, "stopped"))
+    /// Records a sequence gap on `topic`, in order with the samples.
+    pub fn gap(&mut self, at_ns: u64, topic: &str, first_missing_seq: u64, missing: u64) -> Result<(), RecordingError> {
+        use std::io::Write as _;
+        self.batch.note_time(at_ns);
+        let _ = write!(self.batch.bytes, "{{\"topic\":\"{topic}\",\"first_missing_seq\":{first_missing_seq},\"missing\":{missing}}}");
+        self.batch.items.push(Item::Gap { at_ns, end: self.batch.bytes.len() });
+        if self.batch.full(at_ns) { self.flush() } else { Ok(()) }
+    }
+
+    /// Hands what is queued to the writer thread now (a batch also goes when it is full or
+    /// spans 50 ms; [`Writer::boundary`] and [`Writer::finish`] flush first).
+    pub fn flush(&mut self) -> Result<(), RecordingError> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        let next = self.recycled.try_recv().unwrap_or_default();
+        let full = std::mem::replace(&mut self.batch, next);
+        self.tx.send(Msg::Batch(full)).map_err(|_| stopped(&self.path, "stopped"))
     }
 
     /// Marks trial boundary `trial`: every sample of its trials (frames before `frame`, and the
     /// trial events up to the end of trial `trial`) was written before this call. Writes the
     /// marker ([`BOUNDARY_NAME`]), finishes the current chunk and flushes the file; returns once
     /// that is in the file, so a recorder killed after it loses nothing of those trials.
-    pub fn boundary(&self, trial: u32, frame: u64) -> Result<(), RecordingError> {
-        let (done, written) = crossbeam_channel::bounded(1);
+    pub fn boundary(&mut self, trial: u32, frame: u64) -> Result<(), RecordingError> {
+        self.flush()?;
+        let (done, written) = bounded(1);
         self.tx.send(Msg::Boundary { trial, frame, done }).map_err(|_| stopped(&self.path, "stopped"))?;
         match written.recv() {
             Ok(Ok(())) => Ok(()),
@@ -161,8 +262,11 @@ impl Writer {
 
     /// Writes the summary record and the MCAP footer; waits for the thread.
     pub fn finish(mut self, summary: BTreeMap<String, String>) -> Result<WriterStats, RecordingError> {
+        let flushed = self.flush();
         let _ = self.tx.send(Msg::Finish(summary));
-        self.join()
+        flushed?;
+        let recorded = self.recorded;
+        self.join().map(|stats| WriterStats { bytes: recorded, ..stats })
     }
 
     fn join(&mut self) -> Result<WriterStats, RecordingError> {
@@ -170,5 +274,13 @@ impl Writer {
             Some(t) => t.join().map_err(|_| stopped(&self.path, "panicked"))?,
             None => Ok(WriterStats::default()),
         }
+    }
+}
+
+impl Drop for Writer {
+    /// A writer dropped without [`Writer::finish`] (its recorder is failing) still hands over
+    /// what it queued: the thread then writes it and flushes the file.
+    fn drop(&mut self) {
+        let _ = self.flush();
     }
 }

@@ -12,7 +12,7 @@ use std::sync::OnceLock;
 use proptest::prelude::*;
 use rivals_contract::layout::schema_json;
 use rivals_contract::{CameraFrame, Header, TrialEvent, topics};
-use rivals_recording::{Recording, Sample, Schema, Writer};
+use rivals_recording::{Recording, Schema, Stamp, Writer};
 
 /// A small recording of every service of the contract (a few samples each, varied bytes).
 fn recording() -> &'static [u8] {
@@ -20,7 +20,7 @@ fn recording() -> &'static [u8] {
     BYTES.get_or_init(|| {
         let path = scratch("original");
         let all: Vec<_> = topics::ALL_TOPICS.iter().collect();
-        let (w, ids) = Writer::create(&path, &all, true).unwrap();
+        let (mut w, ids) = Writer::create(&path, &all, true).unwrap();
         for frame in 0..6u64 {
             for (t, id) in all.iter().zip(&ids) {
                 let h = Header { frame, seq: frame, publish_ns: 10 + frame, origin_ns: 9 + frame, layout_version: rivals_contract::LAYOUT_VERSION, reserved: 0 };
@@ -28,7 +28,7 @@ fn recording() -> &'static [u8] {
                 // Camera frames keep their used part only; 300 bytes stand for it.
                 let size = if t.type_name == <CameraFrame as rivals_contract::Sample>::TYPE_NAME { 300 } else { t.size };
                 data.extend((0..size).map(|i| (i as u64 * 31 + frame * 7) as u8));
-                w.write(Sample { channel: *id, recv_ns: 100 + frame, publish_ns: h.publish_ns, seq: frame, data }).unwrap();
+                w.write(Stamp { channel: *id, recv_ns: 100 + frame, publish_ns: h.publish_ns, seq: frame }, &data[..40], &data[40..]).unwrap();
             }
             if frame == 3 {
                 w.boundary(1, 3).unwrap();

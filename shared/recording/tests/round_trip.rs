@@ -4,19 +4,19 @@
 use std::collections::BTreeMap;
 
 use rivals_contract::{Command, Header, topics};
-use rivals_recording::{GAP_TOPIC, Recording, Sample, Writer};
+use rivals_recording::{GAP_TOPIC, Recording, Stamp, Writer};
 
 fn bytes<T>(v: &T) -> Vec<u8> {
     // SAFETY: repr(C) plain data.
     unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }.to_vec()
 }
 
-fn sample(channel: u16, seq: u64, vx: f32) -> Sample {
+fn sample(channel: u16, seq: u64, vx: f32) -> (Stamp, Vec<u8>) {
     let h = Header { frame: seq, seq, publish_ns: 1000 + seq, origin_ns: 900 + seq, layout_version: 1, reserved: 0 };
     let c = Command { agent: 0, vx, ..Command::default() };
     let mut data = bytes(&h);
     data.extend(bytes(&c));
-    Sample { channel, recv_ns: 2000 + seq, publish_ns: h.publish_ns, seq, data }
+    (Stamp { channel, recv_ns: 2000 + seq, publish_ns: h.publish_ns, seq }, data)
 }
 
 #[test]
@@ -24,9 +24,10 @@ fn what_is_written_is_read_back_and_decoded() {
     let dir = std::env::temp_dir().join(format!("rivals-rec-test-{}", std::process::id()));
     let path = dir.join("a.mcap");
     let info = topics::find("command/passer").unwrap();
-    let (w, ids) = Writer::create(&path, &[info], true).unwrap();
+    let (mut w, ids) = Writer::create(&path, &[info], true).unwrap();
     for seq in [0u64, 1, 2, 5] {
-        w.write(sample(ids[0], seq, seq as f32 * 0.5)).unwrap();
+        let (stamp, data) = sample(ids[0], seq, seq as f32 * 0.5);
+        w.write(stamp, &data[..40], &data[40..]).unwrap();
     }
     w.gap(3000, "command/passer", 3, 2).unwrap();
     w.finish(BTreeMap::from([("run_id".to_string(), "t".to_string())])).unwrap();
@@ -74,13 +75,15 @@ fn a_restarted_runs_segments_read_as_one_and_a_gap_between_them_is_reported() {
     // The first segment: frames 0..8, boundary 1 made durable at frame 5, then its recorder
     // dies (no summary) after frames 5..8 that the restarted run repeats.
     let first = dir.join("recording.mcap");
-    let (w, ids) = Writer::create(&first, &[info], true).unwrap();
+    let (mut w, ids) = Writer::create(&first, &[info], true).unwrap();
     for f in 0..5 {
-        w.write(sample(ids[0], f, 0.0)).unwrap();
+        let (stamp, data) = sample(ids[0], f, 0.0);
+        w.write(stamp, &data[..40], &data[40..]).unwrap();
     }
     w.boundary(1, 5).unwrap();
     for f in 5..8 {
-        w.write(sample(ids[0], f, 0.0)).unwrap();
+        let (stamp, data) = sample(ids[0], f, 0.0);
+        w.write(stamp, &data[..40], &data[40..]).unwrap();
     }
     // In the file before the recorder "dies" (a flush; this boundary is of no later segment).
     w.boundary(9, 8).unwrap();
@@ -89,9 +92,10 @@ fn a_restarted_runs_segments_read_as_one_and_a_gap_between_them_is_reported() {
     assert_eq!(frames(&mut alone), (0..8).collect::<Vec<_>>());
     assert!(!alone.complete(), "a recorder that died leaves no summary");
     // The restarted run records frames 5..12 after trial 1, and finishes.
-    let (w, ids) = Writer::create(&dir.join("recording.after-trial-000001.mcap"), &[info], true).unwrap();
+    let (mut w, ids) = Writer::create(&dir.join("recording.after-trial-000001.mcap"), &[info], true).unwrap();
     for f in 5..12 {
-        w.write(sample(ids[0], f, 0.0)).unwrap();
+        let (stamp, data) = sample(ids[0], f, 0.0);
+        w.write(stamp, &data[..40], &data[40..]).unwrap();
     }
     w.finish(BTreeMap::new()).unwrap();
     let mut joined = Recording::open(&first).unwrap();
@@ -107,5 +111,53 @@ fn a_restarted_runs_segments_read_as_one_and_a_gap_between_them_is_reported() {
     let r = Recording::open(&first).unwrap();
     let damage = r.damage.clone().unwrap_or_default();
     assert!(damage.contains("no durable trial-2 boundary"), "{damage}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A camera frame sample: header + meta + a `w`x`h` RGB image of one colour with a square at `x`.
+fn camera_frame(seq: u64, x: usize) -> Vec<u8> {
+    let (w, h) = (64usize, 48usize);
+    let head = Header { frame: seq, seq, publish_ns: 1000 + seq, origin_ns: 1000 + seq, layout_version: rivals_contract::LAYOUT_VERSION, reserved: 0 };
+    let mut data = bytes(&head);
+    let mut meta = vec![0u8; 16];
+    meta[0] = 0; // passer
+    meta[2..4].copy_from_slice(&(w as u16).to_le_bytes());
+    meta[4..6].copy_from_slice(&(h as u16).to_le_bytes());
+    data.extend(meta);
+    let mut img = vec![40u8; w * h * 3];
+    for row in 10..18 {
+        for col in x..x + 8 {
+            img[(row * w + col) * 3..(row * w + col) * 3 + 3].copy_from_slice(&[250, 120, 0]);
+        }
+    }
+    data.extend(img);
+    data
+}
+
+#[test]
+fn camera_frames_are_stored_delta_coded_and_read_back_byte_for_byte() {
+    let dir = std::env::temp_dir().join(format!("rivals-rec-delta-{}", std::process::id()));
+    let path = dir.join("frames.mcap");
+    let info = topics::find("camera/passer/front").unwrap();
+    let (mut w, ids) = Writer::create(&path, &[info], false).unwrap();
+    let written: Vec<Vec<u8>> = (0..20u64).map(|i| camera_frame(i, 2 + 2 * i as usize)).collect();
+    for (i, data) in written.iter().enumerate() {
+        w.write(Stamp { channel: ids[0], recv_ns: 5000 + i as u64, publish_ns: 1000 + i as u64, seq: i as u64 }, &data[..40], &data[40..]).unwrap();
+    }
+    let stats = w.finish(BTreeMap::new()).unwrap();
+    let recorded: u64 = written.iter().map(|d| d.len() as u64).sum();
+    assert_eq!(stats.bytes, recorded);
+    // Uncompressed chunks: the file is small because only the moving square is stored.
+    assert!(stats.stored * 5 < recorded, "stored {} of {recorded}", stats.stored);
+    assert!(std::fs::metadata(&path).unwrap().len() * 4 < recorded);
+
+    let mut r = Recording::open(&path).unwrap();
+    let mut read = Vec::new();
+    let channels = r.scan(|m| read.push(m.data.to_vec()));
+    assert!(r.complete(), "{:?}", r.damage);
+    assert_eq!(read, written);
+    let c = channels.values().next().unwrap();
+    assert_eq!((c.encoding.as_str(), c.count, c.bytes, c.missing), (rivals_recording::DELTA_ENCODING, 20, recorded, 0));
+    assert!(c.is_rivals());
     let _ = std::fs::remove_dir_all(&dir);
 }

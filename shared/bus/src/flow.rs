@@ -1,0 +1,108 @@
+//! A recorder's flow control, on the source's side: the source paces itself on the recorder's
+//! acknowledgements (`log/ack`) so a recording loses nothing, and asks the recorder to drain
+//! (`log/drain`) once per batch of frames, so the recorder does not wake at every sample.
+//!
+//! Lockstep: the source may run [`RECORDER_LAG`] frames ahead of the newest acknowledged
+//! frame (the recorder's queues hold [`DRAINED_BUFFER`]); it asks for a drain when it is
+//! [`DRAIN_AT`] frames ahead, so a recorder that keeps up never makes it wait. Realtime: no
+//! waiting (a frame is never held back for a recorder); a drain request after every frame.
+
+use std::cell::Cell;
+use std::time::{Duration, Instant};
+
+use rivals_contract::topics::{self, DRAINED_BUFFER};
+use rivals_contract::{Ack, DrainRequest};
+use rivals_node::{NodeError, Settings};
+
+use crate::runner::RunnerError;
+use crate::ports::{Bus, Publisher, Subscriber, Waitable};
+use crate::wait::{RECHECK, Wake, Waiter};
+
+/// Frames a lockstep source may run ahead of a recorder's acknowledgements: one fewer than
+/// the recorder's queues hold.
+pub const RECORDER_LAG: u64 = DRAINED_BUFFER as u64 - 1;
+
+/// Frames ahead of the acknowledgements at which a lockstep source asks the recorder to drain.
+pub const DRAIN_AT: u64 = RECORDER_LAG / 2;
+
+/// The two flow-control services of a source in a run with a recorder.
+pub struct RecorderFlow {
+    acks: Subscriber<Ack>,
+    drains: Publisher<DrainRequest>,
+    /// The newest frame the recorder acknowledged.
+    acked: Cell<Option<u64>>,
+    /// The acknowledgement level the last drain request was sent at (one request per level).
+    requested_at: Cell<Option<Option<u64>>>,
+}
+
+impl RecorderFlow {
+    /// Opens the flow-control services if `settings` says the run has a recorder.
+    pub fn open(bus: &Bus, settings: &Settings) -> Result<Option<RecorderFlow>, RunnerError> {
+        match &settings.flow_control {
+            Some(t) if t == topics::LOG_ACK.name => {
+                Ok(Some(RecorderFlow { acks: bus.subscriber(&topics::LOG_ACK)?, drains: bus.publisher(&topics::LOG_DRAIN)?, acked: Cell::new(None), requested_at: Cell::new(None) }))
+            }
+            _ => Ok(None),
+        }
+    }
+
+    /// The acknowledgement subscriber, for the [`Waiter`] a lockstep source blocks on.
+    pub fn acks(&self) -> &dyn Waitable {
+        &self.acks
+    }
+
+    fn take_acks(&self) -> Result<(), RunnerError> {
+        while let Some(s) = self.acks.try_recv()? {
+            self.acked.set(Some(self.acked.get().unwrap_or(0).max(s.payload().frame)));
+        }
+        Ok(())
+    }
+
+    /// Frames published but not acknowledged, before publishing frame `next`.
+    fn ahead(&self, next: u64) -> u64 {
+        self.acked.get().map_or(next, |a| next.saturating_sub(a + 1))
+    }
+
+    /// Sends a drain request (once per acknowledgement level unless `again`).
+    fn request(&self, next: u64, again: bool) -> Result<(), RunnerError> {
+        let acked = self.acked.get();
+        if again || self.requested_at.get() != Some(acked) {
+            let newest = next.saturating_sub(1);
+            self.drains.send(newest, None, DrainRequest { frame: newest, acked: acked.unwrap_or(u64::MAX) })?;
+            self.requested_at.set(Some(acked));
+        }
+        Ok(())
+    }
+
+    /// Lockstep, before frame `next`: asks for a drain at [`DRAIN_AT`] frames ahead and waits
+    /// (asking again every [`RECHECK`]) while the recorder is [`RECORDER_LAG`] frames behind.
+    pub fn before_frame(&self, next: u64, waiter: &Waiter, stall: Duration) -> Result<Wake, RunnerError> {
+        let deadline = Instant::now() + stall;
+        let mut asked = false;
+        loop {
+            self.take_acks()?;
+            let ahead = self.ahead(next);
+            if ahead >= DRAIN_AT {
+                self.request(next, asked)?;
+            }
+            if ahead <= RECORDER_LAG {
+                return Ok(Wake::Data);
+            }
+            asked = true;
+            let left = deadline.saturating_duration_since(Instant::now());
+            match waiter.wait(left.min(RECHECK))? {
+                Wake::Stop => return Ok(Wake::Stop),
+                Wake::Timeout if left.is_zero() => {
+                    return Err(NodeError::Stalled(format!("the recorder acknowledged no frame after {:?} within {stall:?}", self.acked.get())).into());
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// Realtime, after publishing frame `frame`: a drain request, never a wait.
+    pub fn after_frame(&self, frame: u64) -> Result<(), RunnerError> {
+        self.take_acks()?;
+        self.request(frame + 1, true)
+    }
+}
