@@ -52,7 +52,9 @@ pub fn encode(base: &mut Vec<u8>, payload: &[u8], out: &mut Vec<u8>) {
             at += BLOCK;
             continue;
         }
+        // This block differs (checked above): the run goes on while the next ones do.
         let start = at;
+        at += BLOCK;
         while at < len && differs(at, base) {
             at += BLOCK;
         }

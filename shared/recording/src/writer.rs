@@ -221,8 +221,7 @@ impl Writer {
             Some((_, base)) => crate::delta::encode(base, payload, &mut self.batch.bytes),
             None => self.batch.bytes.extend_from_slice(payload),
         }
-        self.batch.items.push(Item::Sample { stamp, end: self.batch.bytes.len() });
-        if self.batch.full(stamp.recv_ns) { self.flush() } else { Ok(()) }
+        self.queued(Item::Sample { stamp, end: self.batch.bytes.len() }, stamp.recv_ns)
     }
 
     /// Records a sequence gap on `topic`, in order with the samples.
@@ -230,8 +229,13 @@ impl Writer {
         use std::io::Write as _;
         self.batch.note_time(at_ns);
         let _ = write!(self.batch.bytes, "{{\"topic\":\"{topic}\",\"first_missing_seq\":{first_missing_seq},\"missing\":{missing}}}");
-        self.batch.items.push(Item::Gap { at_ns, end: self.batch.bytes.len() });
-        if self.batch.full(at_ns) { self.flush() } else { Ok(()) }
+        self.queued(Item::Gap { at_ns, end: self.batch.bytes.len() }, at_ns)
+    }
+
+    /// Adds `item` (its bytes are in the batch already) and hands the batch over if it is full.
+    fn queued(&mut self, item: Item, ns: u64) -> Result<(), RecordingError> {
+        self.batch.items.push(item);
+        if self.batch.full(ns) { self.flush() } else { Ok(()) }
     }
 
     /// Hands what is queued to the writer thread now (a batch also goes when it is full or
