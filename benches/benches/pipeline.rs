@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 use rivals_benches::helper;
 use rivals_contract::Agent;
+use rivals_node::local::StepTime;
 use rivals_nodes::Pipeline;
 use rivals_policy::{ActionSet, Brain, Policy, agent_seed, fresh_learner};
 use rivals_vision::SceneConfig;
@@ -23,8 +24,8 @@ fn env_or(name: &str, default: u64) -> u64 {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
-/// In-process: (frames, seconds).
-fn floor(trials: u32, seed: u64) -> (u64, f64) {
+/// In-process: (frames, seconds, each node's step time).
+fn floor(trials: u32, seed: u64) -> (u64, f64, Vec<(String, StepTime)>) {
     let brain = |agent| {
         let s = agent_seed(seed, agent);
         Brain::new(agent, Policy::Learn, Some(fresh_learner(agent, ActionSet::Macro, 2, 60, s).expect("learner")), s).expect("brain")
@@ -34,25 +35,48 @@ fn floor(trials: u32, seed: u64) -> (u64, f64) {
     for _ in 0..trials {
         p.run_trial().expect("trial");
     }
-    (p.frames(), start.elapsed().as_secs_f64())
+    (p.frames(), start.elapsed().as_secs_f64(), p.step_times())
 }
 
-/// Where each process's wall time went in a run (`stats/<process>.toml`): its steps, its waits,
-/// the rest, and its wake-up latency.
+/// The floor's compute per stage: each node's mean step and its share of a frame.
+fn floor_breakdown(times: &[(String, StepTime)], frames: u64, seconds: f64) -> Vec<String> {
+    let frame_us = 1e6 * seconds / frames.max(1) as f64;
+    let mut lines: Vec<String> = times
+        .iter()
+        .map(|(name, t)| {
+            let per_frame = 1e6 * t.total.as_secs_f64() / frames.max(1) as f64;
+            format!("{name:<12} steps {:>6.1} us each, {per_frame:>5.1} us per frame ({:>4.1} %)", 1e6 * t.per_step().as_secs_f64(), 100.0 * per_frame / frame_us)
+        })
+        .collect();
+    let stepped: f64 = times.iter().map(|(_, t)| t.total.as_secs_f64()).sum();
+    lines.push(format!("{:<12} {frame_us:.1} us per frame, of which {:.1} us outside the steps (the graph's hand-offs in memory)", "frame", 1e6 * (seconds - stepped).max(0.0) / frames.max(1) as f64));
+    lines
+}
+
+/// Where each process's wall time went in a run (`stats/<process>.toml`): its steps (and per
+/// frame of the run, to set against the floor's), its waits, the rest, and its wake-up latency.
 fn breakdown(run: &Path) -> Vec<String> {
+    let reports: Vec<(&str, rivals_node::stats::NodeReport)> = ["sim", "perception", "passer", "interceptor"]
+        .into_iter()
+        .filter_map(|process| {
+            let text = std::fs::read_to_string(rivals_node::stats::NodeReport::path(run, process)).ok()?;
+            Some((process, toml::from_str(&text).ok()?))
+        })
+        .collect();
+    // The source's frames: a reactive node publishes no frame numbers of its own.
+    let frames = reports.iter().map(|(_, r)| r.frames_published).max().unwrap_or(0);
     let mut lines = Vec::new();
-    for process in ["sim", "perception", "passer", "interceptor"] {
-        let Ok(text) = std::fs::read_to_string(rivals_node::stats::NodeReport::path(run, process)) else { continue };
-        let Ok(r) = toml::from_str::<rivals_node::stats::NodeReport>(&text) else { continue };
+    for (process, r) in reports {
         let (Some(t), wake) = (r.time, r.wake) else { continue };
         let other = (r.wall_s - t.step_s - t.wait_s).max(0.0);
         let pct = |x: f64| 100.0 * x / r.wall_s.max(1e-9);
         let wake = wake.map_or("-".to_string(), |w| format!("p50 {:.0} us, p99 {:.0} us", w.p50_us, w.p99_us));
         lines.push(format!(
-            "{process:<12} steps {:>7.1} s ({:>4.1} %, {:>6.1} us each)  waits {:>6.1} s ({:>4.1} %)  other {:>5.1} s  wake-up {wake}",
+            "{process:<12} steps {:>7.1} s ({:>4.1} %, {:>6.1} us each, {:>5.1} us per frame)  waits {:>6.1} s ({:>4.1} %)  other {:>5.1} s  wake-up {wake}",
             t.step_s,
             pct(t.step_s),
             1e6 * t.step_s / t.steps.max(1) as f64,
+            1e6 * t.step_s / frames.max(1) as f64,
             t.wait_s,
             pct(t.wait_s),
             other
@@ -127,9 +151,9 @@ fn main() {
     let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
     let (mut floors, mut multis) = (Vec::new(), Vec::new());
     let mut last_line = String::new();
-    let mut last_breakdown = Vec::new();
+    let (mut last_breakdown, mut last_floor) = (Vec::new(), Vec::new());
     for round in 1..=rounds {
-        let (floor_frames, floor_s) = floor(trials, 1);
+        let (floor_frames, floor_s, floor_times) = floor(trials, 1);
         let floor_fps = floor_frames as f64 / floor_s;
         let (line, wall, breakdown) = launch(&runs, &[&format!("run.trials={trials}")]);
         let (mp_frames, mp_fps) = sim_fps(&line);
@@ -139,14 +163,19 @@ fn main() {
         multis.push(mp_fps);
         last_line = line;
         last_breakdown = breakdown;
+        last_floor = floor_breakdown(&floor_times, floor_frames, floor_s);
     }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
     let (f, m) = (median(&mut floors), median(&mut multis));
-    println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 0.8", m / f);
+    println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 1.0", m / f);
     println!("  [sim] {last_line}");
+    println!("  where the time went in one process (last floor round; compute only):");
+    for l in &last_floor {
+        println!("    {l}");
+    }
     println!("  where the time went (last multi-process round; wake-up: from the publish of the sample that made a process runnable to its step):");
     for l in &last_breakdown {
         println!("    {l}");

@@ -10,6 +10,7 @@ use std::any::Any;
 use std::cell::{Cell, RefCell};
 use std::collections::{HashMap, VecDeque};
 use std::rc::Rc;
+use std::time::{Duration, Instant};
 
 use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, monotonic_ns};
 
@@ -183,6 +184,32 @@ struct Slot {
     node: Box<dyn LocalNode>,
     io: Wired<MemTransport>,
     finished: bool,
+    time: StepTime,
+}
+
+/// Where one node of a [`Local`] graph spent its time: the steps it took and their total
+/// duration (the compute alone: in one thread there are no waits and no wake-ups).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTime {
+    /// Steps taken.
+    pub steps: u64,
+    /// Time inside those steps.
+    pub total: Duration,
+}
+
+impl StepTime {
+    /// Mean time per step (zero before the first).
+    pub fn per_step(&self) -> Duration {
+        if self.steps == 0 { Duration::ZERO } else { self.total / self.steps as u32 }
+    }
+
+    fn timed<R>(&mut self, step: impl FnOnce() -> R) -> R {
+        let start = Instant::now();
+        let out = step();
+        self.total += start.elapsed();
+        self.steps += 1;
+        out
+    }
 }
 
 /// Several nodes wired over memory in one process. Add the nodes, then [`Local::run`].
@@ -204,7 +231,7 @@ impl Local {
     /// index (for [`Local::node`]).
     pub fn add<N: Node + 'static>(&mut self, node: N) -> Result<usize, NodeError> {
         let io = Wired::open(&self.transport, node.ports())?;
-        self.slots.push(Slot { node: Box::new(node), io, finished: false });
+        self.slots.push(Slot { node: Box::new(node), io, finished: false, time: StepTime::default() });
         Ok(self.slots.len() - 1)
     }
 
@@ -255,7 +282,7 @@ impl Local {
                     continue;
                 }
                 progressed = true;
-                if slot.node.step(&mut slot.io)? == Flow::Finished {
+                if slot.time.timed(|| slot.node.step(&mut slot.io))? == Flow::Finished {
                     slot.finished = true;
                 }
             }
@@ -285,7 +312,7 @@ impl Local {
                 }
             }
             let slot = &mut self.slots[source];
-            if slot.node.step(&mut slot.io)? == Flow::Finished {
+            if slot.time.timed(|| slot.node.step(&mut slot.io))? == Flow::Finished {
                 slot.finished = true;
             }
             steps += 1;
@@ -310,6 +337,11 @@ impl Local {
         summaries.reverse();
         self.summaries = summaries;
         Ok(&self.summaries)
+    }
+
+    /// Each node's name and step time so far, in the order the nodes were added.
+    pub fn step_times(&self) -> Vec<(String, StepTime)> {
+        self.slots.iter().map(|s| (s.node.name().to_string(), s.time)).collect()
     }
 
     /// Names of the nodes, in order.

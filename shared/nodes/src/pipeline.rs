@@ -82,6 +82,12 @@ impl Pipeline {
         self.sim().frames()
     }
 
+    /// Each node's name and step time so far (sim, perception, passer, interceptor): the floor's
+    /// compute per stage.
+    pub fn step_times(&self) -> Vec<(String, rivals_node::local::StepTime)> {
+        self.graph.step_times()
+    }
+
     /// Runs one trial to its end.
     pub fn run_trial(&mut self) -> Result<Trial, NodeError> {
         let done = self.sim().trials_done();
