@@ -293,11 +293,14 @@ fn waiter_for<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable
     // Lockstep waits yield while they poll (measured: a recorder of the small services cost
     // the pipeline 19 % with spinning polls, 1 % with yielding ones). Realtime waits spin:
     // with yielding polls the emulated robot's servo watchdog tripped (tests/operator.rs).
-    let w = Waiter::new(ws, subscribers)?.yielding(settings.mode.is_lockstep());
-    Ok(match settings.spin_us {
-        Some(us) => w.with_spin(Duration::from_micros(us)),
-        None => w,
-    })
+    // They also poll longer (LOCKSTEP_SPIN): the next sample is at most a frame away.
+    let lockstep = settings.mode.is_lockstep();
+    let spin = match settings.spin_us {
+        Some(us) => Duration::from_micros(us),
+        None if lockstep => crate::wait::LOCKSTEP_SPIN,
+        None => crate::wait::DEFAULT_SPIN,
+    };
+    Ok(Waiter::new(ws, subscribers)?.yielding(lockstep).with_spin(spin))
 }
 
 fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport, settings: &Settings, wakeup: Option<&crate::wakeup::Wakeup>) -> Result<(Ended, LoopStats), RunnerError> {

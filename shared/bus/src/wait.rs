@@ -13,6 +13,13 @@ use crate::ports::Waitable;
 /// wake-up latency of back-to-back samples (see the bus benchmark) without burning a core.
 pub const DEFAULT_SPIN: Duration = Duration::from_micros(20);
 
+/// How long a lockstep waiter polls (yielding the CPU between polls) before it blocks. A
+/// lockstep frame takes 50-80 us, so a waiter that polls for longer than a frame finds its next
+/// sample without a wake-up through the kernel; measured on 2 cores, 600 trials of the main job
+/// in 3 alternating rounds: 20 us 12.6-13.3k frames/s, 100 us 14.7-15.6k, 300 us 15.1-16.5k,
+/// 1000 us 15.4-16.4k. A wait with nothing to come polls once for this long, then sleeps.
+pub const LOCKSTEP_SPIN: Duration = Duration::from_micros(300);
+
 /// Why a wait returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Wake {
