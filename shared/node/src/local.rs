@@ -441,6 +441,11 @@ mod tests {
         let mut g = graph(true);
         let lines = g.run().unwrap().to_vec();
         assert_eq!(lines, vec!["counter [0, 10, 20]".to_string(), "echo".to_string()]);
+        // The source stepped once per frame and once more to finish; the echo once per sample.
+        let times = g.step_times();
+        let steps: Vec<(&str, u64)> = times.iter().map(|(n, t)| (n.as_str(), t.steps)).collect();
+        assert_eq!(steps, vec![("counter", 4), ("echo", 3)]);
+        assert!(times.iter().all(|(_, t)| t.per_step() <= t.total));
     }
 
     #[test]
