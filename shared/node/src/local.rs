@@ -200,7 +200,7 @@ pub struct StepTime {
 impl StepTime {
     /// Mean time per step (zero before the first).
     pub fn per_step(&self) -> Duration {
-        if self.steps == 0 { Duration::ZERO } else { self.total / self.steps as u32 }
+        if self.steps == 0 { Duration::ZERO } else { self.total.div_f64(self.steps as f64) }
     }
 
     fn timed<R>(&mut self, step: impl FnOnce() -> R) -> R {
