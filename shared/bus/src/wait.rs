@@ -20,6 +20,9 @@ pub const DEFAULT_SPIN: Duration = Duration::from_micros(20);
 /// 1000 us 15.4-16.4k. A wait with nothing to come polls once for this long, then sleeps.
 pub const LOCKSTEP_SPIN: Duration = Duration::from_micros(300);
 
+/// Polls of a spinning wait between two reads of the clock.
+const POLLS_PER_CLOCK_READ: u32 = 8;
+
 /// Why a wait returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Wake {
@@ -108,14 +111,20 @@ impl<'a> Waiter<'a> {
         }
         if self.interval.is_none() && !self.spin.is_zero() {
             let spin_end = Instant::now() + self.spin.min(timeout);
-            while Instant::now() < spin_end {
-                if self.any_ready() {
-                    return Ok(Wake::Data);
+            // The clock is read every few polls: a poll finds data sooner when it is all it does.
+            loop {
+                for _ in 0..POLLS_PER_CLOCK_READ {
+                    if self.any_ready() {
+                        return Ok(Wake::Data);
+                    }
+                    if self.yielding {
+                        std::thread::yield_now();
+                    } else {
+                        std::hint::spin_loop();
+                    }
                 }
-                if self.yielding {
-                    std::thread::yield_now();
-                } else {
-                    std::hint::spin_loop();
+                if Instant::now() >= spin_end {
+                    break;
                 }
             }
         }
