@@ -146,7 +146,16 @@ fn assert_same(results: &Results, what: &str) {
     for (topic, want) in &reference.recording {
         let got = &results.recording[topic];
         let first_difference = got.iter().zip(want).position(|(a, b)| a != b);
-        assert!(got.len() == want.len() && first_difference.is_none(), "{what}: the recording of {topic} differs: {} samples against {}, first difference at {first_difference:?}", got.len(), want.len());
+        let frame = |s: Option<&Vec<u8>>| s.and_then(|d| d.get(..8)).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
+        let at = first_difference.unwrap_or(got.len().min(want.len()));
+        assert!(
+            got.len() == want.len() && first_difference.is_none(),
+            "{what}: the recording of {topic} differs: {} samples against {}, first difference at sample {at} (frame {:?} against {:?})",
+            got.len(),
+            want.len(),
+            frame(got.get(at)),
+            frame(want.get(at))
+        );
     }
 }
 
@@ -259,3 +268,4 @@ fn soak() {
         println!("  {process}: {} kills, restart p50 {:.0} ms, p99 {:.0} ms", v.len(), at(0.5), at(0.99));
     }
 }
+

@@ -238,9 +238,21 @@ impl<T: Sample> Publisher<T> {
         self.topic
     }
 
-    /// Subscribers currently connected to the service.
+    /// Subscribers registered with the service whose registration is complete, so that this
+    /// publisher's next send connects to them.
+    ///
+    /// Not iceoryx2's `number_of_subscribers()`: that count rises when a new subscriber takes
+    /// its slot, before it has written its details and bumped the list's change counter, and a
+    /// send in that window does not see the list change, so it skips the new subscriber (a
+    /// lockstep recorder lost its first percept that way, once in many CI runs). Listing reads
+    /// only complete entries, one instruction before the change counter moves.
     pub fn subscriber_count(&self) -> usize {
-        self.service.dynamic_config().number_of_subscribers()
+        let mut count = 0;
+        self.service.dynamic_config().list_subscribers(|_| {
+            count += 1;
+            iceoryx2::prelude::CallbackProgression::Continue
+        });
+        count
     }
 
     /// Sends a small sample by value. `origin_ns` is the publish time of the camera frame this

@@ -155,6 +155,7 @@ impl LoggerNode {
         let mut failure = None;
         let boundaries = self.boundaries.as_ref();
         let pending = &mut self.pending;
+        let planned = !self.options.attach;
         for tap in &mut self.taps {
             let is_events = tap.info.name == topics::TRIAL_EVENTS.name;
             loop {
@@ -168,12 +169,10 @@ impl LoggerNode {
                             pending.push(b);
                         }
                     }
-                    if let Some(last) = tap.last_seq {
-                        if h.seq > last + 1 {
-                            tap.missing += h.seq - last - 1;
-                            if let Err(e) = writer.gap(recv_ns, tap.info.name, last + 1, h.seq - last - 1) {
-                                failure.get_or_insert(e);
-                            }
+                    if let Some((first, count)) = missing_before(tap.last_seq, h.seq, planned) {
+                        tap.missing += count;
+                        if let Err(e) = writer.gap(recv_ns, tap.info.name, first, count) {
+                            failure.get_or_insert(e);
                         }
                     }
                     tap.last_seq = Some(h.seq);
@@ -231,6 +230,20 @@ impl LoggerNode {
             None => Ok(()),
         }
     }
+}
+
+/// The samples missing before one with sequence number `seq` (first missing, count), given the
+/// last one recorded of its service. A recorder the run planned for subscribes before any
+/// publisher sends (publishers wait for their subscribers), so its first sample of a service
+/// must be that publisher's first (0): a later one means the start was lost. One attached to a
+/// running run starts wherever the publishers are.
+fn missing_before(last_seq: Option<u64>, seq: u64, planned: bool) -> Option<(u64, u64)> {
+    let expected = match last_seq {
+        Some(last) => last + 1,
+        None if planned => 0,
+        None => return None,
+    };
+    (seq > expected).then(|| (expected, seq - expected))
 }
 
 /// The boundary an event announces: the end of a trial the recorder saves at (the event is
@@ -325,5 +338,27 @@ impl Node for LoggerNode {
             self.out.display(),
             if missing > 0 { " (gaps are recorded in the file)" } else { "" }
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::missing_before;
+
+    #[test]
+    fn a_gap_in_the_sequence_is_missing_samples() {
+        assert_eq!(missing_before(Some(4), 5, true), None);
+        assert_eq!(missing_before(Some(4), 8, true), Some((5, 3)));
+        assert_eq!(missing_before(Some(4), 8, false), Some((5, 3)));
+        // A restarted publisher counts from 0 again: nothing is missing.
+        assert_eq!(missing_before(Some(4), 0, true), None);
+    }
+
+    #[test]
+    fn a_planned_recorder_misses_nothing_only_if_it_sees_the_first_sample() {
+        assert_eq!(missing_before(None, 0, true), None);
+        assert_eq!(missing_before(None, 1, true), Some((0, 1)));
+        // Attached to a running run: the first sample seen is where the recording starts.
+        assert_eq!(missing_before(None, 1000, false), None);
     }
 }
