@@ -372,7 +372,7 @@ fn run_source<N: Node>(
         None => waiter_for(&ws, &refs, settings)?,
         Some(p) => {
             align_to_epoch(settings.epoch_ns, p);
-            waiter_for(&ws, &refs, settings)?.with_interval(p)?
+            waiter_for(&ws, &refs, settings)?.with_ticks(settings.epoch_ns, p)?
         }
     };
     // A recorder in the run: lockstep paces on its acknowledgements, so the recording loses
@@ -437,6 +437,7 @@ fn run_source<N: Node>(
                     _ => {}
                 }
             }
+            stats.deadlines.skipped = waiter.ticks().map_or(0, |t| t.skipped());
             judged = Some((frame, barrier_missing(io, frame)?.is_empty()));
             record_latencies(io, frame, &mut stats.latencies)?;
         }
@@ -473,6 +474,9 @@ fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut 
         s.push_str(&format!("; deadline misses {} of {}", deadlines.misses, deadlines.frames));
         if deadlines.warmup > 0 {
             s.push_str(&format!(" (after {} warm-up frames)", deadlines.warmup));
+        }
+        if deadlines.skipped > 0 {
+            s.push_str(&format!(", {} periods skipped (a step overran)", deadlines.skipped));
         }
     }
     let n = latencies.len();

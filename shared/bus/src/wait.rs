@@ -1,7 +1,8 @@
-//! Blocking on arrival: a WaitSet over the listeners of several subscribers, with an optional
-//! interval for realtime clocks. Idle processes sleep in the kernel (~0 CPU); a termination
+//! Blocking on arrival: a WaitSet over the listeners of several subscribers, with optional
+//! ticks for realtime clocks. Idle processes sleep in the kernel (~0 CPU); a termination
 //! signal ends every wait.
 
+use std::cell::Cell;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
@@ -28,7 +29,7 @@ const POLLS_PER_CLOCK_READ: u32 = 8;
 pub enum Wake {
     /// At least one attached subscriber has data.
     Data,
-    /// The interval elapsed (realtime clock tick).
+    /// The next tick of the waiter's [`Ticks`] came (realtime clock).
     Tick,
     /// The timeout passed with no data.
     Timeout,
@@ -46,12 +47,90 @@ pub fn waitset() -> Result<WaitSet<ipc::Service>, BusError> {
 /// The longest a wait blocks before it looks at its subscribers' queues again.
 pub const RECHECK: Duration = Duration::from_millis(50);
 
-/// Blocks until one of its subscribers has data, its interval ticks, a timeout, or a stop signal.
+/// A realtime clock: ticks at the boundaries of its period since an epoch, on
+/// `CLOCK_MONOTONIC` (the clock of [`rivals_contract::monotonic_ns`] and of the launcher's
+/// `RIVALS_EPOCH_NS`). The ticks are absolute, so every source of a run ticks in phase however
+/// late each one started, and a source that was held up is back in phase at its next tick. (An
+/// iceoryx2 WaitSet interval counts from when it was attached: a camera process delayed between
+/// its start-up alignment and the attach ticked out of phase for the whole run, and its robot's
+/// percepts missed nearly every deadline.)
+///
+/// A boundary that passed before the wait for it began (the step before it overran) is skipped,
+/// not ticked at once: the source's next step comes at the boundary after. A camera then never
+/// captures twice in one period; it numbers a frame by its capture's period, so a second capture
+/// in one period took the next period's number, and every frame after it was one ahead of its
+/// twin's for the rest of the run (perception could pair none in time).
+#[derive(Debug)]
+pub struct Ticks {
+    epoch_ns: u64,
+    period_ns: u64,
+    next_ns: Cell<u64>,
+    skipped: Cell<u64>,
+}
+
+impl Ticks {
+    /// Ticks every `period` since `epoch_ns` (since `now_ns` if `None`); the first is the first
+    /// boundary after `now_ns`.
+    pub fn new(epoch_ns: Option<u64>, period: Duration, now_ns: u64) -> Ticks {
+        let period_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX).max(1);
+        let ticks = Ticks { epoch_ns: epoch_ns.unwrap_or(now_ns), period_ns, next_ns: Cell::new(0), skipped: Cell::new(0) };
+        ticks.next_ns.set(ticks.boundary_after(now_ns));
+        ticks
+    }
+
+    /// The first boundary after `now_ns`.
+    fn boundary_after(&self, now_ns: u64) -> u64 {
+        match now_ns.checked_sub(self.epoch_ns) {
+            None => self.epoch_ns,
+            Some(since) => self.epoch_ns.saturating_add((since / self.period_ns + 1).saturating_mul(self.period_ns)),
+        }
+    }
+
+    /// The next tick, in `CLOCK_MONOTONIC` nanoseconds.
+    pub fn next_ns(&self) -> u64 {
+        self.next_ns.get()
+    }
+
+    /// Periods skipped so far: boundaries that had passed when the wait for them began.
+    pub fn skipped(&self) -> u64 {
+        self.skipped.get()
+    }
+
+    /// At the start of a wait at `now_ns`: skips the boundaries that have passed already, so the
+    /// wait is for the first boundary after `now_ns`.
+    pub fn skip_passed(&self, now_ns: u64) {
+        let next = self.next_ns.get();
+        if now_ns >= next {
+            let after = self.boundary_after(now_ns);
+            self.skipped.set(self.skipped.get() + (after - next) / self.period_ns);
+            self.next_ns.set(after);
+        }
+    }
+
+    /// True if the next tick has come by `now_ns`; it is then taken, and the one after is the
+    /// first boundary after `now_ns`.
+    pub fn take(&self, now_ns: u64) -> bool {
+        if now_ns < self.next_ns.get() {
+            return false;
+        }
+        self.next_ns.set(self.boundary_after(now_ns));
+        true
+    }
+
+    /// How long from `now_ns` until the next tick.
+    fn until_next(&self, now_ns: u64) -> Duration {
+        Duration::from_nanos(self.next_ns.get().saturating_sub(now_ns))
+    }
+}
+
+/// Blocks until one of its subscribers has data, its clock ticks, a timeout, or a stop signal.
 pub struct Waiter<'a> {
     waitset: &'a WaitSet<ipc::Service>,
     subscribers: Vec<&'a dyn Waitable>,
     guards: Vec<WaitSetGuard<'a, 'a, ipc::Service>>,
-    interval: Option<WaitSetGuard<'a, 'static, ipc::Service>>,
+    ticks: Option<Ticks>,
+    /// A WaitSet needs an attachment to wait on: a clock without subscribers keeps one.
+    keep_alive: Option<WaitSetGuard<'a, 'static, ipc::Service>>,
     spin: Duration,
     yielding: bool,
 }
@@ -64,18 +143,28 @@ impl<'a> Waiter<'a> {
             let attachment = s.attachment().ok_or_else(|| BusError::new("waitset", "cannot attach a passive subscriber (it has no listener)".to_string()))?;
             guards.push(waitset.attach_notification(attachment).map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?);
         }
-        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, interval: None, spin: DEFAULT_SPIN, yielding: false })
+        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, ticks: None, keep_alive: None, spin: DEFAULT_SPIN, yielding: false })
     }
 
-    /// Adds a periodic tick (realtime clock).
-    pub fn with_interval(mut self, period: Duration) -> Result<Self, BusError> {
-        let waitset: &'a WaitSet<ipc::Service> = self.waitset;
-        self.interval = Some(
-            waitset
-                .attach_interval(period)
-                .map_err(|e| BusError::new("waitset", format!("cannot attach interval: {e:?}")))?,
-        );
+    /// Adds a realtime clock: [`Wake::Tick`] at every `period` boundary since `epoch_ns` (the
+    /// run's epoch; since now if `None`), the first one after now.
+    pub fn with_ticks(mut self, epoch_ns: Option<u64>, period: Duration) -> Result<Self, BusError> {
+        if self.guards.is_empty() {
+            let waitset: &'a WaitSet<ipc::Service> = self.waitset;
+            self.keep_alive = Some(waitset.attach_interval(RECHECK).map_err(|e| BusError::new("waitset", format!("cannot attach interval: {e:?}")))?);
+        }
+        self.ticks = Some(Ticks::new(epoch_ns, period, rivals_contract::monotonic_ns()));
         Ok(self)
+    }
+
+    /// The waiter's clock, if it has one.
+    pub fn ticks(&self) -> Option<&Ticks> {
+        self.ticks.as_ref()
+    }
+
+    /// True if the clock's next tick has come (and takes it).
+    fn ticked(&self) -> bool {
+        self.ticks.as_ref().is_some_and(|t| t.take(rivals_contract::monotonic_ns()))
     }
 
     /// Sets the bounded spin before blocking (zero: block at once).
@@ -103,13 +192,15 @@ impl<'a> Waiter<'a> {
         }
     }
 
-    /// Waits until data is queued on any attached subscriber, the interval ticks, `timeout`
-    /// passes, or a stop signal arrives. Data already queued returns at once.
+    /// Waits until data is queued on any attached subscriber, `timeout` passes, or a stop signal
+    /// arrives; a waiter with a clock waits for its next tick instead of data. Data already
+    /// queued (or a tick already due) returns at once.
     pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
-        if self.interval.is_none() && self.any_ready() {
+        let clocked = self.ticks.is_some();
+        if !clocked && self.any_ready() {
             return Ok(Wake::Data);
         }
-        if self.interval.is_none() && !self.spin.is_zero() {
+        if !clocked && !self.spin.is_zero() {
             let spin_end = Instant::now() + self.spin.min(timeout);
             // The clock is read every few polls: a poll finds data sooner when it is all it does.
             loop {
@@ -128,34 +219,33 @@ impl<'a> Waiter<'a> {
                 }
             }
         }
+        if let Some(t) = &self.ticks {
+            t.skip_passed(rivals_contract::monotonic_ns());
+        }
         let deadline = Instant::now() + timeout;
         loop {
             crate::health::beat();
-            let mut ticked = false;
-            let result = self.waitset.wait_and_process_once_with_timeout(
-                |id| {
-                    if let Some(interval) = &self.interval {
-                        if id.has_event_from(interval) {
-                            ticked = true;
-                        }
-                    }
-                    CallbackProgression::Continue
-                },
-                // Never block longer than RECHECK: a notification that got lost (seen about once
-                // in a hundred lockstep runs with a recorder under load: a queued sample nobody
-                // was woken for, and a 30 s stall) then costs at most that long.
-                deadline.saturating_duration_since(Instant::now()).min(RECHECK),
-            );
+            if self.ticked() {
+                return Ok(Wake::Tick);
+            }
+            // Never block longer than RECHECK: a notification that got lost (seen about once
+            // in a hundred lockstep runs with a recorder under load: a queued sample nobody
+            // was woken for, and a 30 s stall) then costs at most that long.
+            let mut block = deadline.saturating_duration_since(Instant::now()).min(RECHECK);
+            if let Some(t) = &self.ticks {
+                block = block.min(t.until_next(rivals_contract::monotonic_ns()));
+            }
+            let result = self.waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, block);
             self.drain_listeners();
             match result {
                 Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => return Ok(Wake::Stop),
                 Ok(_) => {}
                 Err(e) => return Err(BusError::new("waitset", format!("wait failed: {e:?}"))),
             }
-            if ticked {
+            if self.ticked() {
                 return Ok(Wake::Tick);
             }
-            if self.interval.is_none() && self.any_ready() {
+            if !clocked && self.any_ready() {
                 return Ok(Wake::Data);
             }
             if Instant::now() >= deadline {
@@ -176,3 +266,66 @@ impl<'a> Waiter<'a> {
 }
 
 use iceoryx2::waitset::WaitSetRunResult;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn ticks_fall_on_the_period_boundaries_since_the_epoch_however_late_the_clock_starts() {
+        // Started 37 ms into the run's 33 ms periods: the first tick is the boundary at 66 ms.
+        let t = Ticks::new(Some(1_000 * MS), Duration::from_millis(33), 1_037 * MS);
+        assert_eq!(t.next_ns(), 1_066 * MS);
+        assert!(!t.take(1_065 * MS));
+        assert!(t.take(1_066 * MS));
+        assert_eq!(t.next_ns(), 1_099 * MS);
+        // Woken 2 ms late: still the next boundary, the phase is kept.
+        assert!(t.take(1_101 * MS));
+        assert_eq!(t.next_ns(), 1_132 * MS);
+    }
+
+    #[test]
+    fn a_wait_that_begins_after_its_boundary_waits_for_the_next_one() {
+        let t = Ticks::new(Some(0), Duration::from_millis(10), 5 * MS);
+        assert_eq!(t.next_ns(), 10 * MS);
+        // The step overran three boundaries (10, 20, 30, 40 ms): no tick at once, the next is 50.
+        t.skip_passed(43 * MS);
+        assert_eq!((t.next_ns(), t.skipped()), (50 * MS, 4));
+        assert!(!t.take(49 * MS));
+        assert!(t.take(50 * MS));
+        // A wait that begins before its boundary skips nothing.
+        t.skip_passed(52 * MS);
+        assert_eq!((t.next_ns(), t.skipped()), (60 * MS, 4));
+    }
+
+    #[test]
+    fn a_woken_wait_that_sees_its_boundary_late_still_ticks_once() {
+        let t = Ticks::new(Some(0), Duration::from_millis(10), 5 * MS);
+        // Woken past three boundaries (the machine stalled inside the wait): one tick.
+        assert!(t.take(43 * MS));
+        assert!(!t.take(49 * MS));
+        assert_eq!(t.next_ns(), 50 * MS);
+    }
+
+    #[test]
+    fn ticks_without_an_epoch_count_from_the_start_and_before_the_epoch_wait_for_it() {
+        let t = Ticks::new(None, Duration::from_millis(10), 7 * MS);
+        assert_eq!(t.next_ns(), 17 * MS);
+        let early = Ticks::new(Some(100 * MS), Duration::from_millis(10), 40 * MS);
+        assert_eq!(early.next_ns(), 100 * MS);
+    }
+
+    #[test]
+    fn a_clock_waiter_without_subscribers_ticks_on_its_boundaries() {
+        let ws = waitset().unwrap();
+        let period = Duration::from_millis(5);
+        let w = Waiter::new(&ws, &[]).unwrap().with_ticks(Some(rivals_contract::monotonic_ns()), period).unwrap();
+        for _ in 0..3 {
+            let due = w.ticks().unwrap().next_ns();
+            assert_eq!(w.wait(Duration::from_secs(5)).unwrap(), Wake::Tick);
+            assert!(rivals_contract::monotonic_ns() >= due, "a tick before its boundary");
+        }
+    }
+}

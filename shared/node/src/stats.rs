@@ -18,6 +18,10 @@ pub struct DeadlineStats {
     /// still starting: a camera of a robot up before its twin); not counted in `frames`.
     #[serde(default)]
     pub warmup: u64,
+    /// Periods in which the source published no frame: a step overran into the next period,
+    /// whose tick is then skipped (a camera never captures twice in one period).
+    #[serde(default)]
+    pub skipped: u64,
 }
 
 impl DeadlineStats {
@@ -171,7 +175,7 @@ mod tests {
         d.record(true);
         d.record(false);
         d.record(true);
-        assert_eq!(d, DeadlineStats { frames: 3, misses: 1, warmup: 0 });
+        assert_eq!(d, DeadlineStats { frames: 3, misses: 1, warmup: 0, skipped: 0 });
     }
 
     #[test]
@@ -180,7 +184,7 @@ mod tests {
         for on_time in [false, false, true, false, true] {
             d.record(on_time);
         }
-        assert_eq!(d, DeadlineStats { frames: 3, misses: 1, warmup: 2 });
+        assert_eq!(d, DeadlineStats { frames: 3, misses: 1, warmup: 2, skipped: 0 });
     }
 
     #[test]

@@ -81,7 +81,7 @@ fn run(args: &Args) -> Result<(), rivals_bus::BusError> {
             }
         }
         ClockMode::Realtime { .. } => {
-            let waiter = Waiter::new(&ws, &[&acks])?.with_interval(mode.period().expect("realtime has a period"))?;
+            let waiter = Waiter::new(&ws, &[&acks])?.with_ticks(None, mode.period().expect("realtime has a period"))?;
             let mut stats = DeadlineStats::default();
             let mut acked_last = followers;
             while args.frames == 0 || frame < args.frames {
