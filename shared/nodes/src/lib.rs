@@ -5,6 +5,7 @@
 pub mod agent;
 mod boundary;
 pub mod camera;
+pub mod camera_args;
 pub mod logger;
 pub mod motors;
 pub mod perception;
@@ -15,6 +16,7 @@ pub mod replay;
 pub mod sim;
 
 pub use agent::{AgentNode, AgentOptions};
+pub use camera_args::CameraArgs;
 pub use camera::{CameraInput, CameraNode, CameraOptions, CameraSetup, GeometrySpec};
 pub use logger::{LoggerNode, LoggerOptions};
 pub use motors::MotorsNode;
