@@ -1,7 +1,7 @@
 //! The node of a process and its typed ports.
 
 use core::mem::MaybeUninit;
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -190,7 +190,7 @@ impl Bus {
             .buffer_size(buffer)
             .create()
             .map_err(|e| BusError::new(topic.name, format!("cannot create subscriber: {e:?}")))?;
-        Ok(Subscriber { topic: topic.name, subscriber, listener, last_seq: std::cell::RefCell::new(Vec::new()), gaps: Cell::new(0), received: Cell::new(0), connection_warned: Cell::new(false) })
+        Ok(Subscriber { topic: topic.name, subscriber, listener, next: RefCell::new(None), last_seq: RefCell::new(Vec::new()), gaps: Cell::new(0), received: Cell::new(0), connection_warned: Cell::new(false) })
     }
 
     /// Blocks (sleeping, not spinning) until `publisher` has at least the subscriber count the
@@ -290,8 +290,11 @@ impl<T: Sample> Publisher<T> {
     }
 }
 
+/// An iceoryx2 sample of ours.
+type IoxSample<T> = iceoryx2::sample::Sample<ipc::Service, Wire<T>, Wire<Header>>;
+
 /// One received sample, borrowed from shared memory until dropped.
-pub struct Received<T: Sample>(iceoryx2::sample::Sample<ipc::Service, Wire<T>, Wire<Header>>);
+pub struct Received<T: Sample>(IoxSample<T>);
 
 impl<T: Sample> Received<T> {
     /// The payload, in shared memory.
@@ -320,9 +323,13 @@ pub struct Subscriber<T: Sample> {
     subscriber: IoxSubscriber<ipc::Service, Wire<T>, Wire<Header>>,
     /// `None` for a passive subscriber (nothing to block on).
     listener: Option<Listener<ipc::Service>>,
+    /// The sample [`Subscriber::has_data`] took off the queue, for the next
+    /// [`Subscriber::try_recv`]: a poll that finds data has then received it, and the receive
+    /// after it is free (iceoryx2's `has_samples` costs as much as a `receive`).
+    next: RefCell<Option<IoxSample<T>>>,
     /// The last sequence number seen of each publisher (a restarted or second publisher counts
     /// from 0 on its own).
-    last_seq: std::cell::RefCell<Vec<(iceoryx2::identifiers::UniquePublisherId, u64)>>,
+    last_seq: RefCell<Vec<(iceoryx2::identifiers::UniquePublisherId, u64)>>,
     gaps: Cell<u64>,
     received: Cell<u64>,
     connection_warned: Cell<bool>,
@@ -336,10 +343,10 @@ impl<T: Sample> Subscriber<T> {
 
     /// Takes the oldest queued sample, if any. Never blocks.
     pub fn try_recv(&self) -> Result<Option<Received<T>>, BusError> {
-        let sample = self
-            .subscriber
-            .receive()
-            .map_err(|e| BusError::new(self.topic, format!("cannot receive: {e:?}")))?;
+        let sample = match self.next.borrow_mut().take() {
+            Some(s) => Some(s),
+            None => self.subscriber.receive().map_err(|e| BusError::new(self.topic, format!("cannot receive: {e:?}")))?,
+        };
         if let Some(s) = &sample {
             let seq = s.user_header().0.seq;
             let origin = s.origin();
@@ -361,6 +368,18 @@ impl<T: Sample> Subscriber<T> {
     /// True if a sample is queued. A subscriber that cannot connect to every publisher of its
     /// service sees no samples; that is said once in the log (it explains a stall).
     pub fn has_data(&self) -> bool {
+        if self.next.borrow().is_some() {
+            return true;
+        }
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => {
+                *self.next.borrow_mut() = Some(sample);
+                return true;
+            }
+            Ok(None) => return false,
+            // Every sample it may borrow is held (or another failure): ask the queue instead.
+            Err(_) => {}
+        }
         match self.subscriber.has_samples() {
             Ok(b) => b,
             Err(e) => {
