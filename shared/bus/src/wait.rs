@@ -50,10 +50,10 @@ pub const RECHECK: Duration = Duration::from_millis(50);
 /// A realtime clock: ticks at the boundaries of its period since an epoch, on
 /// `CLOCK_MONOTONIC` (the clock of [`rivals_contract::monotonic_ns`] and of the launcher's
 /// `RIVALS_EPOCH_NS`). The ticks are absolute, so every source of a run ticks in phase however
-/// late each one started, and a source that was held up is back in phase at its next tick. (An
-/// iceoryx2 WaitSet interval counts from when it was attached: a camera process delayed between
-/// its start-up alignment and the attach ticked out of phase for the whole run, and its robot's
-/// percepts missed nearly every deadline.)
+/// late each one started, and a source that was held up is back in phase at its next tick (an
+/// iceoryx2 WaitSet interval counts from when it was attached, so a camera process delayed
+/// between its start-up alignment and the attach would tick out of phase with its twin for the
+/// whole run, eating into the time perception has to pair their frames).
 ///
 /// A boundary that passed before the wait for it began (the step before it overran) is skipped,
 /// not ticked at once: the source's next step comes at the boundary after. A camera then never
@@ -193,8 +193,8 @@ impl<'a> Waiter<'a> {
     }
 
     /// Waits until data is queued on any attached subscriber, `timeout` passes, or a stop signal
-    /// arrives; a waiter with a clock waits for its next tick instead of data. Data already
-    /// queued (or a tick already due) returns at once.
+    /// arrives; data already queued returns at once. A waiter with a clock waits for its next
+    /// tick instead of data; a boundary that passed before the wait began is skipped ([`Ticks`]).
     pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
         let clocked = self.ticks.is_some();
         if !clocked && self.any_ready() {
