@@ -98,7 +98,7 @@ impl Ticks {
 
     /// At the start of a wait at `now_ns`: skips the boundaries that have passed already, so the
     /// wait is for the first boundary after `now_ns`.
-    pub fn skip_passed(&self, now_ns: u64) {
+    fn skip_passed(&self, now_ns: u64) {
         let next = self.next_ns.get();
         if now_ns >= next {
             let after = self.boundary_after(now_ns);
@@ -109,7 +109,7 @@ impl Ticks {
 
     /// True if the next tick has come by `now_ns`; it is then taken, and the one after is the
     /// first boundary after `now_ns`.
-    pub fn take(&self, now_ns: u64) -> bool {
+    fn take(&self, now_ns: u64) -> bool {
         if now_ns < self.next_ns.get() {
             return false;
         }
