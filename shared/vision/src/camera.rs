@@ -222,9 +222,26 @@ pub struct Drawn(Vec<PixelBox>);
 fn disc(image: &mut [u8], width: usize, height: usize, p: Projection, colour: [u8; 3]) -> PixelBox {
     let (x0, x1) = ((p.u - p.radius - 1.0).floor().max(0.0) as usize, ((p.u + p.radius + 1.0).ceil() as usize).min(width));
     let (y0, y1) = ((p.v - p.radius - 1.0).floor().max(0.0) as usize, ((p.v + p.radius + 1.0).ceil() as usize).min(height));
+    // Squared-distance bounds, with a margin far above hypot's error: outside `outer2` a pixel
+    // has no coverage, inside `inner2` full coverage (`a` = 1 blends to the colour exactly), so
+    // only the rim needs the exact distance. The bytes are those of the exact test everywhere.
+    let outer2 = ((p.radius + 0.5) * (1.0 + 1e-9)).powi(2);
+    // (Full coverage is taken from the bound only for radii above 1 px, where the margin is
+    // many orders above the rounding of `radius + 0.5 - d`.)
+    let inner2 = if p.radius > 1.0 { ((p.radius - 0.5) * (1.0 - 1e-9)).powi(2) } else { -1.0 };
     for y in y0..y1 {
         for x in x0..x1 {
-            let d = (x as f64 + 0.5 - p.u).hypot(y as f64 + 0.5 - p.v);
+            let (dx, dy) = (x as f64 + 0.5 - p.u, y as f64 + 0.5 - p.v);
+            let d2 = dx * dx + dy * dy;
+            if d2 > outer2 {
+                continue;
+            }
+            if d2 < inner2 {
+                let i = (y * width + x) * 3;
+                image[i..i + 3].copy_from_slice(&colour);
+                continue;
+            }
+            let d = dx.hypot(dy);
             let a = (p.radius + 0.5 - d).clamp(0.0, 1.0);
             if a > 0.0 {
                 let i = (y * width + x) * 3;
@@ -320,6 +337,52 @@ mod tests {
             render_front(&front, &seen, &mut full_front);
             render_omni(&omni, &seen, &mut full_omni);
             assert!(slot.0 == full_front && slot.2 == full_omni, "scene {t}: the render over an earlier one differs");
+        }
+    }
+
+    /// The disc as first written: the exact distance of every pixel in the box.
+    fn disc_exact(image: &mut [u8], width: usize, height: usize, p: Projection, colour: [u8; 3]) -> PixelBox {
+        let (x0, x1) = ((p.u - p.radius - 1.0).floor().max(0.0) as usize, ((p.u + p.radius + 1.0).ceil() as usize).min(width));
+        let (y0, y1) = ((p.v - p.radius - 1.0).floor().max(0.0) as usize, ((p.v + p.radius + 1.0).ceil() as usize).min(height));
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let d = (x as f64 + 0.5 - p.u).hypot(y as f64 + 0.5 - p.v);
+                let a = (p.radius + 0.5 - d).clamp(0.0, 1.0);
+                if a > 0.0 {
+                    let i = (y * width + x) * 3;
+                    for k in 0..3 {
+                        let below = image[i + k] as f64;
+                        image[i + k] = (below + a * (colour[k] as f64 - below)).round() as u8;
+                    }
+                }
+            }
+        }
+        (x0, x1.max(x0), y0, y1.max(y0))
+    }
+
+    /// The disc's squared-distance shortcuts change no byte: random centres (some off the
+    /// image), radii from below a pixel to wider than the image (many on the 0.5 px and 1 px
+    /// edges of the shortcuts, and radii that put pixel centres exactly on the rim), over a
+    /// random background.
+    #[test]
+    fn a_disc_draws_the_bytes_of_the_exact_distance_test() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (w, h) = (40usize, 30usize);
+        for case in 0..20_000 {
+            let radius = match case % 4 {
+                0 => rng.random_range(0.0..3.0),
+                1 => [0.5, 1.0, 1.5, 2.0, 0.5 + 1e-12, 1.0 + 1e-12, 2.5][rng.random_range(0..7)],
+                2 => rng.random_range(3.0..60.0),
+                _ => rng.random_range(0..40) as f64 * 0.25,
+            };
+            let centre = |n: usize, rng: &mut rand_chacha::ChaCha8Rng| if case % 8 == 3 { rng.random_range(0..n) as f64 + 0.5 } else { rng.random_range(-5.0..n as f64 + 5.0) };
+            let p = Projection { u: centre(w, &mut rng), v: centre(h, &mut rng), radius };
+            let colour = [rng.random(), rng.random(), rng.random()];
+            let background: Vec<u8> = (0..w * h * 3).map(|_| rng.random()).collect();
+            let (mut fast, mut exact) = (background.clone(), background);
+            let boxes = (disc(&mut fast, w, h, p, colour), disc_exact(&mut exact, w, h, p, colour));
+            assert!(fast == exact && boxes.0 == boxes.1, "case {case}: {p:?} drew other bytes than the exact test");
         }
     }
 
