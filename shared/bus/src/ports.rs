@@ -197,21 +197,20 @@ impl Bus {
     /// launcher expects for its topic. Lockstep publishers call this before their first sample, so
     /// no consumer misses frame 0.
     pub fn wait_for_subscribers<T: Sample>(&self, publisher: &Publisher<T>) -> Result<(), BusError> {
-        let want = self.expected_subscribers(publisher.topic);
+        self.wait_until_subscribed(publisher.topic, || publisher.subscriber_count(), self.expected_subscribers(publisher.topic))
+    }
+
+    /// Blocks (sleeping 1 ms at a time, beating the process's heartbeat) until `count()` reaches
+    /// `want` subscribers of `topic`; an error after [`CONNECT_TIMEOUT`] or on SIGINT / SIGTERM.
+    pub fn wait_until_subscribed(&self, topic: &str, count: impl Fn() -> usize, want: usize) -> Result<(), BusError> {
         let start = Instant::now();
-        while publisher.subscriber_count() < want {
+        while count() < want {
+            crate::health::beat();
             if self.node.wait(Duration::from_millis(1)).is_err() {
-                return Err(BusError::stopped(publisher.topic));
+                return Err(BusError::stopped(topic));
             }
             if start.elapsed() > CONNECT_TIMEOUT {
-                return Err(BusError::new(
-                    publisher.topic,
-                    format!(
-                        "only {} of {want} expected subscribers connected after {:?}",
-                        publisher.subscriber_count(),
-                        CONNECT_TIMEOUT
-                    ),
-                ));
+                return Err(BusError::new(topic, format!("only {} of {want} expected subscribers connected after {CONNECT_TIMEOUT:?}", count())));
             }
         }
         Ok(())

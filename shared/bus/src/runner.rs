@@ -171,7 +171,7 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
     let transport = IoxTransport::new(&bus);
     let mut io = Wired::open(&transport, node.ports())?;
     for out in io.outputs() {
-        wait_for_subscribers(&bus, out.topic(), || out.subscribers(), settings.expected_subscribers(out.topic()))?;
+        bus.wait_until_subscribed(out.topic(), || out.subscribers(), settings.expected_subscribers(out.topic()))?;
     }
     // A node fed from outside its ports (a bridge) is also stepped when its waker is woken.
     let wakeup = crate::wakeup::Wakeup::new()?;
@@ -272,20 +272,6 @@ fn write_report(path: &std::path::Path, report: &NodeReport) {
     if let Err(e) = written {
         tracing::warn!("cannot write {}: {e}", path.display());
     }
-}
-
-fn wait_for_subscribers(bus: &Bus, topic: &str, count: impl Fn() -> usize, want: usize) -> Result<(), RunnerError> {
-    let start = Instant::now();
-    while count() < want {
-        crate::health::beat();
-        if bus.node().wait(Duration::from_millis(1)).is_err() {
-            return Err(BusError::stopped(topic).into());
-        }
-        if start.elapsed() > crate::CONNECT_TIMEOUT {
-            return Err(BusError::new(topic, format!("only {} of {want} expected subscribers connected after {:?}", count(), crate::CONNECT_TIMEOUT)).into());
-        }
-    }
-    Ok(())
 }
 
 /// A waiter on `subscribers` with the run's spin setting.
