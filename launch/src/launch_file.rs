@@ -23,6 +23,7 @@
 //! restart_group = "robot" # optional: a restart of one member restarts every member
 //! health_timeout_s = 10.0 # a process whose heartbeat stops this long is killed (0: off)
 //! ends_run = true        # its clean exit ends the run
+//! cpus = [0]             # optional: pin it to these CPUs (ones this machine lacks are dropped)
 //! # publishes / subscribes: optional; by default the launcher asks `exe args --ports`
 //!
 //! [[host]]               # optional: a run split over hosts, each running its own launcher
@@ -193,6 +194,10 @@ pub struct ProcessSpec {
     /// the drivers talk to until they have stopped.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub stop_last: bool,
+    /// CPUs to pin the process to (empty: wherever the kernel puts it). CPUs the machine or
+    /// the launcher's own affinity lacks are dropped with a warning ([`crate::affinity`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cpus: Vec<usize>,
     /// Topics published (default: asked from `exe --ports`).
     pub publishes: Option<Vec<Spanned<String>>>,
     /// Topics subscribed (default: asked from `exe --ports`).
@@ -215,6 +220,7 @@ impl ProcessSpec {
             health_timeout_s: default_health_timeout(),
             ends_run: false,
             stop_last: false,
+            cpus: Vec::new(),
             publishes: None,
             subscribes: None,
         }
@@ -459,6 +465,9 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
         }
         if !(p.health_timeout_s.is_finite() && p.health_timeout_s >= 0.0) {
             return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: health_timeout_s = {}: must be a number of seconds, 0 or more", p.health_timeout_s)));
+        }
+        if let Some(c) = p.cpus.iter().find(|&&c| c > crate::affinity::MAX_CPU) {
+            return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: cpus: {c} is not a CPU number (0 to {})", crate::affinity::MAX_CPU)));
         }
         if let Some(g) = p.restart_group.as_deref().filter(|g| g.is_empty()) {
             return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: restart_group = {g:?}: name the group")));

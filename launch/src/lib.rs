@@ -4,6 +4,7 @@
 //! (`rivals-experiments`) build launch files with [`launch_file::LaunchFile`] and read runs
 //! back through [`run_dir`] and [`results`].
 
+pub mod affinity;
 pub mod console;
 pub mod expand;
 pub mod launch_file;

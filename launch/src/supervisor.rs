@@ -395,6 +395,11 @@ fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io:
     let settings = rivals_bus::Settings { process: name.clone(), restarts: slot.restarts, ..env.settings.clone() };
     cmd.envs(settings.to_env());
     cmd.envs(spec.env.iter().map(|(k, v)| (k, fill(v))));
+    let (cpus, missing) = crate::affinity::usable(&spec.cpus);
+    if !missing.is_empty() && slot.restarts == 0 {
+        crate::console::eline(&format!("[rivals] {name}: cpus {missing:?} are not available here; pinned to {cpus:?}{}", if cpus.is_empty() { " (not pinned)" } else { "" }));
+    }
+    crate::affinity::pin(&mut cmd, &cpus);
     let launcher = std::process::id() as libc::pid_t;
     // SAFETY: only async-signal-safe calls between fork and exec.
     unsafe {

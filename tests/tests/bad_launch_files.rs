@@ -22,6 +22,12 @@ fn unknown_key() {
 }
 
 #[test]
+fn cpus_that_are_not_cpu_numbers() {
+    check(&format!("{OK_HEAD}cpus = [0, 5000]\n"), &["bad.toml:5:8", "process \"clock\": cpus: 5000 is not a CPU number (0 to 1023)"]);
+    check(&format!("{OK_HEAD}cpus = [-1]\n"), &["bad.toml:7"]);
+}
+
+#[test]
 fn unknown_run_key() {
     check("[run]\nmode = \"lockstep\"\nsped = 3\n", &["bad.toml:3:1", "unknown field `sped`"]);
 }

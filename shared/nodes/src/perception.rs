@@ -59,11 +59,18 @@ pub struct PerceptionNode {
 }
 
 impl PerceptionNode {
-    /// Perception with the camera models of `cfg` (they must match the sim's or the real cameras').
+    /// Perception of both agents with the camera models of `cfg` (they must match the sim's or
+    /// the real cameras').
     pub fn new(cfg: SceneConfig) -> PerceptionNode {
+        PerceptionNode::for_agents(cfg, Agent::ALL)
+    }
+
+    /// Perception of `agents` only: its ports are those agents' cameras and percepts, so one
+    /// perception process per robot can run beside its robot's camera source on one core.
+    pub fn for_agents(cfg: SceneConfig, agents: &[Agent]) -> PerceptionNode {
         let mut ports = Ports::new();
         let mut pipes = Vec::new();
-        for agent in Agent::ALL {
+        for agent in Agent::ALL.iter().filter(|a| agents.contains(a)) {
             let front = ports.input(&topics::camera(*agent, CameraKind::Front));
             let omni = ports.input(&topics::camera(*agent, CameraKind::Omni));
             let out = ports.output(&topics::percept(*agent));
@@ -163,7 +170,26 @@ impl Node for PerceptionNode {
 
 #[cfg(test)]
 mod tests {
-    use super::TrialClock;
+    use super::{PerceptionNode, TrialClock};
+    use rivals_contract::{Agent, CameraKind, topics};
+    use rivals_node::Node;
+    use rivals_vision::SceneConfig;
+
+    #[test]
+    fn perception_of_one_agent_has_only_that_agents_ports() {
+        let node = PerceptionNode::for_agents(SceneConfig::default(), &[Agent::Interceptor]);
+        let decl = node.ports().decl();
+        let names = |v: &[rivals_node::PortDecl]| v.iter().map(|p| p.topic.clone()).collect::<Vec<_>>();
+        let mut inputs = names(&decl.inputs);
+        inputs.sort();
+        let mut want: Vec<String> = CameraKind::ALL.iter().map(|k| topics::camera(Agent::Interceptor, *k).name.to_string()).collect();
+        want.push(topics::TRIAL_EVENTS.name.to_string());
+        want.sort();
+        assert_eq!(inputs, want);
+        assert_eq!(names(&decl.outputs), vec![topics::percept(Agent::Interceptor).name.to_string()]);
+        let both = PerceptionNode::new(SceneConfig::default());
+        assert_eq!(both.ports().decl().outputs.len(), 2);
+    }
 
     #[test]
     fn a_frame_older_than_the_newest_start_belongs_to_the_trial_before() {

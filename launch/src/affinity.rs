@@ -1,0 +1,82 @@
+//! CPU affinity of a launched process: `cpus = [..]` in its launch-file entry.
+//!
+//! On two cores, a process that reads camera frames another core has just drawn pays for
+//! moving every drawn cache line across; pinning each robot's render and perception to one core
+//! keeps those lines local. CPUs this machine (or the launcher's own affinity) lacks are dropped,
+//! so one launch file runs anywhere.
+
+use std::os::unix::process::CommandExt;
+use std::process::Command;
+
+/// The largest CPU number a launch file may name (the kernel's `CPU_SETSIZE`).
+pub const MAX_CPU: usize = libc::CPU_SETSIZE as usize - 1;
+
+/// The CPUs the launcher itself may run on (every online CPU unless it was started pinned).
+pub fn allowed() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity writes at most its size.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) } != 0 {
+        return Vec::new();
+    }
+    (0..=MAX_CPU).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect()
+}
+
+/// `requested` split into the CPUs the launcher may use and the ones it may not.
+pub fn usable(requested: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    let allowed = allowed();
+    requested.iter().partition(|c| allowed.contains(c))
+}
+
+/// Pins the child `cmd` starts to `cpus`, between fork and exec (nothing when `cpus` is empty).
+pub fn pin(cmd: &mut Command, cpus: &[usize]) {
+    if cpus.is_empty() {
+        return;
+    }
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET only writes bits below MAX_CPU.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &c in cpus.iter().filter(|&&c| c <= MAX_CPU) {
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    // SAFETY: sched_setaffinity is async-signal-safe; the set was built before the fork.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The child really runs pinned: its kernel status lists only the CPU asked for.
+    #[test]
+    fn a_pinned_child_runs_on_the_cpus_asked_for() {
+        let first = *allowed().first().expect("the launcher may run somewhere");
+        let mut cmd = Command::new("grep");
+        cmd.args(["Cpus_allowed_list", "/proc/self/status"]);
+        pin(&mut cmd, &[first]);
+        let out = cmd.output().expect("run grep");
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(text.split(':').nth(1).map(str::trim), Some(first.to_string().as_str()), "{text}");
+        let mut unpinned = Command::new("grep");
+        unpinned.args(["Cpus_allowed_list", "/proc/self/status"]);
+        pin(&mut unpinned, &[]);
+        let text = String::from_utf8_lossy(&unpinned.output().expect("run grep").stdout).to_string();
+        let all = allowed();
+        if all.len() > 1 {
+            assert_ne!(text.split(':').nth(1).map(str::trim), Some(first.to_string().as_str()), "no cpus: not pinned ({text})");
+        }
+    }
+
+    #[test]
+    fn cpus_the_launcher_may_not_use_are_dropped() {
+        let all = allowed();
+        let (kept, dropped) = usable(&[all[0], MAX_CPU]);
+        assert_eq!(kept, vec![all[0]]);
+        assert_eq!(dropped, if all.contains(&MAX_CPU) { vec![] } else { vec![MAX_CPU] });
+    }
+}
