@@ -56,7 +56,7 @@ fn floor_breakdown(times: &[(String, StepTime)], frames: u64, seconds: f64) -> V
 /// Where each process's wall time went in a run (`stats/<process>.toml`): its steps (and per
 /// frame of the run, to set against the floor's), its waits, the rest, and its wake-up latency.
 fn breakdown(run: &Path) -> Vec<String> {
-    let reports: Vec<(&str, rivals_node::stats::NodeReport)> = ["sim", "perception", "passer", "interceptor"]
+    let reports: Vec<(&str, rivals_node::stats::NodeReport)> = ["sim", "perception", "perception-passer", "perception-interceptor", "passer", "interceptor"]
         .into_iter()
         .filter_map(|process| {
             let text = std::fs::read_to_string(rivals_node::stats::NodeReport::path(run, process)).ok()?;

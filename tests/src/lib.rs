@@ -77,6 +77,29 @@ pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("a free loopback port")
 }
 
+/// `graph` (the text of `launch/sim.toml`) with its per-robot perception processes replaced by
+/// one process whose entry, after `[[process]]`, is `entry` (a stand-in perceiving both robots).
+pub fn one_perception(graph: &str, entry: &str) -> String {
+    let blocks: Vec<&str> = graph.split("[[process]]\n").collect();
+    let mut out = String::from(blocks[0]);
+    let mut replaced = false;
+    for block in &blocks[1..] {
+        if block.starts_with("name = \"perception-") {
+            if !replaced {
+                out.push_str("[[process]]\n");
+                out.push_str(entry);
+                out.push('\n');
+                replaced = true;
+            }
+        } else {
+            out.push_str("[[process]]\n");
+            out.push_str(block);
+        }
+    }
+    assert!(replaced, "no perception process in the graph:\n{graph}");
+    out
+}
+
 /// A fresh, unique run id for one test.
 pub fn unique_run_id(tag: &str) -> String {
     rivals_bus::RunContext::unique(tag).run_id().to_string()

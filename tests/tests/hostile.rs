@@ -18,7 +18,7 @@ fn run(s: &Scratch, hostile: bool) -> (std::path::PathBuf, Vec<String>) {
     let mut graph = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml")).unwrap();
     if hostile {
         // The same graph with garbling stand-ins, and a rogue second writer.
-        graph = graph.replace("exe = \"rivals-perception\"", "exe = \"fixture-hostile\"\nargs = [\"--wrap\", \"perception\"]");
+        graph = rivals_tests::one_perception(&graph, "name = \"perception\"\nexe = \"fixture-hostile\"\nargs = [\"--wrap\", \"perception\"]\n");
         for agent in ["passer", "interceptor"] {
             graph = graph.replace(&format!("args = [\"--role\", \"{agent}\", \"--policy\", \"learn\", \"--actions\", \"macro\", \"--modules\", \"2\"]"), &format!("args = [\"--wrap\", \"{agent}\"]"));
         }

@@ -141,8 +141,8 @@ fn every_shipped_launch_file_validates() {
 fn a_run_whose_learner_never_received_a_percept_fails() {
     let s = Scratch::new("starved");
     let main = std::fs::read_to_string(launch_file("sim.toml")).unwrap();
-    let stand_in = "[[process]]\nname = \"perception\"\nexe = \"fixture-follower\"\npublishes = [\"percept/passer\", \"percept/interceptor\"]\nsubscribes = []\n";
-    let graph = main.replace("[[process]]\nname = \"perception\"\nexe = \"rivals-perception\"\n", stand_in);
+    let stand_in = "name = \"perception\"\nexe = \"fixture-follower\"\npublishes = [\"percept/passer\", \"percept/interceptor\"]\nsubscribes = []\n";
+    let graph = rivals_tests::one_perception(&main, stand_in);
     assert!(graph.contains("fixture-follower"), "{graph}");
     let file = s.write("starved.toml", &graph);
     let id = unique_run_id("starved");

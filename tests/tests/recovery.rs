@@ -185,7 +185,7 @@ fn killing_the_sim_changes_no_result() {
 
 #[test]
 fn killing_perception_changes_no_result() {
-    killed_run_equals_the_reference("perception");
+    killed_run_equals_the_reference("perception-passer");
 }
 
 #[test]
@@ -240,7 +240,7 @@ fn a_run_whose_launcher_was_killed_resumes_to_the_same_results() {
 #[ignore]
 fn soak() {
     let cycles: u64 = std::env::var("SOAK_CYCLES").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
-    let processes = ["sim", "perception", "passer", "interceptor", "logger"];
+    let processes = ["sim", "perception-passer", "perception-interceptor", "passer", "interceptor", "logger"];
     let mut restart_ms: std::collections::BTreeMap<&str, Vec<f64>> = Default::default();
     let mut state = 0x5eed_u64;
     let mut next = || {
