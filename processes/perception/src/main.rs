@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use clap::builder::PossibleValuesParser;
 use rivals_contract::Agent;
 use rivals_bus::RunnerArgs;
 use rivals_nodes::PerceptionNode;
@@ -20,8 +19,8 @@ struct Args {
     scene: Option<PathBuf>,
     /// Perceive only this agent's cameras (repeatable; default: both). One perception process
     /// per robot can then run on its robot's core (`cpus` in the launch file).
-    #[arg(long = "agent", value_parser = PossibleValuesParser::new(["passer", "interceptor"]))]
-    agents: Vec<String>,
+    #[arg(long = "agent")]
+    agents: Vec<Agent>,
     #[command(flatten)]
     runner: RunnerArgs,
 }
@@ -29,10 +28,6 @@ struct Args {
 fn main() -> ExitCode {
     rivals_bus::init_logging();
     let args = Args::parse();
-    // The parser admits only known names.
-    let mut agents: Vec<Agent> = args.agents.iter().filter_map(|a| Agent::from_name(a)).collect();
-    if agents.is_empty() {
-        agents = Agent::ALL.to_vec();
-    }
-    rivals_bus::runner::main(SceneConfig::load(args.scene.as_deref()).map(|cfg| PerceptionNode::for_agents(cfg, &agents)), &args.runner)
+    let agents = if args.agents.is_empty() { Agent::ALL } else { &args.agents };
+    rivals_bus::runner::main(SceneConfig::load(args.scene.as_deref()).map(|cfg| PerceptionNode::for_agents(cfg, agents)), &args.runner)
 }
