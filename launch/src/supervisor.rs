@@ -144,6 +144,7 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
         subscribers: counts,
         flow_control,
         spin_us: None,
+        lead_us: None,
         recovery_every: plan.run.recovery_every,
         resume,
         kill_at_frame: None,

@@ -9,9 +9,11 @@
 //!   contract's plain types meet iceoryx2.
 //! * [`Waiter`]: blocks on several subscribers (and an optional realtime interval) without
 //!   spinning; SIGINT / SIGTERM end every wait with [`Wake::Stop`].
+//! * [`Cadence`]: when a realtime waiter polls ahead of its next frame instead of sleeping.
 //! * [`Wakeup`]: a wake source any thread can trigger (a node fed from a network link).
 //! * [`runner`]: a node in its own process (ports, settings, pacing, statistics).
 
+mod cadence;
 mod error;
 mod flow;
 pub mod health;
@@ -21,6 +23,7 @@ pub mod runner;
 mod wait;
 mod wakeup;
 
+pub use cadence::{Cadence, REALTIME_GAP, REALTIME_HORIZON};
 pub use error::BusError;
 pub use ports::{Attachment, Bus, CONNECT_TIMEOUT, Publisher, Received, Subscriber, Waitable, Wire};
 pub use rivals_node::{ClockMode, Settings};

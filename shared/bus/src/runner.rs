@@ -18,6 +18,7 @@ use rivals_node::io::{RawInput, RawOutput, Transport, Wired};
 use rivals_node::stats::{DeadlineStats, InputReport, Latencies, NodeReport, TimeReport, round};
 use rivals_node::{Ended, Flow, Kind, Node, NodeError, Role, Settings};
 
+use crate::cadence::Cadence;
 use crate::error::BusError;
 use crate::flow::RecorderFlow;
 use crate::ports::{Bus, Publisher, Received, Subscriber, Waitable};
@@ -286,7 +287,22 @@ fn waiter_for<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable
         None if lockstep => crate::wait::LOCKSTEP_SPIN,
         None => crate::wait::DEFAULT_SPIN,
     };
-    Ok(Waiter::new(ws, subscribers)?.yielding(lockstep).with_spin(spin))
+    let waiter = Waiter::new(ws, subscribers)?.yielding(lockstep).with_spin(spin);
+    Ok(match cadence(settings) {
+        Some(c) => waiter.with_cadence(c),
+        None => waiter,
+    })
+}
+
+/// A realtime run's cadence (its period since its epoch) if polling ahead is on
+/// (`RIVALS_LEAD_US`, off by default): its waits then poll around each frame's arrival instead
+/// of sleeping through it ([`Cadence`]). Off by default because on 2 cores with the recorder
+/// it made the realtime p99 worse (see ARCHITECTURE.md).
+fn cadence(settings: &Settings) -> Option<Cadence> {
+    let period = settings.mode.period()?;
+    let epoch = settings.epoch_ns?;
+    let lead = settings.lead_us.filter(|&us| us > 0)?;
+    Some(Cadence::realtime(epoch, period, Duration::from_micros(lead)))
 }
 
 fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport, settings: &Settings, wakeup: Option<&crate::wakeup::Wakeup>) -> Result<(Ended, LoopStats), RunnerError> {

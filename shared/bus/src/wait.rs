@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 
+use crate::cadence::Cadence;
 use crate::error::BusError;
 use crate::ports::Waitable;
 
@@ -133,6 +134,7 @@ pub struct Waiter<'a> {
     keep_alive: Option<WaitSetGuard<'a, 'static, ipc::Service>>,
     spin: Duration,
     yielding: bool,
+    cadence: Option<Cadence>,
 }
 
 impl<'a> Waiter<'a> {
@@ -143,7 +145,7 @@ impl<'a> Waiter<'a> {
             let attachment = s.attachment().ok_or_else(|| BusError::new("waitset", "cannot attach a passive subscriber (it has no listener)".to_string()))?;
             guards.push(waitset.attach_notification(attachment).map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?);
         }
-        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, ticks: None, keep_alive: None, spin: DEFAULT_SPIN, yielding: false })
+        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, ticks: None, keep_alive: None, spin: DEFAULT_SPIN, yielding: false, cadence: None })
     }
 
     /// Adds a realtime clock: [`Wake::Tick`] at every `period` boundary since `epoch_ns` (the
@@ -181,8 +183,66 @@ impl<'a> Waiter<'a> {
         self
     }
 
+    /// Polls ahead of realtime frames (see [`Cadence`]): a waiter with a clock from the
+    /// cadence's lead before each tick, one without in the cadence's windows around the arrival
+    /// of its samples. Between them it sleeps as before.
+    pub fn with_cadence(mut self, cadence: Cadence) -> Self {
+        self.cadence = Some(cadence);
+        self
+    }
+
     fn any_ready(&self) -> bool {
-        self.subscribers.iter().any(|s| s.ready())
+        let ready = self.subscribers.iter().any(|s| s.ready());
+        if let (true, Some(c)) = (ready, &self.cadence) {
+            c.data(rivals_contract::monotonic_ns());
+        }
+        ready
+    }
+
+    /// Polls, yielding, until data (or for a clock, its tick) or `until_ns`. True if it came.
+    fn poll_until(&self, until_ns: u64) -> bool {
+        let clocked = self.ticks.is_some();
+        loop {
+            for _ in 0..POLLS_PER_CLOCK_READ {
+                if !clocked && self.any_ready() {
+                    return true;
+                }
+                std::thread::yield_now();
+            }
+            let now = rivals_contract::monotonic_ns();
+            if clocked && self.ticks.as_ref().is_some_and(|t| now >= t.next_ns()) {
+                return true;
+            }
+            if now >= until_ns {
+                return false;
+            }
+        }
+    }
+
+    /// The cadence's poll before a tick or in a window, if `now_ns` is in one: `Some(true)` if
+    /// the tick or data came, `Some(false)` if the window closed (or `deadline_ns` passed).
+    fn poll_ahead(&self, now_ns: u64, deadline_ns: u64) -> Option<bool> {
+        let c = self.cadence.as_ref()?;
+        if let Some(t) = &self.ticks {
+            let lead = u64::try_from(c.lead().as_nanos()).unwrap_or(u64::MAX);
+            return (now_ns.saturating_add(lead) >= t.next_ns()).then(|| self.poll_until(t.next_ns()));
+        }
+        let window_end = c.poll_until(now_ns)?;
+        let came = self.poll_until(window_end.min(deadline_ns));
+        if !came && window_end <= deadline_ns {
+            c.closed(rivals_contract::monotonic_ns());
+        }
+        Some(came)
+    }
+
+    /// How long a wait may block at `now_ns` before the cadence's next poll.
+    fn until_next_poll(&self, now_ns: u64) -> Option<Duration> {
+        let c = self.cadence.as_ref()?;
+        let open = match &self.ticks {
+            Some(t) => t.next_ns().saturating_sub(u64::try_from(c.lead().as_nanos()).unwrap_or(u64::MAX)),
+            None => c.next_open(now_ns)?,
+        };
+        Some(Duration::from_nanos(open.saturating_sub(now_ns)))
     }
 
     fn drain_listeners(&self) {
@@ -223,10 +283,18 @@ impl<'a> Waiter<'a> {
             t.skip_passed(rivals_contract::monotonic_ns());
         }
         let deadline = Instant::now() + timeout;
+        let deadline_ns = rivals_contract::monotonic_ns().saturating_add(u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX));
         loop {
             crate::health::beat();
             if self.ticked() {
                 return Ok(Wake::Tick);
+            }
+            match self.poll_ahead(rivals_contract::monotonic_ns(), deadline_ns) {
+                Some(true) if clocked => continue,
+                Some(true) => return Ok(Wake::Data),
+                Some(false) if Instant::now() >= deadline => return Ok(Wake::Timeout),
+                Some(false) => continue,
+                None => {}
             }
             // Never block longer than RECHECK: a notification that got lost (seen about once
             // in a hundred lockstep runs with a recorder under load: a queued sample nobody
@@ -234,6 +302,9 @@ impl<'a> Waiter<'a> {
             let mut block = deadline.saturating_duration_since(Instant::now()).min(RECHECK);
             if let Some(t) = &self.ticks {
                 block = block.min(t.until_next(rivals_contract::monotonic_ns()));
+            }
+            if let Some(next) = self.until_next_poll(rivals_contract::monotonic_ns()) {
+                block = block.min(next);
             }
             let result = self.waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, block);
             self.drain_listeners();
@@ -315,6 +386,44 @@ mod tests {
         assert_eq!(t.next_ns(), 17 * MS);
         let early = Ticks::new(Some(100 * MS), Duration::from_millis(10), 40 * MS);
         assert_eq!(early.next_ns(), 100 * MS);
+    }
+
+    fn thread_cpu() -> Duration {
+        let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: clock_gettime(2) into a valid timespec.
+        assert_eq!(unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) }, 0);
+        Duration::new(t.tv_sec as u64, t.tv_nsec as u32)
+    }
+
+    #[test]
+    fn a_cadence_waiter_polls_in_its_windows_and_sleeps_once_its_stream_goes_idle() {
+        use crate::cadence::Cadence;
+        let wakeup = crate::wakeup::Wakeup::new().unwrap();
+        let ws = waitset().unwrap();
+        // 20 ms frames; poll from 5 ms before each boundary to 5 ms after it.
+        let period = Duration::from_millis(20);
+        let cadence = Cadence::new(rivals_contract::monotonic_ns(), period, Duration::from_millis(5), Duration::from_millis(5), Duration::from_millis(1));
+        let waiter = Waiter::new(&ws, &[&wakeup as &dyn Waitable]).unwrap().with_spin(Duration::ZERO).with_cadence(cadence);
+        // No data yet: the stream is not live, the wait sleeps through 10 windows.
+        let cpu = thread_cpu();
+        assert_eq!(waiter.wait(Duration::from_millis(200)).unwrap(), Wake::Timeout);
+        let asleep = thread_cpu() - cpu;
+        // One sample makes it live: the next wait polls through its next window (5-10 ms of
+        // CPU), finds nothing, and then sleeps until data comes.
+        wakeup.waker().wake();
+        assert_eq!(waiter.wait(Duration::from_secs(10)).unwrap(), Wake::Data);
+        assert!(wakeup.take());
+        let cpu = thread_cpu();
+        assert_eq!(waiter.wait(Duration::from_millis(200)).unwrap(), Wake::Timeout);
+        let idle = thread_cpu() - cpu;
+        assert!(asleep < Duration::from_millis(20), "a waiter without data polled: {asleep:?} of CPU in 200 ms");
+        assert!(idle > Duration::from_millis(2), "a live stream's next window was not polled: {idle:?} of CPU");
+        assert!(idle < Duration::from_millis(40), "an idle stream kept polling: {idle:?} of CPU in 200 ms (10 windows would be 100 ms)");
+        // Data while asleep still wakes it.
+        let waker = wakeup.waker();
+        let t = std::thread::spawn(move || waker.wake());
+        assert_eq!(waiter.wait(Duration::from_secs(10)).unwrap(), Wake::Data);
+        t.join().unwrap();
     }
 
     #[test]

@@ -127,6 +127,10 @@ pub struct Settings {
     pub flow_control: Option<String>,
     /// How long a wait polls before it blocks, µs (`None`: the bus's default).
     pub spin_us: Option<u64>,
+    /// Realtime: how long before each period boundary a wait starts polling for its frame (a
+    /// source: for its tick), µs (`None` or 0: never, sleep until it comes; see
+    /// `rivals_bus::Cadence`).
+    pub lead_us: Option<u64>,
     /// Stateful nodes save their state every this many trials (0: no recovery), see
     /// [`crate::recovery`].
     pub recovery_every: u32,
@@ -158,6 +162,7 @@ impl Default for Settings {
             subscribers: BTreeMap::new(),
             flow_control: None,
             spin_us: None,
+            lead_us: None,
             recovery_every: 0,
             resume: None,
             kill_at_frame: None,
@@ -180,6 +185,7 @@ pub const VARIABLES: &[(&str, &str)] = &[
     (Settings::SUBSCRIBERS, "topic=count,..."),
     (Settings::FLOW_CONTROL, "recorder flow-control topic"),
     (Settings::SPIN_US, "poll before blocking, us (tuning)"),
+    (Settings::LEAD_US, "realtime: poll from this long before each frame, us (tuning; unset or 0: off)"),
     (Settings::RECOVERY_EVERY, "trials between recovery states (0: off)"),
     (Settings::RESUME, "trial boundary to resume from"),
     (Settings::KILL_AT_FRAME, "fault injection: SIGKILL self after this frame"),
@@ -209,6 +215,8 @@ impl Settings {
     pub const FLOW_CONTROL: &'static str = "RIVALS_FLOW_CONTROL";
     /// Variable of [`Settings::spin_us`].
     pub const SPIN_US: &'static str = "RIVALS_SPIN_US";
+    /// Variable of [`Settings::lead_us`].
+    pub const LEAD_US: &'static str = "RIVALS_LEAD_US";
     /// Variable of [`Settings::recovery_every`].
     pub const RECOVERY_EVERY: &'static str = "RIVALS_RECOVERY_EVERY";
     /// Variable of [`Settings::resume`].
@@ -265,6 +273,7 @@ impl Settings {
             subscribers,
             flow_control,
             spin_us: get(Self::SPIN_US).map(|v| parse(Self::SPIN_US, Some(v), 0, "microseconds")).transpose()?,
+            lead_us: get(Self::LEAD_US).map(|v| parse(Self::LEAD_US, Some(v), 0, "microseconds")).transpose()?,
             recovery_every: parse(Self::RECOVERY_EVERY, get(Self::RECOVERY_EVERY), d.recovery_every, "an unsigned integer")?,
             resume: get(Self::RESUME).map(|v| parse(Self::RESUME, Some(v), 0, "a trial number")).transpose()?,
             kill_at_frame: get(Self::KILL_AT_FRAME).map(|v| parse(Self::KILL_AT_FRAME, Some(v), 0, "a frame number")).transpose()?,
@@ -291,6 +300,9 @@ impl Settings {
         }
         if let Some(us) = self.spin_us {
             env.push((Self::SPIN_US, us.to_string()));
+        }
+        if let Some(us) = self.lead_us {
+            env.push((Self::LEAD_US, us.to_string()));
         }
         env.push((Self::RECOVERY_EVERY, self.recovery_every.to_string()));
         if let Some(k) = self.resume {
@@ -353,6 +365,7 @@ mod tests {
         s.flow_control = Some("log/ack".into());
         s.run_dir = Some("/tmp/x".into());
         s.spin_us = Some(0);
+        s.lead_us = Some(250);
         s.recovery_every = 10;
         s.resume = Some(20);
         s.kill_at_frame = Some(77);
