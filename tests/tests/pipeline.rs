@@ -124,6 +124,21 @@ fn check_takes_the_whole_launch_directory() {
     assert!(String::from_utf8_lossy(&out.stdout).contains(": ok") && String::from_utf8_lossy(&out.stderr).contains("unknown field `sped`"));
 }
 
+/// `record.toml` is the main job plus the recorder: its other processes are `sim.toml`'s, field
+/// for field, so the recorder's measured cost is against the same graph.
+#[test]
+fn the_recording_launch_file_is_the_main_job_plus_a_logger() {
+    let processes = |name: &str| -> Vec<toml::Value> {
+        let text = std::fs::read_to_string(launch_file(name)).unwrap();
+        let value: toml::Value = toml::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        value["process"].as_array().unwrap_or_else(|| panic!("{name}: no [[process]]")).clone()
+    };
+    let (main, mut record) = (processes("sim.toml"), processes("record.toml"));
+    let logger = record.iter().position(|p| p["exe"].as_str() == Some("rivals-logger")).expect("record.toml has a logger");
+    record.remove(logger);
+    assert_eq!(record, main, "record.toml's processes other than the logger differ from sim.toml's");
+}
+
 #[test]
 fn every_shipped_launch_file_validates() {
     let s = Scratch::new("check");

@@ -41,6 +41,13 @@ fn number_after(output: &str, line_has: &str, key: &str) -> u64 {
     rest.trim().split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap()
 }
 
+/// The percepts a perception process (its output prefix) says it published.
+fn percepts_of(output: &str, prefix: &str) -> u64 {
+    let line = output.lines().find(|l| l.contains(prefix) && l.contains("percepts published")).unwrap_or_else(|| panic!("no percept count of {prefix:?} in {output}"));
+    let rest = line.split("perception: ").nth(1).unwrap_or_else(|| panic!("no count in {line}"));
+    rest.split(' ').next().and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no count in {line}"))
+}
+
 #[test]
 fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     let s = Scratch::new("record");
@@ -51,7 +58,7 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     assert_eq!(info["complete"], true);
     // The publishers' own counters, from their final lines.
     let frames = number_after(&out, "frames in", "trials, ");
-    let percepts = number_after(&out, "percepts published", "[perception] ");
+    let percepts: u64 = ["[perception-passer] ", "[perception-interceptor] "].iter().map(|p| percepts_of(&out, p)).sum();
     let trials = number_after(&out, "frames in", "[sim] ");
     for cam in ["camera/passer/front", "camera/passer/omni", "camera/interceptor/front", "camera/interceptor/omni"] {
         assert_eq!(count(&info, cam), frames, "{cam}");

@@ -66,8 +66,13 @@ impl Qos {
 /// Samples the queue of a subscriber that drains in batches holds (a recorder's passive
 /// inputs): every service admits queues this deep, while a consumer that wakes at each sample
 /// keeps its [`Qos::subscriber_buffer`]. A lockstep source runs at most this many frames minus
-/// one ahead of a recorder's acknowledgements, so the recorder can wake once per batch.
-pub const DRAINED_BUFFER: usize = 16;
+/// one ahead of a recorder's acknowledgements, so the recorder can wake once per batch (asked to
+/// drain at half of that). Measured, 100 lockstep trials of `launch/record.toml`, 3 alternating
+/// rounds in one build: batches of 31 frames (64-deep queues) against 7 (16-deep) recorded the
+/// small services at 15595 / 14915 / 15487 frames/s against 15120 / 14078 / 12619, every service
+/// at 8452 / 7968 / 6791 against 7348 / 7395 / 6519 (faster in 6 of 6); batches of 127 (256-deep)
+/// gained nothing over 31 (every service 7526 / 6385 / 6471 against 7758 / 6879 / 7100).
+pub const DRAINED_BUFFER: usize = 64;
 
 /// A typed service of the run.
 #[derive(Debug)]
