@@ -16,9 +16,9 @@ use rivals_policy::{ActionSet, Policy};
 #[derive(Parser, Debug)]
 #[command(about = "Rivals agent: learner or scripted opponent")]
 struct Args {
-    /// Which robot this process drives.
-    #[arg(long, value_parser = PossibleValuesParser::new(["passer", "interceptor"]))]
-    role: String,
+    /// Which robot this process drives: passer or interceptor.
+    #[arg(long)]
+    role: Agent,
     /// What drives it (`schedule`: right for trials 1-250, left for 251-500, random after;
     /// `alternate`: left for `--period` trials, then right, ...).
     #[arg(long, default_value = "learn", value_parser = PossibleValuesParser::new(Policy::NAMES))]
@@ -65,8 +65,8 @@ fn main() -> ExitCode {
     rivals_bus::init_logging();
     let a = Args::parse();
     // The parsers above admit only known names.
-    let (agent, policy, actions) = (Agent::from_name(&a.role), Policy::from_name(&a.policy, a.period), ActionSet::from_name(&a.actions));
-    let (Some(agent), Some(policy), Some(actions)) = (agent, policy, actions) else { return ExitCode::from(2) };
-    let options = AgentOptions { actions, modules: a.modules, eval: a.eval, use_modules: a.use_modules, resume: a.resume, checkpoint_every: a.checkpoint_every, max_macro_frames: a.max_macro_frames, trace: a.trace, learning: a.learning, task: a.task, ..AgentOptions::new(agent, policy) };
+    let (policy, actions) = (Policy::from_name(&a.policy, a.period), ActionSet::from_name(&a.actions));
+    let (Some(policy), Some(actions)) = (policy, actions) else { return ExitCode::from(2) };
+    let options = AgentOptions { actions, modules: a.modules, eval: a.eval, use_modules: a.use_modules, resume: a.resume, checkpoint_every: a.checkpoint_every, max_macro_frames: a.max_macro_frames, trace: a.trace, learning: a.learning, task: a.task, ..AgentOptions::new(a.role, policy) };
     rivals_bus::run(AgentNode::new(options), &a.runner)
 }
