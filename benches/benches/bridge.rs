@@ -14,11 +14,11 @@
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rivals_benches::{Percentiles, helper};
-use rivals_tests::free_port;
 use bytemuck::Zeroable;
-use rivals_bus::{Bus, Publisher, RunContext, RunGuard, Settings, Subscriber, Wake, Waiter, waitset};
+use rivals_benches::{Percentiles, helper};
+use rivals_bus::{Bus, Publisher, RunContext, RunGuard, Settings, Subscriber, Waiter, Wake, waitset};
 use rivals_contract::{Agent, CameraFrame, CameraKind, Command as Cmd, monotonic_ns, topics};
+use rivals_tests::free_port;
 
 fn env_or(name: &str, default: u64) -> u64 {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
@@ -71,10 +71,7 @@ fn path(name: &'static str, through_bridge: bool) -> Path {
         let port = free_port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let link = a.0.run_id().to_string();
-        vec![
-            bridge(&a.0, "a", "b", &link, &["--listen", &endpoint, "--out", SERVICES]),
-            bridge(&b.0, "b", "a", &link, &["--connect", &endpoint, "--in", SERVICES]),
-        ]
+        vec![bridge(&a.0, "a", "b", &link, &["--listen", &endpoint, "--out", SERVICES]), bridge(&b.0, "b", "a", &link, &["--connect", &endpoint, "--in", SERVICES])]
     } else {
         let child = Command::new(helper("bench-pong")).args(["relay", a.0.run_id(), "--to", b.0.run_id(), "--topics", SERVICES]).stdout(Stdio::null()).spawn().expect("start bench-pong");
         vec![Proc(child)]

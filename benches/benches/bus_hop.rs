@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use rivals_benches::{Percentiles, cpu_time, helper};
-use rivals_bus::{Bus, RunContext, RunGuard, Wake, Waiter, waitset};
+use rivals_bus::{Bus, RunContext, RunGuard, Waiter, Wake, waitset};
 use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, monotonic_ns, topics};
 use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 

@@ -103,12 +103,8 @@ ends_run = true
     )
     .unwrap();
     let id = rivals_bus::RunContext::unique("benchhw").run_id().to_string();
-    let mut launcher = Command::new(helper("rivals"))
-        .args(["launch", file.to_str().unwrap(), "--quiet", "--run-id", &id, "--runs-dir"])
-        .arg(&dir)
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("rivals launch");
+    let mut launcher =
+        Command::new(helper("rivals")).args(["launch", file.to_str().unwrap(), "--quiet", "--run-id", &id, "--runs-dir"]).arg(&dir).stdout(Stdio::null()).spawn().expect("rivals launch");
     let ctx = rivals_bus::RunContext::new(&id).unwrap();
     let bus = rivals_bus::Bus::join(&ctx, "bench-commander").unwrap();
     let publisher = bus.publisher(&topics::COMMAND_PASSER).unwrap();

@@ -181,7 +181,10 @@ fn main() {
         println!("    {l}");
     }
     if realtime_frames > 0 {
-        println!("realtime at 30 Hz with everything on: learning, the recorder of every service (launch/record.toml), `rivals hz` watching camera/passer/omni live; {realtime_frames} frames ({:.0} s)", realtime_frames as f64 / 30.0);
+        println!(
+            "realtime at 30 Hz with everything on: learning, the recorder of every service (launch/record.toml), `rivals hz` watching camera/passer/omni live; {realtime_frames} frames ({:.0} s)",
+            realtime_frames as f64 / 30.0
+        );
         let frames_arg = format!("process.sim.args=[\"--frames\", \"{realtime_frames}\"]");
         let (line, _, breakdown) = launch_file(&runs, "record.toml", &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg], Some("camera/passer/omni"));
         println!("  [sim] {line}");

@@ -98,7 +98,10 @@ fn floors(frames: &[Vec<u8>]) {
         rivals_recording::delta::encode(&mut base, f, &mut out);
         std::hint::black_box(&out);
     });
-    println!("  floors on this machine, one core, over {} recorded 128x128 camera frames: memcpy {memcpy:.0} MB/s, zstd level 1 {zstd1:.0} MB/s, the recorder's delta coder {delta:.0} MB/s", frames.len());
+    println!(
+        "  floors on this machine, one core, over {} recorded 128x128 camera frames: memcpy {memcpy:.0} MB/s, zstd level 1 {zstd1:.0} MB/s, the recorder's delta coder {delta:.0} MB/s",
+        frames.len()
+    );
 }
 
 fn main() {
@@ -110,7 +113,10 @@ fn main() {
     let cases = [
         ("every service, zstd chunks", vec![trials_set.clone()]),
         ("every service, uncompressed", vec![trials_set.clone(), "process.logger.args=[\"--no-compression\"]".into()]),
-        ("all but camera frames, zstd", vec![trials_set.clone(), "process.logger.args=[\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"]".into()]),
+        (
+            "all but camera frames, zstd",
+            vec![trials_set.clone(), "process.logger.args=[\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"]".into()],
+        ),
     ];
     // Rounds alternate the plain run and every case; medians are compared (the machine's
     // run-to-run noise is about +-10 %).

@@ -8,7 +8,7 @@ use std::time::Instant;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rivals_benches::Percentiles;
-use rivals_vision::{Cameras, Features, OmniCamera, FrontCamera, render_front, render_omni, scene, state_indices};
+use rivals_vision::{Cameras, Features, FrontCamera, OmniCamera, render_front, render_omni, scene, state_indices};
 use rivals_world::{Robot, World, WorldConfig};
 
 fn measure(label: &str, cams: &Cameras, frames: usize) {
@@ -38,11 +38,7 @@ fn measure(label: &str, cams: &Cameras, frames: usize) {
 
 fn main() {
     let default = Cameras::default();
-    measure(
-        &format!("default: front {}x{}, omni {}x{} (one agent)", default.front.width, default.front.height, default.omni.size, default.omni.size),
-        &default,
-        5000,
-    );
+    measure(&format!("default: front {}x{}, omni {}x{} (one agent)", default.front.width, default.front.height, default.omni.size, default.omni.size), &default, 5000);
     let big = Cameras { front: FrontCamera { width: 640, height: 480, ..FrontCamera::default() }, omni: OmniCamera { size: 480, ..OmniCamera::default() } };
     measure("front 640x480, omni 480x480 (one agent)", &big, 300);
 }

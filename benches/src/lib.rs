@@ -79,11 +79,7 @@ pub mod raw {
 
     /// The `Tick` publish-subscribe service `name`.
     pub fn pubsub(node: &Node<ipc::Service>, name: &str) -> publish_subscribe::PortFactory<ipc::Service, Wire<Tick>, Wire<Header>> {
-        node.service_builder(&ServiceName::new(name).expect("service name"))
-            .publish_subscribe::<Wire<Tick>>()
-            .user_header::<Wire<Header>>()
-            .open_or_create()
-            .expect("raw pubsub service")
+        node.service_builder(&ServiceName::new(name).expect("service name")).publish_subscribe::<Wire<Tick>>().user_header::<Wire<Header>>().open_or_create().expect("raw pubsub service")
     }
 
     /// Publishes `tick` on `publisher`, its header stamped with the publish time.

@@ -329,28 +329,19 @@ struct Source<'a> {
 
 impl Source<'_> {
     fn error_at(&self, span: Option<std::ops::Range<usize>>, message: impl Into<String>) -> LaunchError {
-        LaunchError {
-            file: self.file.to_path_buf(),
-            location: span.map(|s| line_col(self.text, s.start)),
-            message: message.into(),
-        }
+        LaunchError { file: self.file.to_path_buf(), location: span.map(|s| line_col(self.text, s.start)), message: message.into() }
     }
 }
 
 /// Reads, overrides and validates a launch file. Nothing is started.
 pub fn load(file: &Path, overrides: &[String]) -> Result<Plan, LaunchError> {
-    let text = std::fs::read_to_string(file).map_err(|e| LaunchError {
-        file: file.to_path_buf(),
-        location: None,
-        message: format!("cannot read launch file: {e}"),
-    })?;
+    let text = std::fs::read_to_string(file).map_err(|e| LaunchError { file: file.to_path_buf(), location: None, message: format!("cannot read launch file: {e}") })?;
     let src = Source { file, text: &text };
     let table: toml::Table = toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
     if crate::expand::needed(&table) || text.contains("${launch_dir}") {
         return load_expanded(&src, table, overrides);
     }
-    let original: LaunchFile =
-        toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
+    let original: LaunchFile = toml::from_str(&text).map_err(|e| src.error_at(e.span(), e.message().to_string()))?;
 
     let parsed = if overrides.is_empty() {
         original.clone()
@@ -360,8 +351,7 @@ pub fn load(file: &Path, overrides: &[String]) -> Result<Plan, LaunchError> {
             apply_override(&mut table, o).map_err(|m| src.error_at(None, format!("--set {o}: {m}")))?;
         }
         let resolved = toml::to_string(&table).expect("a TOML table serialises");
-        toml::from_str::<LaunchFile>(&resolved)
-            .map_err(|e| src.error_at(None, format!("after --set overrides: {}", e.message())))?
+        toml::from_str::<LaunchFile>(&resolved).map_err(|e| src.error_at(None, format!("after --set overrides: {}", e.message())))?
     };
     validate(&src, Some(&original), parsed, !overrides.is_empty())
 }
@@ -396,36 +386,22 @@ pub(crate) fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), 
     if key.is_empty() {
         return Err("empty key".into());
     }
-    let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
-        .ok()
-        .and_then(|mut t| t.remove("v"))
-        .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+    let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {raw}")).ok().and_then(|mut t| t.remove("v")).unwrap_or_else(|| toml::Value::String(raw.to_string()));
     let parts: Vec<&str> = key.split('.').collect();
     let (target, rest): (&mut toml::Table, &[&str]) = if parts[0] == "process" {
         let name = parts.get(1).ok_or("expected process.<name>.<key>")?;
         if parts.len() < 3 {
             return Err("expected process.<name>.<key>".into());
         }
-        let procs = table
-            .get_mut("process")
-            .and_then(|v| v.as_array_mut())
-            .ok_or("the launch file has no [[process]] entries")?;
-        let entry = procs
-            .iter_mut()
-            .filter_map(|v| v.as_table_mut())
-            .find(|t| t.get("name").and_then(|n| n.as_str()) == Some(*name))
-            .ok_or_else(|| format!("no process named {name:?}"))?;
+        let procs = table.get_mut("process").and_then(|v| v.as_array_mut()).ok_or("the launch file has no [[process]] entries")?;
+        let entry = procs.iter_mut().filter_map(|v| v.as_table_mut()).find(|t| t.get("name").and_then(|n| n.as_str()) == Some(*name)).ok_or_else(|| format!("no process named {name:?}"))?;
         (entry, &parts[2..])
     } else {
         (table, &parts[..])
     };
     let mut cur = target;
     for p in &rest[..rest.len() - 1] {
-        cur = cur
-            .entry(p.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-            .as_table_mut()
-            .ok_or_else(|| format!("{p} is not a table"))?;
+        cur = cur.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new())).as_table_mut().ok_or_else(|| format!("{p} is not a table"))?;
     }
     cur.insert(rest[rest.len() - 1].to_string(), value);
     Ok(())
@@ -452,16 +428,10 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
         }
         if let Some(first) = seen.insert(name, i) {
             let first_line = span_of(first, |p| p.name.span()).map(|s| line_col(src.text, s.start).0).unwrap_or(0);
-            return Err(src.error_at(
-                span_of(i, |p| p.name.span()),
-                format!("process.name: duplicate process name {name:?} (first defined on line {first_line})"),
-            ));
+            return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process.name: duplicate process name {name:?} (first defined on line {first_line})")));
         }
         if p.restart == Restart::Never && p.max_restarts > 0 {
-            return Err(src.error_at(
-                span_of(i, |p| p.name.span()),
-                format!("process {name:?}: max_restarts = {} needs restart = \"on-failure\"", p.max_restarts),
-            ));
+            return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: max_restarts = {} needs restart = \"on-failure\"", p.max_restarts)));
         }
         if !(p.health_timeout_s.is_finite() && p.health_timeout_s >= 0.0) {
             return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: health_timeout_s = {}: must be a number of seconds, 0 or more", p.health_timeout_s)));
@@ -487,11 +457,7 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
         let exe = resolve_exe(base, p.exe.get_ref()).ok_or_else(|| {
             src.error_at(
                 span_of(i, |p| p.exe.span()),
-                format!(
-                    "process {:?}: exe {:?} not found (looked next to the rivals binary and on $PATH; build it with `cargo build`){suffix}",
-                    p.name.get_ref(),
-                    p.exe.get_ref()
-                ),
+                format!("process {:?}: exe {:?} not found (looked next to the rivals binary and on $PATH; build it with `cargo build`){suffix}", p.name.get_ref(), p.exe.get_ref()),
             )
         })?;
         let (publishes, subscribes, declared) = match (&p.publishes, &p.subscribes) {
@@ -503,11 +469,7 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
                 };
                 src.error_at(span_of(i, |p| p.exe.span()), format!("process {:?}: {message}", p.name.get_ref()))
             })?,
-            (pubs, subs) => (
-                pubs.iter().flatten().map(|s| s.get_ref().clone()).collect(),
-                subs.iter().flatten().map(|s| s.get_ref().clone()).collect(),
-                None,
-            ),
+            (pubs, subs) => (pubs.iter().flatten().map(|s| s.get_ref().clone()).collect(), subs.iter().flatten().map(|s| s.get_ref().clone()).collect(), None),
         };
         processes.push(ResolvedProcess { spec: p.clone(), exe, publishes, subscribes, declared });
     }
@@ -540,15 +502,10 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
         for (j, topic) in p.subscribes.iter().enumerate() {
             let published = processes.iter().any(|q| q.publishes.contains(topic)) || parsed.run.external.contains(topic);
             if !published {
-                let span = original
-                    .and_then(|o| o.process.get(index_in_file[i]))
-                    .and_then(|o| o.subscribes.as_ref().and_then(|s| s.get(j)).map(|s| s.span()).or(Some(o.name.span())));
+                let span = original.and_then(|o| o.process.get(index_in_file[i])).and_then(|o| o.subscribes.as_ref().and_then(|s| s.get(j)).map(|s| s.span()).or(Some(o.name.span())));
                 return Err(src.error_at(
                     span,
-                    format!(
-                        "process {:?} subscribes to {topic:?}, but no process in this launch file publishes it (list topics that come from elsewhere in `[run] external`)",
-                        p.spec.name.get_ref()
-                    ),
+                    format!("process {:?} subscribes to {topic:?}, but no process in this launch file publishes it (list topics that come from elsewhere in `[run] external`)", p.spec.name.get_ref()),
                 ));
             }
         }
@@ -672,19 +629,14 @@ pub(crate) enum PortsError {
 /// `exe args... --ports` prints its port declaration as JSON ([`rivals_node::PortsDecl`]).
 /// A failure shows the process's own error message verbatim.
 pub(crate) fn query_ports(exe: &Path, args: &[String]) -> Result<rivals_node::PortsDecl, PortsError> {
-    let out = Command::new(exe)
-        .args(args)
-        .arg("--ports")
-        .output()
-        .map_err(|e| PortsError::NoDeclaration(format!("cannot run {} --ports: {e}", exe.display())))?;
+    let out = Command::new(exe).args(args).arg("--ports").output().map_err(|e| PortsError::NoDeclaration(format!("cannot run {} --ports: {e}", exe.display())))?;
     let name = exe.file_name().map_or_else(|| exe.display().to_string(), |n| n.to_string_lossy().to_string());
     if !out.status.success() {
         let err = String::from_utf8_lossy(&out.stderr);
         let said = err.trim_end().lines().filter(|l| !l.trim().is_empty()).map(|l| format!("  {name}: {l}")).collect::<Vec<_>>().join("\n");
         return Err(PortsError::Refused(format!("`{name} {}` refused its arguments ({}):\n{said}", args.join(" "), describe_exit(out.status))));
     }
-    rivals_node::PortsDecl::from_json(&String::from_utf8_lossy(&out.stdout))
-        .map_err(|e| PortsError::NoDeclaration(format!("`{} --ports` did not print a port declaration: {e}", exe.display())))
+    rivals_node::PortsDecl::from_json(&String::from_utf8_lossy(&out.stdout)).map_err(|e| PortsError::NoDeclaration(format!("`{} --ports` did not print a port declaration: {e}", exe.display())))
 }
 
 fn describe_exit(status: std::process::ExitStatus) -> String {
@@ -710,10 +662,7 @@ mod tests {
 
     #[test]
     fn overrides_address_run_keys_and_processes_by_name() {
-        let mut t: toml::Table = toml::from_str(
-            "[run]\nseed = 1\n[[process]]\nname = \"a\"\nexe = \"x\"\n[[process]]\nname = \"b\"\nexe = \"y\"\n",
-        )
-        .unwrap();
+        let mut t: toml::Table = toml::from_str("[run]\nseed = 1\n[[process]]\nname = \"a\"\nexe = \"x\"\n[[process]]\nname = \"b\"\nexe = \"y\"\n").unwrap();
         apply_override(&mut t, "run.seed=7").unwrap();
         apply_override(&mut t, "process.b.args=[\"--fast\"]").unwrap();
         apply_override(&mut t, "run.mode=realtime").unwrap();

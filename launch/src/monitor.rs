@@ -144,7 +144,6 @@ impl Monitor {
     }
 }
 
-
 /// Rewrites the journal from `log` (a start or a rewind).
 fn rewrite_journal(journal: &Option<PathBuf>, log: &TrialLog) -> Result<(), MonitorError> {
     match journal {
@@ -163,7 +162,15 @@ fn append_journal(journal: &Option<PathBuf>, log: &TrialLog) -> Result<(), Monit
     w.flush().map_err(|e| err(&e))
 }
 
-fn watch(ctx: &RunContext, total_trials: u32, show: bool, journal: Option<PathBuf>, mut log: TrialLog, ready: &Sender<Result<(), MonitorError>>, control: &Receiver<Control>) -> Result<TrialLog, MonitorError> {
+fn watch(
+    ctx: &RunContext,
+    total_trials: u32,
+    show: bool,
+    journal: Option<PathBuf>,
+    mut log: TrialLog,
+    ready: &Sender<Result<(), MonitorError>>,
+    control: &Receiver<Control>,
+) -> Result<TrialLog, MonitorError> {
     rewrite_journal(&journal, &log)?;
     let setup = || -> Result<_, MonitorError> {
         let bus = Bus::join(ctx, "rivals-monitor")?;
@@ -182,11 +189,7 @@ fn watch(ctx: &RunContext, total_trials: u32, show: bool, journal: Option<PathBu
     };
     let terminal = show && std::io::stderr().is_terminal();
     let bar = ProgressBar::with_draw_target(Some(total_trials as u64), if terminal { ProgressDrawTarget::stderr_with_hz(5) } else { ProgressDrawTarget::hidden() });
-    bar.set_style(
-        ProgressStyle::with_template("[rivals] {bar:30.cyan/blue} {pos}/{len} trials  {msg}  ({elapsed} < {eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    bar.set_style(ProgressStyle::with_template("[rivals] {bar:30.cyan/blue} {pos}/{len} trials  {msg}  ({elapsed} < {eta})").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
     let mut total = total_trials;
     bar.set_position(log.trials.len() as u64);
     if terminal {

@@ -87,12 +87,7 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
     let (titled, _) = root.split_vertically(560);
     let titled = titled.titled(chart.title, ("sans-serif", 20)).map_err(|e| err(&e))?;
     let (plot, legend) = titled.split_horizontally(1000 - LEGEND_WIDTH);
-    let mut c = ChartBuilder::on(&plot)
-        .margin(12)
-        .x_label_area_size(44)
-        .y_label_area_size(64)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| err(&e))?;
+    let mut c = ChartBuilder::on(&plot).margin(12).x_label_area_size(44).y_label_area_size(64).build_cartesian_2d(x0..x1, y0..y1).map_err(|e| err(&e))?;
     let trials = chart.x_counts_trials();
     // Integer ticks for trials: at most one label per trial, never two equal ones.
     let span = (x1 - x0).round().max(1.0) as usize;

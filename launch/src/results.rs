@@ -152,7 +152,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("rivals-results-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let outcomes = [Outcome::PasserSuccess, Outcome::Draw, Outcome::InterceptorSuccess];
-        let log = TrialLog { trials: outcomes.iter().enumerate().map(|(i, &o)| TrialResult { trial: i as u32 + 1, outcome: o, frames: 10 * i as u32, receiver: None }).collect(), ..Default::default() };
+        let log =
+            TrialLog { trials: outcomes.iter().enumerate().map(|(i, &o)| TrialResult { trial: i as u32 + 1, outcome: o, frames: 10 * i as u32, receiver: None }).collect(), ..Default::default() };
         let results = write(&dir, &log, "test").unwrap();
         assert_eq!((results.trials, results.passer_successes, results.draws, results.last_window), (3, 1, 1, 3));
         let rows = read_trials(&dir).unwrap();

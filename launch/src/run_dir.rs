@@ -194,11 +194,7 @@ impl RunDir {
             mode: plan.run.mode.clone(),
             started_unix_s: jiff::Timestamp::now().as_second(),
             git_revision: git_revision(plan.file.parent().unwrap_or(Path::new("."))),
-            versions: Versions {
-                rivals: env!("CARGO_PKG_VERSION").to_string(),
-                iceoryx2: "0.10.0".to_string(),
-                sample_layout: rivals_contract::LAYOUT_VERSION,
-            },
+            versions: Versions { rivals: env!("CARGO_PKG_VERSION").to_string(), iceoryx2: "0.10.0".to_string(), sample_layout: rivals_contract::LAYOUT_VERSION },
             processes: plan
                 .processes
                 .iter()
@@ -220,15 +216,7 @@ impl RunDir {
 
 /// `git rev-parse HEAD` of the directory (with `-dirty` if the tree has changes), or `unknown`.
 pub fn git_revision(dir: &Path) -> String {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .current_dir(dir)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
+    let run = |args: &[&str]| std::process::Command::new("git").args(args).current_dir(dir).output().ok().filter(|o| o.status.success()).map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
     match run(&["rev-parse", "HEAD"]) {
         Some(rev) => {
             let dirty = run(&["status", "--porcelain"]).map(|s| !s.is_empty()).unwrap_or(false);

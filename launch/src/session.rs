@@ -72,7 +72,12 @@ impl SessionError {
     /// The launcher's exit code: 2 for bad input (file, id, directory), 1 otherwise.
     pub fn exit_code(&self) -> u8 {
         match self {
-            SessionError::LaunchFile(_) | SessionError::RunId(RunError::InvalidRunId(_)) | SessionError::RunDir(_) | SessionError::Resume { .. } | SessionError::Exists(_) | SessionError::RunId(RunError::Live { .. }) => 2,
+            SessionError::LaunchFile(_)
+            | SessionError::RunId(RunError::InvalidRunId(_))
+            | SessionError::RunDir(_)
+            | SessionError::Resume { .. }
+            | SessionError::Exists(_)
+            | SessionError::RunId(RunError::Live { .. }) => 2,
             _ => 1,
         }
     }

@@ -75,7 +75,6 @@ const DEAD_NODE_CLEANUP: Duration = Duration::from_secs(5);
 /// How often the launcher reads the heartbeats.
 const HEALTH_POLL: Duration = Duration::from_millis(250);
 
-
 fn describe(status: ExitStatus) -> String {
     match (status.code(), status.signal()) {
         (Some(c), _) => format!("exited with code {c}"),
@@ -94,7 +93,15 @@ fn describe(status: ExitStatus) -> String {
 /// run keeps recovery states ([`rivals_node::recovery`]): then every process is stopped and the
 /// whole run starts again from the last trial boundary they all saved, and repeats the lost
 /// trials exactly.
-pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: &[&str], resume: Option<u32>, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<(RunOutcome, RunSummary)> {
+pub fn run(
+    plan: &Plan,
+    ctx: &RunContext,
+    dir: &RunDir,
+    quiet: bool,
+    observers: &[&str],
+    resume: Option<u32>,
+    on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>,
+) -> std::io::Result<(RunOutcome, RunSummary)> {
     // Register before the first spawn so no SIGCHLD is missed.
     let mut signals = Signals::new([SIGINT, SIGTERM, SIGCHLD])?;
     let handle = signals.handle();
@@ -295,7 +302,16 @@ pub fn run(plan: &Plan, ctx: &RunContext, dir: &RunDir, quiet: bool, observers: 
 /// Stops every process, rewinds the run to boundary `trial` and starts every process again from
 /// it.
 #[allow(clippy::too_many_arguments)]
-fn rewind(slots: &mut [Slot], env: &mut ChildEnv, ctx: &RunContext, rx: &Receiver<i32>, stop_timeout: Duration, trial: u32, run_dir: &std::path::Path, on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>) -> std::io::Result<Rewind> {
+fn rewind(
+    slots: &mut [Slot],
+    env: &mut ChildEnv,
+    ctx: &RunContext,
+    rx: &Receiver<i32>,
+    stop_timeout: Duration,
+    trial: u32,
+    run_dir: &std::path::Path,
+    on_rewind: &mut dyn FnMut(u32) -> std::io::Result<()>,
+) -> std::io::Result<Rewind> {
     let failed: Vec<String> = slots.iter().filter(|s| matches!(s.state, State::Backoff(_))).map(|s| s.proc.spec.name.get_ref().clone()).collect();
     crate::console::eline(&format!("[rivals] {}: rewinding the run to the end of trial {trial}", failed.join(", ")));
     let started = Instant::now();
@@ -389,10 +405,7 @@ fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io:
     let mut cmd = Command::new(&slot.proc.exe);
     let run_dir = run_dir.display().to_string();
     let fill = |s: &String| s.replace(crate::expand::RUN_DIR_PLACEHOLDER, &run_dir);
-    cmd.args(spec.args.iter().map(fill))
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
+    cmd.args(spec.args.iter().map(fill)).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
     let settings = rivals_bus::Settings { process: name.clone(), restarts: slot.restarts, ..env.settings.clone() };
     cmd.envs(settings.to_env());
     cmd.envs(spec.env.iter().map(|(k, v)| (k, fill(v))));
@@ -481,7 +494,9 @@ fn reap(slot: &mut Slot, finishing: &mut Option<Instant>, stop_timeout: Duration
         slot.state = State::Backoff(Instant::now() + backoff);
     } else {
         let detail = match (spec.restart, spec.restart_window_s) {
-            (Restart::OnFailure, Some(w)) => format!("process {name:?} {how} after {} restarts, {counted} of them in the last {w} s (max_restarts = {} per restart_window_s = {w})", slot.restarts, spec.max_restarts),
+            (Restart::OnFailure, Some(w)) => {
+                format!("process {name:?} {how} after {} restarts, {counted} of them in the last {w} s (max_restarts = {} per restart_window_s = {w})", slot.restarts, spec.max_restarts)
+            }
             (Restart::OnFailure, None) => format!("process {name:?} {how} after {} restarts (max_restarts = {})", slot.restarts, spec.max_restarts),
             _ => format!("process {name:?} {how} (restart = \"never\")"),
         };

@@ -116,7 +116,9 @@ pub fn compare(first: &Plan, second: &Plan, processes: Option<&[String]>) -> Vec
                 let ta = pa.iter().find(|(t, _)| t == topic).map(|(_, ty)| ty);
                 let tb = pb.iter().find(|(t, _)| t == topic).map(|(_, ty)| ty);
                 match (ta, tb) {
-                    (Some(x), Some(y)) if x != y => out.push(Difference::PortType { process: process.clone(), topic: topic.clone(), first: (x.clone(), name(first)), second: (y.clone(), name(second)) }),
+                    (Some(x), Some(y)) if x != y => {
+                        out.push(Difference::PortType { process: process.clone(), topic: topic.clone(), first: (x.clone(), name(first)), second: (y.clone(), name(second)) })
+                    }
                     (Some(x), None) => out.push(Difference::Port { process: process.clone(), what, topic: format!("{topic} ({x})"), has: name(first), lacks: name(second) }),
                     (None, Some(y)) => out.push(Difference::Port { process: process.clone(), what, topic: format!("{topic} ({y})"), has: name(second), lacks: name(first) }),
                     _ => {}
@@ -154,37 +156,43 @@ mod tests {
     }
 
     fn sim() -> Plan {
-        plan("sim.toml", vec![
-            process("sim", &["camera/passer/front", "world/trial_events"], &["command/passer"]),
-            process("perception", &["percept/passer"], &["camera/passer/front", "world/trial_events"]),
-            process("passer", &["command/passer"], &["percept/passer", "world/trial_events"]),
-        ])
+        plan(
+            "sim.toml",
+            vec![
+                process("sim", &["camera/passer/front", "world/trial_events"], &["command/passer"]),
+                process("perception", &["percept/passer"], &["camera/passer/front", "world/trial_events"]),
+                process("passer", &["command/passer"], &["percept/passer", "world/trial_events"]),
+            ],
+        )
     }
 
     #[test]
     fn an_equivalent_swap_has_no_differences() {
-        let robot = plan("robot.toml", vec![
-            process("camera", &["camera/passer/front"], &["percept/passer"]),
-            process("referee", &["world/trial_events"], &["percept/passer"]),
-            process("perception", &["percept/passer"], &["camera/passer/front", "world/trial_events"]),
-            process("passer", &["command/passer"], &["percept/passer", "world/trial_events"]),
-            process("motors", &["motors/passer"], &["command/passer"]),
-        ]);
+        let robot = plan(
+            "robot.toml",
+            vec![
+                process("camera", &["camera/passer/front"], &["percept/passer"]),
+                process("referee", &["world/trial_events"], &["percept/passer"]),
+                process("perception", &["percept/passer"], &["camera/passer/front", "world/trial_events"]),
+                process("passer", &["command/passer"], &["percept/passer", "world/trial_events"]),
+                process("motors", &["motors/passer"], &["command/passer"]),
+            ],
+        );
         assert_eq!(compare(&robot, &sim(), None), vec![]);
     }
 
     #[test]
     fn a_missing_feed_and_a_missing_port_are_named() {
-        let robot = plan("robot.toml", vec![
-            process("perception", &["percept/passer"], &["camera/passer/front"]),
-            process("passer", &["command/passer"], &["percept/passer", "world/trial_events"]),
-        ]);
+        let robot = plan("robot.toml", vec![process("perception", &["percept/passer"], &["camera/passer/front"]), process("passer", &["command/passer"], &["percept/passer", "world/trial_events"])]);
         let d: Vec<String> = compare(&robot, &sim(), None).iter().map(|d| d.to_string()).collect();
         assert!(d.contains(&"process \"perception\" subscribes to world/trial_events (rivals/TrialEvent/v1) in sim.toml, not in robot.toml".to_string()), "{d:#?}");
         assert!(d.contains(&"process \"perception\" reads camera/passer/front, but in robot.toml no process publishes it".to_string()), "{d:#?}");
         assert!(d.iter().any(|l| l.contains("passer") && l.contains("world/trial_events") && l.contains("robot.toml")), "{d:#?}");
         let named = compare(&robot, &sim(), Some(&["referee".to_string()]));
-        assert_eq!(named, vec![Difference::MissingProcess { process: "referee".into(), graph: "robot.toml".into() }, Difference::MissingProcess { process: "referee".into(), graph: "sim.toml".into() }]);
+        assert_eq!(
+            named,
+            vec![Difference::MissingProcess { process: "referee".into(), graph: "robot.toml".into() }, Difference::MissingProcess { process: "referee".into(), graph: "sim.toml".into() }]
+        );
     }
 
     #[test]

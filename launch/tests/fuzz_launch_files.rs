@@ -152,10 +152,7 @@ fn override_() -> impl Strategy<Value = String> {
         Just("\"\"".to_string()),
         any::<String>(),
     ];
-    prop_oneof![
-        (key, value).prop_map(|(k, v)| format!("{k}={v}")),
-        any::<String>(),
-    ]
+    prop_oneof![(key, value).prop_map(|(k, v)| format!("{k}={v}")), any::<String>(),]
 }
 
 proptest! {

@@ -34,18 +34,12 @@ fn unknown_run_key() {
 
 #[test]
 fn missing_executable() {
-    check(
-        &format!("{OK_HEAD}\n[[process]]\nname = \"f\"\nexe = \"no-such-binary\"\n"),
-        &["bad.toml:10:7", "exe \"no-such-binary\" not found"],
-    );
+    check(&format!("{OK_HEAD}\n[[process]]\nname = \"f\"\nexe = \"no-such-binary\"\n"), &["bad.toml:10:7", "exe \"no-such-binary\" not found"]);
 }
 
 #[test]
 fn duplicate_name() {
-    check(
-        &format!("{OK_HEAD}\n[[process]]\nname = \"clock\"\nexe = \"fixture-follower\"\n"),
-        &["bad.toml:9:8", "duplicate process name \"clock\" (first defined on line 5)"],
-    );
+    check(&format!("{OK_HEAD}\n[[process]]\nname = \"clock\"\nexe = \"fixture-follower\"\n"), &["bad.toml:9:8", "duplicate process name \"clock\" (first defined on line 5)"]);
 }
 
 #[test]
@@ -56,10 +50,7 @@ fn subscription_without_publisher() {
 
 #[test]
 fn declared_subscription_without_publisher() {
-    check(
-        "[[process]]\nname = \"x\"\nexe = \"/bin/true\"\npublishes = []\nsubscribes = [\"camera/passer/front\"]\n",
-        &["bad.toml:5:15", "subscribes to \"camera/passer/front\""],
-    );
+    check("[[process]]\nname = \"x\"\nexe = \"/bin/true\"\npublishes = []\nsubscribes = [\"camera/passer/front\"]\n", &["bad.toml:5:15", "subscribes to \"camera/passer/front\""]);
 }
 
 #[test]
@@ -131,7 +122,10 @@ const SPLIT: &str = "[[process]]\nname = \"clock\"\nexe = \"fixture-clock\"\n\n[
 
 #[test]
 fn split_file_without_a_chosen_host() {
-    check(&format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n\n[[host]]\nname = \"b\"\nprocesses = [\"follower\"]\n"), &["bad.toml", "splits the run over the hosts [\"a\", \"b\"]", "--host NAME"]);
+    check(
+        &format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n\n[[host]]\nname = \"b\"\nprocesses = [\"follower\"]\n"),
+        &["bad.toml", "splits the run over the hosts [\"a\", \"b\"]", "--host NAME"],
+    );
 }
 
 #[test]
@@ -141,7 +135,10 @@ fn host_names_an_unknown_process() {
 
 #[test]
 fn process_on_two_hosts_or_on_none() {
-    check(&format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n\n[[host]]\nname = \"b\"\nprocesses = [\"clock\"]\n"), &["bad.toml:15:14", "process \"clock\" is on two hosts, \"a\" and \"b\""]);
+    check(
+        &format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n\n[[host]]\nname = \"b\"\nprocesses = [\"clock\"]\n"),
+        &["bad.toml:15:14", "process \"clock\" is on two hosts, \"a\" and \"b\""],
+    );
     check(&format!("{SPLIT}\n[[host]]\nname = \"a\"\nprocesses = [\"clock\"]\n"), &["process \"follower\" is on no [[host]]"]);
 }
 

@@ -67,11 +67,7 @@ fn the_main_job_split_over_two_hosts_in_lockstep_equals_the_one_host_run_byte_fo
     assert!(robot.1.status.success() && ws.1.status.success(), "robot:\n{}\nworkstation:\n{}", text(&robot.1), text(&ws.1));
 
     let one_id = unique_run_id("one");
-    let one = Command::new(bin("rivals"))
-        .args(["launch", &launch_file("sim.toml"), "--run-id", &one_id, "--set", &sets[0], "--set", &sets[1]])
-        .current_dir(&s.path)
-        .output()
-        .unwrap();
+    let one = Command::new(bin("rivals")).args(["launch", &launch_file("sim.toml"), "--run-id", &one_id, "--set", &sets[0], "--set", &sets[1]]).current_dir(&s.path).output().unwrap();
     assert!(one.status.success(), "{}", text(&one));
 
     let learners = digests(&ws.1);
@@ -165,7 +161,9 @@ fn a_remote_with_another_sample_layout_is_refused() {
     let robot = start_host(&s, "robot", &robot_id, port, &link, &["run.trials=5".to_string()]);
 
     let mut config = zenoh::Config::default();
-    for (key, value) in [("mode", "\"peer\"".to_string()), ("listen/endpoints", "[]".to_string()), ("connect/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")), ("scouting/multicast/enabled", "false".to_string())] {
+    for (key, value) in
+        [("mode", "\"peer\"".to_string()), ("listen/endpoints", "[]".to_string()), ("connect/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")), ("scouting/multicast/enabled", "false".to_string())]
+    {
         config.insert_json5(key, &value).unwrap();
     }
     let session = zenoh::open(config).wait().unwrap();
@@ -173,7 +171,15 @@ fn a_remote_with_another_sample_layout_is_refused() {
     let mut subscribers = Vec::new();
     for topic in ["percept/passer", "percept/interceptor", "world/trial_events"] {
         let tx = tx.clone();
-        subscribers.push(session.declare_subscriber(format!("rivals/{link}/{topic}")).callback(move |_| { let _ = tx.send(()); }).wait().unwrap());
+        subscribers.push(
+            session
+                .declare_subscriber(format!("rivals/{link}/{topic}"))
+                .callback(move |_| {
+                    let _ = tx.send(());
+                })
+                .wait()
+                .unwrap(),
+        );
     }
     let _token = session.liveliness().declare_token(format!("rivals/{link}/bridge/workstation")).wait().unwrap();
     // The robot's bridge forwards once it sees this "workstation"; then answer with a command

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use rivals_bus::{Bus, RunContext, RunGuard, Wake, Waiter, waitset};
+use rivals_bus::{Bus, RunContext, RunGuard, Waiter, Wake, waitset};
 use rivals_contract::{LAYOUT_VERSION, Qos, Topic};
 use rivals_tests::fixtures::{TEST_TICK, Tick};
 

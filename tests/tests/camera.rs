@@ -13,14 +13,12 @@ fn raw_frames_are_recorded_as_they_came() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let recorded = s.path.join("recorded");
     for camera in ["passer-front", "passer-omni"] {
-        let out = Command::new(bin("rivals-camera"))
-            .args(["--dir", synth.join(camera).to_str().unwrap(), "--record-raw", recorded.join(camera).to_str().unwrap(), "--frames", "5"])
-            .output()
-            .unwrap();
+        let out = Command::new(bin("rivals-camera")).args(["--dir", synth.join(camera).to_str().unwrap(), "--record-raw", recorded.join(camera).to_str().unwrap(), "--frames", "5"]).output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         assert!(String::from_utf8_lossy(&out.stdout).contains("recorded 5 raw frames"));
         let list = |d: &std::path::Path| {
-            let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().path()).map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap())).collect();
+            let mut v: Vec<(String, Vec<u8>)> =
+                std::fs::read_dir(d).unwrap().map(|e| e.unwrap().path()).map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap())).collect();
             v.sort();
             v
         };

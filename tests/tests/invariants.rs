@@ -7,11 +7,7 @@ use std::process::Command;
 /// The normal (non-dev) dependencies of `package`, one crate name per line.
 fn dependencies(package: &str) -> Vec<String> {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    let out = Command::new(env!("CARGO"))
-        .args(["tree", "--offline", "-e", "normal", "--prefix", "none", "-p", package])
-        .current_dir(root)
-        .output()
-        .expect("run cargo tree");
+    let out = Command::new(env!("CARGO")).args(["tree", "--offline", "-e", "normal", "--prefix", "none", "-p", package]).current_dir(root).output().expect("run cargo tree");
     assert!(out.status.success(), "cargo tree -p {package}: {}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8_lossy(&out.stdout).lines().filter_map(|l| l.split_whitespace().next()).map(str::to_string).collect()
 }

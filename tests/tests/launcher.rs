@@ -78,13 +78,7 @@ fn start_launcher(s: &Scratch, file: &std::path::Path, id: &str) -> std::process
 }
 
 fn wait_ready(run_dir: &std::path::Path, names: &[&str]) {
-    let ok = wait_until(Duration::from_secs(20), || {
-        names.iter().all(|n| {
-            std::fs::read_to_string(run_dir.join("logs").join(format!("{n}.log")))
-                .map(|t| t.contains("ready"))
-                .unwrap_or(false)
-        })
-    });
+    let ok = wait_until(Duration::from_secs(20), || names.iter().all(|n| std::fs::read_to_string(run_dir.join("logs").join(format!("{n}.log"))).map(|t| t.contains("ready")).unwrap_or(false)));
     assert!(ok, "processes did not become ready");
 }
 
@@ -115,9 +109,7 @@ fn a_child_that_ignores_sigterm_is_killed() {
     let id = unique_run_id("hang");
     let child = start_launcher(&s, &file, &id);
     let run_dir = s.path.join("runs").join(&id);
-    let hanging = wait_until(Duration::from_secs(20), || {
-        std::fs::read_to_string(run_dir.join("logs/f1.log")).map(|t| t.contains("hanging")).unwrap_or(false)
-    });
+    let hanging = wait_until(Duration::from_secs(20), || std::fs::read_to_string(run_dir.join("logs/f1.log")).map(|t| t.contains("hanging")).unwrap_or(false));
     assert!(hanging);
     let pids = logged_pids(&run_dir);
     unsafe { libc_kill(child.id() as i32, 15) };

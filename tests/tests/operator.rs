@@ -4,7 +4,6 @@
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-
 use rivals_drive::emulator::{EventKind, read_log};
 use rivals_tests::{Scratch, assert_nothing_left, bin, logged_pids, rivals, unique_run_id, wait_until};
 
@@ -37,13 +36,8 @@ fn trials_and_the_e_stop_are_the_operators() {
         ),
     );
     let id = unique_run_id("operator");
-    let mut launcher = Launcher(Command::new(bin("rivals"))
-        .args(["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet"])
-        .current_dir(&s.path)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap());
+    let mut launcher =
+        Launcher(Command::new(bin("rivals")).args(["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet"]).current_dir(&s.path).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap());
     let ctx = rivals_bus::RunContext::new(&id).unwrap();
     assert!(wait_until(Duration::from_secs(60), || ctx.is_live()), "the run did not come up");
     // The first command waits for the referee's first state (the run starting up).

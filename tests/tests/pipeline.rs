@@ -19,11 +19,7 @@ fn digests(s: &Scratch, file: &str, sets: &[&str]) -> Vec<String> {
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("0 camera frames lost"), "{stdout}");
-    let mut lines: Vec<String> = stdout
-        .lines()
-        .filter(|l| l.contains("digest"))
-        .map(|l| l.to_string())
-        .collect();
+    let mut lines: Vec<String> = stdout.lines().filter(|l| l.contains("digest")).map(|l| l.to_string()).collect();
     lines.sort();
     assert_eq!(lines.len(), 2, "{stdout}");
     assert!(lines.iter().all(|l| l.contains("0 percepts lost")), "{lines:?}");
@@ -161,7 +157,8 @@ fn a_run_whose_learner_never_received_a_percept_fails() {
     assert!(graph.contains("fixture-follower"), "{graph}");
     let file = s.write("starved.toml", &graph);
     let id = unique_run_id("starved");
-    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet", "--set", "run.mode=\"realtime\"", "--set", "run.rate_hz=200.0", "--set", "process.sim.args=[\"--frames\", \"40\"]"]);
+    let out =
+        rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet", "--set", "run.mode=\"realtime\"", "--set", "run.rate_hz=200.0", "--set", "process.sim.args=[\"--frames\", \"40\"]"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("process \"interceptor\" never received a sample on its input \"percept/interceptor\""), "{stderr}");

@@ -148,11 +148,7 @@ fn a_recorder_killed_mid_run_leaves_a_readable_file() {
     let s = Scratch::new("kill");
     let id = unique_run_id("kill");
     let file = launch_file("record.toml");
-    let mut child = Command::new(rivals_tests::bin("rivals"))
-        .args(["launch", &file, "--quiet", "--run-id", &id, "--set", "run.trials=2000"])
-        .current_dir(&s.path)
-        .spawn()
-        .unwrap();
+    let mut child = Command::new(rivals_tests::bin("rivals")).args(["launch", &file, "--quiet", "--run-id", &id, "--set", "run.trials=2000"]).current_dir(&s.path).spawn().unwrap();
     let dir = s.path.join("runs").join(&id);
     let mcap = dir.join("recording.mcap");
     // A few chunks are on disk: then kill the recorder, as a crash would.
@@ -321,7 +317,13 @@ fn a_running_run_can_be_inspected_without_disturbing_it() {
     assert!(forced.status.code() == Some(2) && String::from_utf8_lossy(&forced.stderr).contains("another process of this run already publishes it"), "{}", String::from_utf8_lossy(&forced.stderr));
     let unknown = tool(&["pub", "--run", "latest", "log/ack", "nope=1"]);
     assert!(String::from_utf8_lossy(&unknown.stderr).contains("rivals/Ack/v1 has no field \"nope\" (fields: frame, samples)"), "{}", String::from_utf8_lossy(&unknown.stderr));
-    let mut listener = Command::new(rivals_tests::bin("rivals")).args(["echo", "--run", &id, "log/ack", "--count", "1"]).env(rivals_bus::ENV_IPC_BASE, &ipc).current_dir(&s.path).stdout(std::process::Stdio::piped()).spawn().unwrap();
+    let mut listener = Command::new(rivals_tests::bin("rivals"))
+        .args(["echo", "--run", &id, "log/ack", "--count", "1"])
+        .env(rivals_bus::ENV_IPC_BASE, &ipc)
+        .current_dir(&s.path)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     let listening = wait_until(Duration::from_secs(20), || {
         let t = String::from_utf8_lossy(&tool(&["topics", "--run", &id]).stdout).to_string();
         t.lines().any(|l| l.starts_with("log/ack") && l.split_whitespace().nth(3).is_some_and(|n| n != "0"))
@@ -340,7 +342,16 @@ fn a_running_run_can_be_inspected_without_disturbing_it() {
     // Live tools that wait for more than the run gives end with it.
     let waiting: Vec<std::process::Child> = [vec!["echo", "--run", &id, "world/trial_events", "--count", "1000000"], vec!["hz", "--run", &id, "command/passer", "--seconds", "100000"]]
         .iter()
-        .map(|a| Command::new(rivals_tests::bin("rivals")).args(a).env(rivals_bus::ENV_IPC_BASE, &ipc).current_dir(&s.path).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap())
+        .map(|a| {
+            Command::new(rivals_tests::bin("rivals"))
+                .args(a)
+                .env(rivals_bus::ENV_IPC_BASE, &ipc)
+                .current_dir(&s.path)
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
         .collect();
     let stop = tool(&["stop", "latest"]);
     assert!(stop.status.success() && String::from_utf8_lossy(&stop.stdout).contains(&format!("run {id} stopped")), "{}", String::from_utf8_lossy(&stop.stderr));

@@ -15,9 +15,7 @@ const TRIALS: u32 = 16;
 /// The main job (two learning agents) plus a recorder of the small services, in lockstep.
 fn graph() -> String {
     let main = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml")).expect("launch/sim.toml");
-    format!(
-        "{main}\n[[process]]\nname = \"logger\"\nexe = \"rivals-logger\"\nargs = [\"--topics\", \"world/trial_events,percept/passer,percept/interceptor,command/passer,command/interceptor\"]\n"
-    )
+    format!("{main}\n[[process]]\nname = \"logger\"\nexe = \"rivals-logger\"\nargs = [\"--topics\", \"world/trial_events,percept/passer,percept/interceptor,command/passer,command/interceptor\"]\n")
 }
 
 /// What a run must reproduce.
@@ -93,7 +91,8 @@ fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault) -> (Results, S
             Fault::Kill => "RIVALS_FAULT_KILL_AT_FRAME",
             Fault::Freeze => "RIVALS_FAULT_STOP_AT_FRAME",
         };
-        for set in [format!("process.{p}.restart=\"on-failure\""), format!("process.{p}.max_restarts=1"), format!("process.{p}.env={{{var}=\"{frame}\"}}"), format!("process.{p}.health_timeout_s=2.0")] {
+        for set in [format!("process.{p}.restart=\"on-failure\""), format!("process.{p}.max_restarts=1"), format!("process.{p}.env={{{var}=\"{frame}\"}}"), format!("process.{p}.health_timeout_s=2.0")]
+        {
             args.extend(["--set".into(), set]);
         }
     }
@@ -268,4 +267,3 @@ fn soak() {
         println!("  {process}: {} kills, restart p50 {:.0} ms, p99 {:.0} ms", v.len(), at(0.5), at(0.99));
     }
 }
-

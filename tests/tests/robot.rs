@@ -7,9 +7,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use rivals_contract::{Command, DriveState, WheelSpeeds};
+use rivals_drive::DriveConfig;
 use rivals_drive::dynamixel::to_units;
 use rivals_drive::emulator::{EventKind, read_log};
-use rivals_drive::DriveConfig;
 use rivals_tests::{Scratch, assert_nothing_left, logged_pids, rivals, unique_run_id};
 
 fn launch_file(name: &str) -> String {

@@ -23,4 +23,3 @@ fn the_swap_is_invisible_to_perception_and_the_learners() {
     assert_eq!(out.status.code(), Some(1), "{stdout}");
     assert!(stdout.contains("process \"sim\" is not in") && stdout.contains("robot.toml"), "{stdout}");
 }
-

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use iceoryx2::prelude::*;
-use rivals_bus::{Bus, RunContext, Wake, Waiter, waitset};
+use rivals_bus::{Bus, RunContext, Waiter, Wake, waitset};
 use rivals_contract::monotonic_ns;
 use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 

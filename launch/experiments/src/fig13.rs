@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use super::data::{acting_modules, fmt_interval, t_interval, mean_over, module_experiences, outcomes, pass_receivers, specialises, spread, window_rate};
+use super::data::{acting_modules, fmt_interval, mean_over, module_experiences, outcomes, pass_receivers, specialises, spread, t_interval, window_rate};
 use super::jobs::{AgentSpec, Job};
 use super::{Context, Section, check, spread_series, write_spread_csv};
 use rivals::plot::{Chart, Series, line_chart};
@@ -92,12 +92,29 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     rivals::results::write_csv(&cx.out().join("fig13_seeds.csv"), &seed_rows)?;
     let col = |f: fn(&SeedRow) -> f64| seed_rows.iter().map(f).collect::<Vec<f64>>();
     let mut md = String::new();
-    let _ = writeln!(md, "Both agents learn from scratch with two modules and macro actions, {} trials, {} seed(s). Per seed, the outcome rates over the trials named; mean over seeds with its 95 % t-interval:\n", cx.trials, cx.seeds);
+    let _ = writeln!(
+        md,
+        "Both agents learn from scratch with two modules and macro actions, {} trials, {} seed(s). Per seed, the outcome rates over the trials named; mean over seeds with its 95 % t-interval:\n",
+        cx.trials, cx.seeds
+    );
     let _ = writeln!(md, "| trials | passer | interceptor | draw |\n|---|---|---|---|");
-    let _ = writeln!(md, "| 1-{head} | {} | {} | {} |", fmt_interval(&col(|r| r.passer_first200)), fmt_interval(&col(|r| r.interceptor_first200)), fmt_interval(&col(|r| 1.0 - r.passer_first200 - r.interceptor_first200)));
+    let _ = writeln!(
+        md,
+        "| 1-{head} | {} | {} | {} |",
+        fmt_interval(&col(|r| r.passer_first200)),
+        fmt_interval(&col(|r| r.interceptor_first200)),
+        fmt_interval(&col(|r| 1.0 - r.passer_first200 - r.interceptor_first200))
+    );
     let _ = writeln!(md, "| the last 100 | {} | {} | {} |", fmt_interval(&col(|r| r.passer_last100)), fmt_interval(&col(|r| r.interceptor_last100)), fmt_interval(&col(|r| r.draw_last100)));
     let spec = |f: fn(&SeedRow) -> bool| seed_rows.iter().filter(|r| f(r)).count();
-    let _ = writeln!(md, "\nA second module specialises (the module acting most differs by the receiver the passer passes to, last 500 trials) in {} of {} seeds for the passer and {} of {} for the interceptor; per-seed values in `fig13_seeds.csv`.", spec(|r| r.passer_specialised), seed_rows.len(), spec(|r| r.interceptor_specialised), seed_rows.len());
+    let _ = writeln!(
+        md,
+        "\nA second module specialises (the module acting most differs by the receiver the passer passes to, last 500 trials) in {} of {} seeds for the passer and {} of {} for the interceptor; per-seed values in `fig13_seeds.csv`.",
+        spec(|r| r.passer_specialised),
+        seed_rows.len(),
+        spec(|r| r.interceptor_specialised),
+        seed_rows.len()
+    );
     let _ = writeln!(md, "\n![fig13](fig13.png)\n\nPaper's claims, checked on these numbers (means over seeds):\n");
     let avg = |f: fn(&SeedRow) -> f64| t_interval(&col(f)).0;
     let (p0, i0) = (avg(|r| r.passer_first200), avg(|r| r.interceptor_first200));
@@ -105,6 +122,10 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let (p, i) = (avg(|r| r.passer_last100), avg(|r| r.interceptor_last100));
     check(&mut md, (p - i).abs() <= 0.10, &format!("both success rates end about equal, within 10 points (last 100 trials: passer {p:.2}, interceptor {i:.2})"));
     let max_sum = (50.min(n)..n).map(|t| curves[0][t].0 + curves[1][t].0).fold(0.0, f64::max);
-    check(&mut md, max_sum < 1.0 && mean(2, tail, n) > 0.0, &format!("their sum stays below 1 (largest sum of the mean curves after trial 50: {max_sum:.2}; draws in the last 100 trials: {:.2})", mean(2, tail, n)));
+    check(
+        &mut md,
+        max_sum < 1.0 && mean(2, tail, n) > 0.0,
+        &format!("their sum stays below 1 (largest sum of the mean curves after trial 50: {max_sum:.2}; draws in the last 100 trials: {:.2})", mean(2, tail, n)),
+    );
     Ok(Section { title: "Fig. 13: simultaneous learning".into(), markdown: md })
 }

@@ -94,13 +94,34 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     const STAGES: [fn(&SeedRow) -> f64; 4] = [|r| r.stage1, |r| r.stage2, |r| r.stage3, |r| r.all];
     let stage = |c: usize, k: usize| t_interval(&of(c, STAGES[k])).0;
     let mut md = String::new();
-    let success = if cx.pass_success == "kick" { "kicked the ball without interception (`--pass-success kick`, the paper's definition)" } else { "the ball reached a receiver without interception (`--pass-success receiver`)" };
-    let _ = writeln!(md, "Passer learning with {} actions (`--actions {}`), {} trials, {} seed(s) ({}-{}); success = {success}. Stage 1 = trials 1-250 (interceptor blocks right), stage 2 = 251-500 (blocks left), stage 3 = 501-{} (random side per trial). Per seed, the success rate over the last 50 trials averaged over each stage; the table gives the mean over seeds with its 95 % t-interval, and the seeds in which the passer's second module specialises (the module acting most in stage 3 differs by the blocked side):\n", cx.passer_actions, cx.passer_actions, cx.trials, cx.fig8_seeds, cx.first_seed, cx.first_seed + cx.fig8_seeds - 1, cx.trials);
+    let success = if cx.pass_success == "kick" {
+        "kicked the ball without interception (`--pass-success kick`, the paper's definition)"
+    } else {
+        "the ball reached a receiver without interception (`--pass-success receiver`)"
+    };
+    let _ = writeln!(
+        md,
+        "Passer learning with {} actions (`--actions {}`), {} trials, {} seed(s) ({}-{}); success = {success}. Stage 1 = trials 1-250 (interceptor blocks right), stage 2 = 251-500 (blocks left), stage 3 = 501-{} (random side per trial). Per seed, the success rate over the last 50 trials averaged over each stage; the table gives the mean over seeds with its 95 % t-interval, and the seeds in which the passer's second module specialises (the module acting most in stage 3 differs by the blocked side):\n",
+        cx.passer_actions,
+        cx.passer_actions,
+        cx.trials,
+        cx.fig8_seeds,
+        cx.first_seed,
+        cx.first_seed + cx.fig8_seeds - 1,
+        cx.trials
+    );
     let _ = writeln!(md, "| condition | stage 1 | stage 2 | stage 3 | all trials | second module specialises |\n|---|---|---|---|---|---|");
     for (c, (label, _)) in curves.iter().enumerate() {
         let rows: Vec<&SeedRow> = seed_rows.iter().filter(|r| r.condition == CONDITIONS[c].0).collect();
         let spec = if CONDITIONS[c].2 == "1" { "-".to_string() } else { format!("{} of {}", rows.iter().filter(|r| r.specialised).count(), rows.len()) };
-        let _ = writeln!(md, "| {label} | {} | {} | {} | {} | {spec} |", fmt_interval(&of(c, |r| r.stage1)), fmt_interval(&of(c, |r| r.stage2)), fmt_interval(&of(c, |r| r.stage3)), fmt_interval(&of(c, |r| r.all)));
+        let _ = writeln!(
+            md,
+            "| {label} | {} | {} | {} | {} | {spec} |",
+            fmt_interval(&of(c, |r| r.stage1)),
+            fmt_interval(&of(c, |r| r.stage2)),
+            fmt_interval(&of(c, |r| r.stage3)),
+            fmt_interval(&of(c, |r| r.all))
+        );
     }
     rivals::results::write_csv(&cx.out().join("fig8_seeds.csv"), &seed_rows)?;
     let _ = writeln!(md, "\n![fig8](fig8.png)\n\nPaper's claims, checked on these numbers (means over seeds):\n");
@@ -108,7 +129,11 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let above = |a: f64, b: f64| a.is_nan() || b.is_nan() || a > b;
     let s2 = n > 250 && above(stage(0, 1), stage(1, 1));
     let s3 = above(stage(0, 2), stage(1, 2));
-    check(&mut md, s2 && s3, &format!("multi-module with schedule above monolithic with schedule after trial 250 (stage 2: {:.2} vs {:.2}, stage 3: {:.2} vs {:.2})", stage(0, 1), stage(1, 1), stage(0, 2), stage(1, 2)));
+    check(
+        &mut md,
+        s2 && s3,
+        &format!("multi-module with schedule above monolithic with schedule after trial 250 (stage 2: {:.2} vs {:.2}, stage 3: {:.2} vs {:.2})", stage(0, 1), stage(1, 1), stage(0, 2), stage(1, 2)),
+    );
     let overall: Vec<f64> = (0..4).map(|c| stage(c, 3)).collect();
     let worst = overall.iter().copied().fold(f64::INFINITY, f64::min);
     check(&mut md, overall[3] <= worst + 0.05, &format!("multi-module without schedule is the worst or close to it (its mean {:.2}, the worst {:.2})", overall[3], worst));

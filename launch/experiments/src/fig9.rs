@@ -84,11 +84,25 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     }
     csv.flush().map_err(|e| csv_error(e.into()))?;
     let series: Vec<Series> = lines.into_iter().enumerate().map(|(i, l)| Series::line(format!("LM{i}: log g_exec"), l)).collect();
-    line_chart(&cx.out().join("fig9.png"), &Chart { title: "Fig. 9: reliabilities of the passer's modules (dashed: the interceptor changes side)", x_label: "time [s]", y_label: "module reliability (log g)", y_range: None, markers: markers.clone() }, &series)?;
+    line_chart(
+        &cx.out().join("fig9.png"),
+        &Chart {
+            title: "Fig. 9: reliabilities of the passer's modules (dashed: the interceptor changes side)",
+            x_label: "time [s]",
+            y_label: "module reliability (log g)",
+            y_range: None,
+            markers: markers.clone(),
+        },
+        &series,
+    )?;
 
     // Which module acts in each stretch of one side, and how soon the leader changes after a change.
     let mut md = String::new();
-    let _ = writeln!(md, "The passer trained in Fig. 8's multi-module schedule run (seed {}, {} trials) is frozen and plays {TRIALS} trials against an interceptor that blocks left for {PERIOD} trials, then right, and so on. The passer has {n_modules} module(s).\n", cx.first_seed, cx.trials);
+    let _ = writeln!(
+        md,
+        "The passer trained in Fig. 8's multi-module schedule run (seed {}, {} trials) is frozen and plays {TRIALS} trials against an interceptor that blocks left for {PERIOD} trials, then right, and so on. The passer has {n_modules} module(s).\n",
+        cx.first_seed, cx.trials
+    );
     let _ = writeln!(md, "| trials | interceptor blocks | frames acted by each module |\n|---|---|---|");
     let mut leaders = Vec::new();
     let mut k = 0;
@@ -116,13 +130,28 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     }
     let _ = writeln!(md, "\n![fig9](fig9.png)\n");
     for (c, (nl, d)) in delays.iter().enumerate() {
-        let _ = writeln!(md, "- change {} at {:.1} s: the stretch's leading module LM{} first acts {}", c + 1, markers[c], nl.unwrap_or(0), d.map_or("never".into(), |d| format!("{d:.1} s after the change")));
+        let _ = writeln!(
+            md,
+            "- change {} at {:.1} s: the stretch's leading module LM{} first acts {}",
+            c + 1,
+            markers[c],
+            nl.unwrap_or(0),
+            d.map_or("never".into(), |d| format!("{d:.1} s after the change"))
+        );
     }
     let _ = writeln!(md, "\nPaper's claim, checked on these numbers:\n");
     let distinct = leaders.iter().filter(|l| l.0 == "left").map(|l| l.1).collect::<Vec<_>>();
     let other = leaders.iter().filter(|l| l.0 == "right").map(|l| l.1).collect::<Vec<_>>();
     let specialised = !distinct.is_empty() && !other.is_empty() && distinct.iter().all(|m| *m == distinct[0]) && other.iter().all(|m| *m == other[0]) && distinct[0] != other[0];
     let quick = delays.iter().all(|(_, d)| d.is_some_and(|d| d <= 3.0));
-    check(&mut md, specialised && quick, &format!("a different module leads for each side of the interceptor ({}), and it takes over within 3 s of each change ({})", if specialised { "yes" } else { "no" }, if quick { "yes" } else { "no" }));
+    check(
+        &mut md,
+        specialised && quick,
+        &format!(
+            "a different module leads for each side of the interceptor ({}), and it takes over within 3 s of each change ({})",
+            if specialised { "yes" } else { "no" },
+            if quick { "yes" } else { "no" }
+        ),
+    );
     Ok(Section { title: "Fig. 9: reliability signals".into(), markdown: md })
 }

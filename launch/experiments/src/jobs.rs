@@ -173,7 +173,12 @@ impl Workspace {
             let manifest = Manifest::read(&dir).map_err(|e| ExperimentError::NotInPlan { dir: dir.clone(), message: e.to_string() })?;
             let (found, wanted) = (portable(&manifest.launch.to_toml()), job.launch_file().to_toml());
             if manifest.run_id != job.run_id || found != wanted {
-                let line = found.lines().zip(wanted.lines()).find(|(a, b)| a != b).map(|(a, b)| format!("it ran `{a}` where the plan has `{b}`")).unwrap_or_else(|| "its launch file differs from the plan's".into());
+                let line = found
+                    .lines()
+                    .zip(wanted.lines())
+                    .find(|(a, b)| a != b)
+                    .map(|(a, b)| format!("it ran `{a}` where the plan has `{b}`"))
+                    .unwrap_or_else(|| "its launch file differs from the plan's".into());
                 return Err(ExperimentError::NotInPlan { dir, message: line });
             }
         }

@@ -14,7 +14,7 @@ use clap::Parser;
 use serde::{Deserialize, Serialize};
 
 use crate::jobs::{Job, Mode};
-use crate::{Context, ExperimentArgs, ExperimentError, Which, context, fig13, fig8, fig9, selection, table1, tag_of, write_report};
+use crate::{Context, ExperimentArgs, ExperimentError, Which, context, fig8, fig9, fig13, selection, table1, tag_of, write_report};
 
 /// `plan.toml`.
 #[derive(Debug, Serialize, Deserialize)]

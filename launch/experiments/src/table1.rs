@@ -26,7 +26,8 @@ fn degenerate(agent: &str, label: &str, set: &str, counts: &[u64], threshold: u6
     let acts = acting(set, counts, threshold);
     if members > 1 && acts.len() == 1 {
         let m = acts[0];
-        let others: Vec<String> = set.split(',').filter_map(|x| x.parse::<usize>().ok()).filter(|x| *x != m && *x < counts.len()).map(|x| format!("module {x} has {} < {threshold} experiences", counts[x])).collect();
+        let others: Vec<String> =
+            set.split(',').filter_map(|x| x.parse::<usize>().ok()).filter(|x| *x != m && *x < counts.len()).map(|x| format!("module {x} has {} < {threshold} experiences", counts[x])).collect();
         return Some(format!("{agent} {label} acts as LM{m} ({})", others.join(", ")));
     }
     if acts.iter().all(|m| counts[*m] == 0) {
@@ -101,8 +102,32 @@ pub fn eval_jobs(cx: &Context) -> Vec<(u32, usize, usize, Job)> {
                     trials: cx.eval_trials,
                     seed: 1000 + train.seed,
                     sim: Vec::new(),
-                    passer: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--resume", &checkpoint_of(&train, "passer"), "--eval", "--use-modules", pm, "--learning", &eval_epsilon])),
-                    interceptor: AgentSpec::new(&cx.learner(&["--policy", "learn", "--actions", "macro", "--resume", &checkpoint_of(&train, "interceptor"), "--eval", "--use-modules", im, "--learning", &eval_epsilon])),
+                    passer: AgentSpec::new(&cx.learner(&[
+                        "--policy",
+                        "learn",
+                        "--actions",
+                        "macro",
+                        "--resume",
+                        &checkpoint_of(&train, "passer"),
+                        "--eval",
+                        "--use-modules",
+                        pm,
+                        "--learning",
+                        &eval_epsilon,
+                    ])),
+                    interceptor: AgentSpec::new(&cx.learner(&[
+                        "--policy",
+                        "learn",
+                        "--actions",
+                        "macro",
+                        "--resume",
+                        &checkpoint_of(&train, "interceptor"),
+                        "--eval",
+                        "--use-modules",
+                        im,
+                        "--learning",
+                        &eval_epsilon,
+                    ])),
                 };
                 out.push((train.seed as u32, pi, ii, job));
             }
@@ -171,7 +196,11 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     rivals::results::write_csv(&cx.out().join("table1_seeds.csv"), &seed_rows)?;
     let mut rows = Vec::new();
     let mut md = String::new();
-    let _ = writeln!(md, "After the {} trials of Fig. 13's simultaneous learning, both agents are frozen (`--eval`: no learning; a random action with probability {} instead of the greedy one, `eval_epsilon`) and restricted to a module set (`--use-modules`); {} evaluation trials per seed and cell, pooled over {} seed(s) (per-seed cells with the module experience counts in `table1_seeds.csv`). Each cell: passer / interceptor / draw rate with its Wilson 95% interval.\n", cx.trials, cx.eval_epsilon, cx.eval_trials, cx.seeds);
+    let _ = writeln!(
+        md,
+        "After the {} trials of Fig. 13's simultaneous learning, both agents are frozen (`--eval`: no learning; a random action with probability {} instead of the greedy one, `eval_epsilon`) and restricted to a module set (`--use-modules`); {} evaluation trials per seed and cell, pooled over {} seed(s) (per-seed cells with the module experience counts in `table1_seeds.csv`). Each cell: passer / interceptor / draw rate with its Wilson 95% interval.\n",
+        cx.trials, cx.eval_epsilon, cx.eval_trials, cx.seeds
+    );
     let _ = writeln!(md, "| passer \\ interceptor | {} | {} | {} |\n|---|---|---|---|", SETS[0].0, SETS[1].0, SETS[2].0);
     for (pi, (pl, _)) in SETS.iter().enumerate() {
         let _ = write!(md, "| **{pl}** |");

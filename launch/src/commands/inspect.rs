@@ -6,7 +6,7 @@ use anyhow::{Context as _, anyhow, bail};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use rivals_bus::{Bus, RunContext, Subscriber, Wake, Waiter, waitset};
+use rivals_bus::{Bus, RunContext, Subscriber, Waiter, Wake, waitset};
 use rivals_contract::layout::schema_json;
 use rivals_contract::*;
 use rivals_recording::Schema;
@@ -276,7 +276,8 @@ fn ps() -> anyhow::Result<()> {
     for ctx in runs {
         let dir = ctx.run_dir();
         let manifest = dir.as_deref().and_then(|d| rivals::run_dir::Manifest::read(d).ok());
-        let (mode, processes, total) = manifest.as_ref().map_or(("?".to_string(), "?".to_string(), "?".to_string()), |m| (m.launch.run.mode.clone(), m.launch.process.len().to_string(), m.launch.run.trials.to_string()));
+        let (mode, processes, total) =
+            manifest.as_ref().map_or(("?".to_string(), "?".to_string(), "?".to_string()), |m| (m.launch.run.mode.clone(), m.launch.process.len().to_string(), m.launch.run.trials.to_string()));
         let done = dir.as_deref().and_then(|d| std::fs::read_to_string(d.join("trials.csv")).ok()).map_or(0, |t| t.lines().count().saturating_sub(1));
         let age = ctx.claimed_at().and_then(|t| t.elapsed().ok()).map_or("?".to_string(), |a| format!("{}s", a.as_secs()));
         let pid = ctx.owner().map_or("?".to_string(), |p| p.to_string());

@@ -280,9 +280,14 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
             let s = &outcomes[k.saturating_sub(window - 1)..=k];
             s.iter().filter(|o| o.1 == what).count() as f64 / s.len() as f64
         };
-        let series: Vec<Series> = [("passer", 1u8), ("interceptor", 2), ("draw", 3)].iter().map(|(l, w)| Series::line(*l, (0..outcomes.len()).map(|k| (outcomes[k].0, rate(k, *w))).collect())).collect();
+        let series: Vec<Series> =
+            [("passer", 1u8), ("interceptor", 2), ("draw", 3)].iter().map(|(l, w)| Series::line(*l, (0..outcomes.len()).map(|k| (outcomes[k].0, rate(k, *w))).collect())).collect();
         let path = out.join("success_rates.png");
-        line_chart(&path, &Chart { title: "Success rates over the last 50 trials (fewer at the start)", x_label: "trial", y_label: "success rate", y_range: Some((0.0, 1.0)), markers: Vec::new() }, &series)?;
+        line_chart(
+            &path,
+            &Chart { title: "Success rates over the last 50 trials (fewer at the start)", x_label: "trial", y_label: "success rate", y_range: Some((0.0, 1.0)), markers: Vec::new() },
+            &series,
+        )?;
         made.push(path);
     }
     for (topic, lines) in &reliability {
@@ -310,11 +315,25 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
         // Latency distributions: sorted values per hop (a CDF).
         let series: Vec<Series> = hops.iter().map(|(hop, v)| Series::line(*hop, v.iter().enumerate().map(|(i, x)| (100.0 * i as f64 / v.len().max(1) as f64, *x)).collect())).collect();
         let path = out.join("latency.png");
-        line_chart(&path, &Chart { title: "Latency from the camera frame's publish time, per hop (sorted)", x_label: "percentile of the samples", y_label: "latency (microseconds)", y_range: None, markers: Vec::new() }, &series)?;
+        line_chart(
+            &path,
+            &Chart {
+                title: "Latency from the camera frame's publish time, per hop (sorted)",
+                x_label: "percentile of the samples",
+                y_label: "latency (microseconds)",
+                y_range: None,
+                markers: Vec::new(),
+            },
+            &series,
+        )?;
         made.push(path);
     }
     if made.is_empty() {
-        anyhow::bail!("nothing to plot: {} holds none of the rivals channels this plots (trial events, commands, percepts){}", file.display(), if r.is_rivals() { "" } else { "; it is not a rivals recording" });
+        anyhow::bail!(
+            "nothing to plot: {} holds none of the rivals channels this plots (trial events, commands, percepts){}",
+            file.display(),
+            if r.is_rivals() { "" } else { "; it is not a rivals recording" }
+        );
     }
     for p in &made {
         println!("wrote {}", p.display());

@@ -181,7 +181,8 @@ pub fn run(cli: Cli) -> ExitCode {
         Cmd::Launch(args) => {
             let mut overrides = args.set;
             overrides.extend(args.host.as_deref().map(rivals::launch_file::host_override));
-            let opts = LaunchOptions { file: args.file.unwrap_or_default(), overrides, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet, resume: args.resume, overwrite: args.overwrite };
+            let opts =
+                LaunchOptions { file: args.file.unwrap_or_default(), overrides, runs_dir: args.runs_dir, run_id: args.run_id, quiet: args.quiet, resume: args.resume, overwrite: args.overwrite };
             return launch(&opts);
         }
         Cmd::Check(args) => check(&args),

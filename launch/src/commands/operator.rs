@@ -119,11 +119,8 @@ fn trial(args: &TrialArgs) -> anyhow::Result<String> {
 
 fn estop(args: &EStopArgs) -> anyhow::Result<String> {
     let bus = join(&args.run, "estop")?;
-    let drivers: Vec<(&str, Subscriber<WheelSpeeds>)> = rivals_contract::Agent::ALL
-        .iter()
-        .map(|a| bus.subscriber(&topics::wheels(*a)).map(|s| (a.name(), s)))
-        .collect::<Result<_, _>>()
-        .context("cannot open the motor drivers' topics")?;
+    let drivers: Vec<(&str, Subscriber<WheelSpeeds>)> =
+        rivals_contract::Agent::ALL.iter().map(|a| bus.subscriber(&topics::wheels(*a)).map(|s| (a.name(), s))).collect::<Result<_, _>>().context("cannot open the motor drivers' topics")?;
     let action = if args.rearm { EStopAction::Rearm } else { EStopAction::Engage };
     let sample = EStop { action: action.into(), reserved: 0, reserved2: 0, sender_pid: std::process::id() };
     let until = Instant::now() + Duration::from_secs_f64(args.timeout_s.max(0.0));

@@ -67,6 +67,18 @@ fn main() -> ExitCode {
     // The parsers above admit only known names.
     let (policy, actions) = (Policy::from_name(&a.policy, a.period), ActionSet::from_name(&a.actions));
     let (Some(policy), Some(actions)) = (policy, actions) else { return ExitCode::from(2) };
-    let options = AgentOptions { actions, modules: a.modules, eval: a.eval, use_modules: a.use_modules, resume: a.resume, checkpoint_every: a.checkpoint_every, max_macro_frames: a.max_macro_frames, trace: a.trace, learning: a.learning, task: a.task, ..AgentOptions::new(a.role, policy) };
+    let options = AgentOptions {
+        actions,
+        modules: a.modules,
+        eval: a.eval,
+        use_modules: a.use_modules,
+        resume: a.resume,
+        checkpoint_every: a.checkpoint_every,
+        max_macro_frames: a.max_macro_frames,
+        trace: a.trace,
+        learning: a.learning,
+        task: a.task,
+        ..AgentOptions::new(a.role, policy)
+    };
     rivals_bus::run(AgentNode::new(options), &a.runner)
 }

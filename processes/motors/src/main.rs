@@ -32,7 +32,6 @@ struct Args {
     runner: RunnerArgs,
 }
 
-
 fn build(args: &Args) -> anyhow::Result<MotorsNode> {
     let mut config = DriveConfig::load(&args.drive)?;
     if let Some(port) = &args.port {

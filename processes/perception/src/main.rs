@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use rivals_contract::Agent;
 use rivals_bus::RunnerArgs;
+use rivals_contract::Agent;
 use rivals_nodes::PerceptionNode;
 use rivals_vision::SceneConfig;
 

@@ -115,12 +115,7 @@ impl Link {
                 .wait()
                 .map_err(|e| zerr(&format!("cannot publish {topic}"), e))?;
             let (tx, waker) = (tx.clone(), waker.clone());
-            publisher
-                .matching_listener()
-                .callback(move |_| send(&tx, &waker, Event::Matching))
-                .background()
-                .wait()
-                .map_err(|e| zerr(&format!("cannot watch the subscribers of {topic}"), e))?;
+            publisher.matching_listener().callback(move |_| send(&tx, &waker, Event::Matching)).background().wait().map_err(|e| zerr(&format!("cannot watch the subscribers of {topic}"), e))?;
             publishers.push(publisher);
         }
         {

@@ -163,7 +163,11 @@ impl BridgeNode {
                         if !self.run_over() {
                             self.tally.losses += 1;
                             if self.lockstep {
-                                return Err(NodeError::Stalled(format!("the {} went away ({silent}; it stopped, died, or its link was silent for the lease of {:?}); this lockstep run waits on it", self.remote(), self.options.endpoints.lease)));
+                                return Err(NodeError::Stalled(format!(
+                                    "the {} went away ({silent}; it stopped, died, or its link was silent for the lease of {:?}); this lockstep run waits on it",
+                                    self.remote(),
+                                    self.options.endpoints.lease
+                                )));
                             }
                             tracing::warn!("the {} went away ({silent}); waiting for it to come back", self.remote());
                         }
@@ -302,7 +306,6 @@ impl Node for BridgeNode {
         Ok(s)
     }
 }
-
 
 #[cfg(test)]
 mod tests {

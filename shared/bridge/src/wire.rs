@@ -153,7 +153,7 @@ mod tests {
         let command = Command::zeroed();
         let good = encode(&header(1), bytemuck::bytes_of(&command));
         let mut c = Checker::new(topics::COMMAND_PASSER.name).unwrap();
-        let e = c.check( Some("rivals/Command/v0"), &good).unwrap_err().to_string();
+        let e = c.check(Some("rivals/Command/v0"), &good).unwrap_err().to_string();
         assert!(e.contains("command/passer") && e.contains("rivals/Command/v0") && e.contains(Command::TYPE_NAME), "{e}");
         let mut old = header(1);
         old.layout_version = LAYOUT_VERSION + 1;

@@ -14,9 +14,9 @@ use rivals_contract::topics::{self, DRAINED_BUFFER};
 use rivals_contract::{Ack, DrainRequest};
 use rivals_node::{NodeError, Settings};
 
-use crate::runner::RunnerError;
 use crate::ports::{Bus, Publisher, Subscriber, Waitable};
-use crate::wait::{RECHECK, Wake, Waiter};
+use crate::runner::RunnerError;
+use crate::wait::{RECHECK, Waiter, Wake};
 
 /// Frames a lockstep source may run ahead of a recorder's acknowledgements: one fewer than
 /// the recorder's queues hold.

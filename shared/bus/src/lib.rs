@@ -29,7 +29,7 @@ pub use ports::{Attachment, Bus, CONNECT_TIMEOUT, Publisher, Received, Subscribe
 pub use rivals_node::{ClockMode, Settings};
 pub use run::{DEFAULT_IPC_BASE, ENV_IPC_BASE, OWNER_FILE, RUN_DIR_FILE, RunContext, RunError, RunGuard, clean_stale_runs, live_runs, process_alive};
 pub use runner::{RunnerArgs, run};
-pub use wait::{DEFAULT_SPIN, LOCKSTEP_SPIN, Wake, Waiter, waitset};
+pub use wait::{DEFAULT_SPIN, LOCKSTEP_SPIN, Waiter, Wake, waitset};
 pub use wakeup::Wakeup;
 
 /// Routes all output (ours and iceoryx2's) into `tracing`, filtered by `RUST_LOG`

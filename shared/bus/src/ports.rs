@@ -9,9 +9,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::*;
-use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
 use rivals_contract::topics::DRAINED_BUFFER;
 use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, monotonic_ns};
 use rivals_node::Settings;
@@ -56,11 +56,7 @@ impl Bus {
     pub fn join(ctx: &RunContext, name: &str) -> Result<Bus, BusError> {
         let config = ctx.iceoryx_config();
         let node_name = NodeName::new(name).map_err(|e| BusError::new(name, format!("invalid node name: {e:?}")))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&config)
-            .create::<ipc::Service>()
-            .map_err(|e| BusError::new(name, format!("cannot create node: {e:?}")))?;
+        let node = NodeBuilder::new().name(&node_name).config(&config).create::<ipc::Service>().map_err(|e| BusError::new(name, format!("cannot create node: {e:?}")))?;
         ctx.make_private();
         Ok(Bus { node, ctx: ctx.clone(), expected_subscribers: Default::default() })
     }
@@ -99,9 +95,7 @@ impl Bus {
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(|e| match e {
-                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-                    iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError::IncompatibleTypes,
-                ) => BusError::new(
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError::IncompatibleTypes) => BusError::new(
                     topic.name,
                     format!(
                         "sample layout mismatch: this process was built with {} (layout v{LAYOUT_VERSION}, {} bytes) \
@@ -116,13 +110,7 @@ impl Bus {
 
     fn open_event(&self, topic: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, BusError> {
         let name = service_name(topic)?;
-        self.node
-            .service_builder(&name)
-            .event()
-            .max_listeners(16)
-            .max_notifiers(16)
-            .open_or_create()
-            .map_err(|e| BusError::new(topic, format!("cannot open event service: {e:?}")))
+        self.node.service_builder(&name).event().max_listeners(16).max_notifiers(16).open_or_create().map_err(|e| BusError::new(topic, format!("cannot open event service: {e:?}")))
     }
 
     /// Publisher and subscriber counts of `topic` if the service exists; never creates it
@@ -142,22 +130,13 @@ impl Bus {
     /// A publisher on `topic`.
     pub fn publisher<T: Sample>(&self, topic: &Topic<T>) -> Result<Publisher<T>, BusError> {
         let service = self.open_pubsub(topic)?;
-        let publisher = service
-            .publisher_builder()
-            .max_loaned_samples(2)
-            .create()
-            .map_err(|e| match e {
-                iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers if topic.qos.single_writer() => BusError::new(
-                    topic.name,
-                    "has one writer per run and another process of this run already publishes it: a second publisher is refused".to_string(),
-                ),
-                other => BusError::new(topic.name, format!("cannot create publisher: {other:?}")),
-            })?;
-        let notifier = self
-            .open_event(topic.name)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| BusError::new(topic.name, format!("cannot create notifier: {e:?}")))?;
+        let publisher = service.publisher_builder().max_loaned_samples(2).create().map_err(|e| match e {
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers if topic.qos.single_writer() => {
+                BusError::new(topic.name, "has one writer per run and another process of this run already publishes it: a second publisher is refused".to_string())
+            }
+            other => BusError::new(topic.name, format!("cannot create publisher: {other:?}")),
+        })?;
+        let notifier = self.open_event(topic.name)?.notifier_builder().create().map_err(|e| BusError::new(topic.name, format!("cannot create notifier: {e:?}")))?;
         Ok(Publisher { topic: topic.name, service, publisher, notifier, seq: Cell::new(0) })
     }
 
@@ -166,11 +145,7 @@ impl Bus {
         let mut sub = self.open_subscriber(topic, None, topic.qos.subscriber_buffer)?;
         // The listener after the subscriber: a notification it gets is of a sample sent while
         // the subscriber existed.
-        let listener = self
-            .open_event(topic.name)?
-            .listener_builder()
-            .create()
-            .map_err(|e| BusError::new(topic.name, format!("cannot create listener: {e:?}")))?;
+        let listener = self.open_event(topic.name)?.listener_builder().create().map_err(|e| BusError::new(topic.name, format!("cannot create listener: {e:?}")))?;
         sub.listener = Some(listener);
         Ok(sub)
     }
@@ -185,12 +160,17 @@ impl Bus {
 
     fn open_subscriber<T: Sample>(&self, topic: &Topic<T>, listener: Option<Listener<ipc::Service>>, buffer: usize) -> Result<Subscriber<T>, BusError> {
         let service = self.open_pubsub(topic)?;
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(buffer)
-            .create()
-            .map_err(|e| BusError::new(topic.name, format!("cannot create subscriber: {e:?}")))?;
-        Ok(Subscriber { topic: topic.name, subscriber, listener, next: RefCell::new(None), last_seq: RefCell::new(Vec::new()), gaps: Cell::new(0), received: Cell::new(0), connection_warned: Cell::new(false) })
+        let subscriber = service.subscriber_builder().buffer_size(buffer).create().map_err(|e| BusError::new(topic.name, format!("cannot create subscriber: {e:?}")))?;
+        Ok(Subscriber {
+            topic: topic.name,
+            subscriber,
+            listener,
+            next: RefCell::new(None),
+            last_seq: RefCell::new(Vec::new()),
+            gaps: Cell::new(0),
+            received: Cell::new(0),
+            connection_warned: Cell::new(false),
+        })
     }
 
     /// Blocks (sleeping, not spinning) until `publisher` has at least the subscriber count the
@@ -267,10 +247,7 @@ impl<T: Sample> Publisher<T> {
     /// stack and copied. The slot holds whatever bytes it last held (zeros at first): `write`
     /// sets every field it needs. Returns the header sent.
     pub fn send_in_place<E: From<BusError>>(&self, frame: u64, origin_ns: Option<u64>, write: impl FnOnce(&mut T) -> Result<(), E>) -> Result<Header, E> {
-        let mut sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(|e| BusError::new(self.topic, format!("cannot loan a sample: {e:?}")))?;
+        let mut sample = self.publisher.loan_uninit().map_err(|e| BusError::new(self.topic, format!("cannot loan a sample: {e:?}")))?;
         let slot: &mut MaybeUninit<Wire<T>> = sample.payload_mut();
         // SAFETY: the slot is shared memory that the OS zero-filled when it was mapped and that
         // since only ever held samples of this type, so every byte is initialised; `T: Pod`
@@ -414,7 +391,6 @@ impl<T: Sample> Subscriber<T> {
     pub fn received(&self) -> u64 {
         self.received.get()
     }
-
 }
 
 /// What a [`crate::Waiter`] needs of a subscriber (or another wake source), independent of its

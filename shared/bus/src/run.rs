@@ -63,9 +63,7 @@ impl RunContext {
 
     /// A run with an explicit id under the IPC base `ipc_base`.
     pub fn with_base(run_id: &str, ipc_base: PathBuf) -> Result<Self, RunError> {
-        let valid = !run_id.is_empty()
-            && run_id.len() <= 32
-            && run_id.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
+        let valid = !run_id.is_empty() && run_id.len() <= 32 && run_id.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
         if !valid {
             return Err(RunError::InvalidRunId(run_id.to_string()));
         }
@@ -83,11 +81,7 @@ impl RunContext {
         static COUNTER: AtomicU32 = AtomicU32::new(0);
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let nanos = rivals_contract::monotonic_ns();
-        let tag: String = tag
-            .chars()
-            .filter(|c| c.is_ascii_lowercase() || c.is_ascii_digit())
-            .take(8)
-            .collect();
+        let tag: String = tag.chars().filter(|c| c.is_ascii_lowercase() || c.is_ascii_digit()).take(8).collect();
         let id = format!("{tag}-{:x}-{:x}{:02x}", std::process::id(), nanos & 0xffffff, n & 0xff);
         RunContext::new(&id).expect("generated run ids are valid")
     }
@@ -118,12 +112,9 @@ impl RunContext {
     /// The iceoryx2 configuration that isolates this run.
     pub fn iceoryx_config(&self) -> Config {
         let mut config = Config::default();
-        config.global.prefix =
-            FileName::new(self.prefix().as_bytes()).expect("run ids only hold file-name characters");
+        config.global.prefix = FileName::new(self.prefix().as_bytes()).expect("run ids only hold file-name characters");
         let root = format!("{}/", self.root_path().display());
-        config.global.set_root_path(
-            &iceoryx2::prelude::Path::new(root.as_bytes()).expect("root path is a valid path"),
-        );
+        config.global.set_root_path(&iceoryx2::prelude::Path::new(root.as_bytes()).expect("root path is a valid path"));
         // A node going away does not clean up after dead ones: iceoryx2 0.10 can wait forever
         // there on a service whose creator was killed half-way (seen: a launcher hung in its
         // monitor's drop after SIGTERM reached a child still creating its services). The
@@ -246,10 +237,7 @@ fn shm_entries_with_prefix(prefix: &str) -> Vec<PathBuf> {
     let Ok(dir) = fs::read_dir("/dev/shm") else {
         return Vec::new();
     };
-    dir.filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
-        .map(|e| e.path())
-        .collect()
+    dir.filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).map(|e| e.path()).collect()
 }
 
 /// Every run under the IPC base whose launcher is alive, newest first.
@@ -264,9 +252,7 @@ pub fn live_runs() -> Vec<RunContext> {
 /// Removes the resources of every run under the IPC base whose owner process is gone
 /// (a crashed or SIGKILLed launcher). Returns the ids of the runs cleaned.
 pub fn clean_stale_runs() -> Vec<String> {
-    let base = std::env::var_os(ENV_IPC_BASE)
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_IPC_BASE));
+    let base = std::env::var_os(ENV_IPC_BASE).map(PathBuf::from).unwrap_or_else(|| PathBuf::from(DEFAULT_IPC_BASE));
     let Ok(dir) = fs::read_dir(&base) else {
         return Vec::new();
     };
@@ -302,10 +288,7 @@ fn read_owner(root: &Path) -> Option<u32> {
 pub fn process_alive(pid: u32) -> bool {
     match fs::read_to_string(format!("/proc/{pid}/stat")) {
         // The state is the field after the parenthesised command name.
-        Ok(stat) => stat
-            .rsplit_once(')')
-            .map(|(_, rest)| !rest.trim_start().starts_with('Z'))
-            .unwrap_or(false),
+        Ok(stat) => stat.rsplit_once(')').map(|(_, rest)| !rest.trim_start().starts_with('Z')).unwrap_or(false),
         Err(_) => false,
     }
 }

@@ -7,11 +7,11 @@
 //! on SIGINT / SIGTERM, and the statistics (gaps, deadline misses, frame-to-input latency)
 //! appended to the node's summary line.
 
+use iceoryx2::prelude::{WaitSet, ipc};
 use std::cell::RefCell;
 use std::process::ExitCode;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
-use iceoryx2::prelude::{WaitSet, ipc};
 
 use rivals_contract::{Header, Sample, Topic};
 use rivals_node::io::{RawInput, RawOutput, Transport, Wired};
@@ -23,7 +23,7 @@ use crate::error::BusError;
 use crate::flow::RecorderFlow;
 use crate::ports::{Bus, Publisher, Received, Subscriber, Waitable};
 use crate::run::RunContext;
-use crate::wait::{Wake, Waiter, waitset};
+use crate::wait::{Waiter, Wake, waitset};
 
 pub use crate::flow::{DRAIN_AT, RECORDER_LAG};
 
@@ -358,15 +358,7 @@ fn inject_fault(io: &Wired<IoxTransport>, settings: &Settings) {
     }
 }
 
-
-fn run_source<N: Node>(
-    node: &mut N,
-    io: &mut Wired<IoxTransport>,
-    transport: &IoxTransport,
-    bus: &Bus,
-    settings: &Settings,
-    stall: Duration,
-) -> Result<(Ended, LoopStats), RunnerError> {
+fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &IoxTransport, bus: &Bus, settings: &Settings, stall: Duration) -> Result<(Ended, LoopStats), RunnerError> {
     let barriers = transport.waitables(&[Role::Barrier]);
     let refs: Vec<&dyn Waitable> = barriers.iter().map(|w| w.as_ref()).collect();
     let ws = waitset()?;
@@ -524,4 +516,3 @@ fn record_latencies(io: &mut Wired<IoxTransport>, frame: u64, latencies: &mut La
     }
     Ok(newest)
 }
-

@@ -40,9 +40,7 @@ pub enum Wake {
 
 /// Creates the WaitSet a [`Waiter`] borrows.
 pub fn waitset() -> Result<WaitSet<ipc::Service>, BusError> {
-    WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| BusError::new("waitset", format!("cannot create waitset: {e:?}")))
+    WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| BusError::new("waitset", format!("cannot create waitset: {e:?}")))
 }
 
 /// The longest a wait blocks before it looks at its subscribers' queues again.

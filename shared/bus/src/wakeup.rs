@@ -87,7 +87,7 @@ impl Waitable for Wakeup {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::wait::{Wake, Waiter, waitset};
+    use crate::wait::{Waiter, Wake, waitset};
     use std::time::Duration;
 
     #[test]

@@ -46,10 +46,13 @@ impl OmniCalibration {
         let text = std::fs::read_to_string(path).map_err(|e| CaptureError::io(path, e))?;
         let calibration: OmniCalibration = toml::from_str(&text).map_err(|e| {
             let line = e.span().map(|s| text[..s.start].matches('\n').count() + 1);
-            CaptureError::config(path, match line {
-                Some(l) => format!("line {l}: {}", e.message()),
-                None => e.message().to_string(),
-            })
+            CaptureError::config(
+                path,
+                match line {
+                    Some(l) => format!("line {l}: {}", e.message()),
+                    None => e.message().to_string(),
+                },
+            )
         })?;
         calibration.validate().map_err(|m| CaptureError::config(path, m.0))?;
         Ok(calibration)

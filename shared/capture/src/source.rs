@@ -98,11 +98,8 @@ impl DirSource {
             return Err(CaptureError::config(&settings, format!("fps {}: must be a positive number", format.fps)));
         }
         let ext = format.format.extension();
-        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-            .map_err(|e| CaptureError::io(dir, e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == ext))
-            .collect();
+        let mut files: Vec<PathBuf> =
+            std::fs::read_dir(dir).map_err(|e| CaptureError::io(dir, e))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == ext)).collect();
         files.sort();
         if files.is_empty() {
             return Err(CaptureError::config(dir, format!("no *.{ext} frames (camera.toml says format = {:?})", format.format)));
@@ -191,10 +188,14 @@ mod tests {
         assert_eq!(s.format(), format);
         let mut seen = Vec::new();
         for _ in 0..5 {
-            assert_eq!(s.next_frame(Duration::ZERO, &mut |c| {
-                seen.push((c.index, c.data[0]));
-                Ok(())
-            }).unwrap(), Next::Frame);
+            assert_eq!(
+                s.next_frame(Duration::ZERO, &mut |c| {
+                    seen.push((c.index, c.data[0]));
+                    Ok(())
+                })
+                .unwrap(),
+                Next::Frame
+            );
         }
         assert_eq!(seen, [(0, 0), (1, 1), (2, 2), (3, 0), (4, 1)]);
         let mut once = DirSource::open(&dir, false).unwrap();

@@ -251,13 +251,12 @@ pub fn header_fields() -> Vec<Field> {
     <Header as Layout>::fields()
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Sample;
     use crate::samples::{Command, MAX_MODULES};
     use crate::topics::ALL_TOPICS;
-    use crate::Sample;
 
     #[test]
     fn every_byte_of_every_sample_is_described_once() {

@@ -9,8 +9,8 @@ use core::mem::size_of;
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::layout::{Field, Layout};
 use crate::WireError;
+use crate::layout::{Field, Layout};
 
 /// Declares wire structs: `#[repr(C)]`, `Pod`, and a [`Layout`] generated from the fields.
 macro_rules! wire {
@@ -235,13 +235,7 @@ impl CameraFrame {
 
     /// Metadata of this frame; an error if the agent or camera byte is unknown.
     pub fn meta(&self) -> Result<CameraFrameMeta, WireError> {
-        Ok(CameraFrameMeta {
-            agent: Agent::try_from(self.agent)?,
-            camera: CameraKind::try_from(self.camera)?,
-            width: self.width,
-            height: self.height,
-            capture_ns: self.capture_ns,
-        })
+        Ok(CameraFrameMeta { agent: Agent::try_from(self.agent)?, camera: CameraKind::try_from(self.camera)?, width: self.width, height: self.height, capture_ns: self.capture_ns })
     }
 
     /// Number of pixel bytes in use (`width * height * 3`, clamped to the buffer).
@@ -617,7 +611,17 @@ impl Sample for Percept {
     fn check(&self) -> Result<(), WireError> {
         Agent::try_from(self.agent)?;
         let f = &self.features;
-        let values = [f.ball_front_x, f.ball_front_y, f.opponent_front_x, f.opponent_front_y, f.ball_omni_angle, f.ball_omni_dist, f.opponent_omni_angle, f.receiver_left_omni_angle, f.receiver_right_omni_angle];
+        let values = [
+            f.ball_front_x,
+            f.ball_front_y,
+            f.opponent_front_x,
+            f.opponent_front_y,
+            f.ball_omni_angle,
+            f.ball_omni_dist,
+            f.opponent_omni_angle,
+            f.receiver_left_omni_angle,
+            f.receiver_right_omni_angle,
+        ];
         finite("features", &values)
     }
 }

@@ -27,23 +27,9 @@ pub struct Qos {
 
 impl Qos {
     /// Large sensor samples: few subscribers, short queues (consumers want the latest frame).
-    pub const SENSOR: Qos = Qos {
-        subscriber_buffer: 4,
-        history: 0,
-        max_subscribers: 4,
-        max_publishers: 1,
-        max_borrowed: 2,
-        on_demand: false,
-    };
+    pub const SENSOR: Qos = Qos { subscriber_buffer: 4, history: 0, max_subscribers: 4, max_publishers: 1, max_borrowed: 2, on_demand: false };
     /// Small per-frame state samples.
-    pub const STATE: Qos = Qos {
-        subscriber_buffer: 16,
-        history: 0,
-        max_subscribers: 12,
-        max_publishers: 1,
-        max_borrowed: 2,
-        on_demand: false,
-    };
+    pub const STATE: Qos = Qos { subscriber_buffer: 16, history: 0, max_subscribers: 12, max_publishers: 1, max_borrowed: 2, on_demand: false };
     /// Acknowledgements: small, and every recorder of a run may send its own.
     pub const ACKS: Qos = Qos { max_publishers: 4, ..Qos::STATE };
     /// Drain requests: small, and every source of a run (a robot's cameras) may send its own.
@@ -53,14 +39,7 @@ impl Qos {
     /// A state republished at every frame; a late subscriber gets the newest at once.
     pub const STATUS: Qos = Qos { history: 1, ..Qos::STATE };
     /// Rare events that must not be missed by a consumer that drains once per frame.
-    pub const EVENTS: Qos = Qos {
-        subscriber_buffer: 64,
-        history: 0,
-        max_subscribers: 16,
-        max_publishers: 1,
-        max_borrowed: 2,
-        on_demand: false,
-    };
+    pub const EVENTS: Qos = Qos { subscriber_buffer: 64, history: 0, max_subscribers: 16, max_publishers: 1, max_borrowed: 2, on_demand: false };
 }
 
 /// Samples the queue of a subscriber that drains in batches holds (a recorder's passive

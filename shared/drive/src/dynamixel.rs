@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use dynamixel2::Bus;
 use dynamixel2::instructions::SyncWriteData;
 
-use crate::emulator::address;
 use crate::board::EmergencyStop;
+use crate::emulator::address;
 use crate::{DriveError, MotorBoard};
 
 /// Goal-velocity units per rad/s (one unit is 0.229 rpm).

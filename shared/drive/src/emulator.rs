@@ -276,10 +276,14 @@ impl Emulator {
     fn handle(&mut self, p: Instruction) -> Result<(), DriveError> {
         let now = Instant::now();
         let targets: Vec<u8> = match (p.id, p.instruction) {
-            (BROADCAST, instruction::SYNC_WRITE) => p.params.get(4..).map(|rest| {
-                let count = u16::from_le_bytes([p.params[2], p.params[3]]) as usize;
-                rest.chunks(count + 1).filter(|c| c.len() == count + 1).map(|c| c[0]).collect()
-            }).unwrap_or_default(),
+            (BROADCAST, instruction::SYNC_WRITE) => p
+                .params
+                .get(4..)
+                .map(|rest| {
+                    let count = u16::from_le_bytes([p.params[2], p.params[3]]) as usize;
+                    rest.chunks(count + 1).filter(|c| c.len() == count + 1).map(|c| c[0]).collect()
+                })
+                .unwrap_or_default(),
             (BROADCAST, _) => self.servos.keys().copied().collect(),
             (id, _) => vec![id],
         };

@@ -52,7 +52,14 @@ fn wheel_speeds_reach_the_servos_as_goal_velocities() {
     board.set_wheel_speeds(&[3.0, 3.0]).unwrap();
     board.stop().unwrap();
     let emulator = bus.finish();
-    let goals: Vec<(u8, i32)> = emulator.events().iter().filter_map(|e| match e.kind { EventKind::GoalVelocity(v) => Some((e.id, v)), _ => None }).collect();
+    let goals: Vec<(u8, i32)> = emulator
+        .events()
+        .iter()
+        .filter_map(|e| match e.kind {
+            EventKind::GoalVelocity(v) => Some((e.id, v)),
+            _ => None,
+        })
+        .collect();
     assert_eq!(goals, [(1, to_units(3.0)), (2, -to_units(3.0)), (1, 0), (2, 0)], "the mirrored wheel turns the other way");
     for id in [1, 2] {
         let kinds: Vec<EventKind> = emulator.events().iter().filter(|e| e.id == id).map(|e| e.kind).collect();
@@ -104,7 +111,14 @@ fn the_servos_bus_watchdog_stops_them_when_the_host_goes_silent() {
     while emulator.events().iter().filter(|e| matches!(e.kind, EventKind::WatchdogStop(_))).count() < 2 && Instant::now() < deadline {
         emulator.serve_once(Duration::from_millis(2)).unwrap();
     }
-    let stops: Vec<u32> = emulator.events().iter().filter_map(|e| match e.kind { EventKind::WatchdogStop(ms) => Some(ms), _ => None }).collect();
+    let stops: Vec<u32> = emulator
+        .events()
+        .iter()
+        .filter_map(|e| match e.kind {
+            EventKind::WatchdogStop(ms) => Some(ms),
+            _ => None,
+        })
+        .collect();
     assert_eq!(stops.len(), 2, "both servos stop: {:?}", emulator.events());
     for ms in &stops {
         // Not before the watchdog time; the upper slack is the emulator thread being scheduled late.

@@ -183,11 +183,7 @@ impl LearningConfig {
         check(self.prior.unseen > 0.0 && self.prior.unseen < 1.0, "prior.unseen", "must be in (0, 1)")?;
         check(self.prior.pseudo_count > 0.0 && self.prior.pseudo_count.is_finite(), "prior.pseudo_count", "must be > 0")?;
         check(self.max_modules >= 1 && self.max_modules <= 8, "max_modules", "must be in 1..=8")?;
-        check(
-            self.initial_modules >= 1 && self.initial_modules <= self.max_modules,
-            "initial_modules",
-            "must be in 1..=max_modules",
-        )?;
+        check(self.initial_modules >= 1 && self.initial_modules <= self.max_modules, "initial_modules", "must be in 1..=max_modules")?;
         check((0.0..=1.0).contains(&self.new_module_threshold), "new_module_threshold", "must be in [0, 1]")?;
         match self.exploration {
             Exploration::EpsilonGreedy { epsilon } => check((0.0..=1.0).contains(&epsilon), "exploration.epsilon", "must be in [0, 1]")?,

@@ -16,18 +16,18 @@
 //! ```
 
 pub mod checkpoint;
-pub mod settings;
-pub mod error;
 mod config;
+pub mod error;
 mod explore;
 mod gate;
 mod model;
 mod planner;
+pub mod settings;
 mod system;
 
 pub use checkpoint::CheckpointError;
-pub use error::LearningError;
 pub use config::{Exploration, LearningConfig, Prior, Ties};
+pub use error::LearningError;
 pub use explore::{greedy, select_action};
 pub use gate::{Assignable, DelayBuffer, ExecutionGate, Pending, argmax_masked, argmax_ties};
 pub use model::{Experience, ForwardModel, Outcome, Pair, TERMINAL};

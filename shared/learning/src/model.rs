@@ -70,14 +70,7 @@ pub struct ForwardModel {
 impl ForwardModel {
     /// An empty model.
     pub fn new(n_states: u32, n_actions: u32) -> Self {
-        let mut m = ForwardModel {
-            n_states,
-            n_actions,
-            pairs: Vec::new(),
-            index: Vec::new(),
-            predecessors: vec![Vec::new(); n_states as usize],
-            experiences: 0,
-        };
+        let mut m = ForwardModel { n_states, n_actions, pairs: Vec::new(), index: Vec::new(), predecessors: vec![Vec::new(); n_states as usize], experiences: 0 };
         m.rebuild_indices();
         m
     }
@@ -213,9 +206,7 @@ impl ForwardModel {
     /// `R(s,a,s')`: the mean reward observed on the transition (0 if never observed).
     pub fn reward(&self, state: u32, action: u32, next: Option<u32>) -> f64 {
         let next = next.unwrap_or(TERMINAL);
-        self.pair(state, action)
-            .and_then(|p| p.outcomes.iter().find(|o| o.next == next))
-            .map_or(0.0, |o| o.reward_sum / o.count as f64)
+        self.pair(state, action).and_then(|p| p.outcomes.iter().find(|o| o.next == next)).map_or(0.0, |o| o.reward_sum / o.count as f64)
     }
 
     /// The probability this model gives to an observed transition, for the reliability gate:

@@ -26,11 +26,7 @@ pub struct Planner {
 
 impl PartialEq for Planner {
     fn eq(&self, other: &Self) -> bool {
-        self.n_actions == other.n_actions
-            && self.q_init == other.q_init
-            && self.q == other.q
-            && self.v == other.v
-            && self.queue.clone().into_sorted_vec() == other.queue.clone().into_sorted_vec()
+        self.n_actions == other.n_actions && self.q_init == other.q_init && self.q == other.q && self.v == other.v && self.queue.clone().into_sorted_vec() == other.queue.clone().into_sorted_vec()
     }
 }
 
@@ -67,21 +63,12 @@ struct Compiled {
 impl Planner {
     /// A planner with every Q at `q_init`.
     pub fn new(n_states: u32, n_actions: u32, q_init: f64) -> Self {
-        Planner {
-            n_actions,
-            q_init,
-            q: vec![q_init; n_states as usize * n_actions as usize],
-            v: vec![q_init; n_states as usize],
-            queue: BinaryHeap::new(),
-        }
+        Planner { n_actions, q_init, q: vec![q_init; n_states as usize * n_actions as usize], v: vec![q_init; n_states as usize], queue: BinaryHeap::new() }
     }
 
     /// True if the tables have the size of an `n_states x n_actions` space.
     pub fn fits(&self, n_states: u32, n_actions: u32) -> bool {
-        self.n_actions == n_actions
-            && self.v.len() == n_states as usize
-            && self.q.len() == n_states as usize * n_actions as usize
-            && self.queue.iter().all(|(_, s)| *s < n_states)
+        self.n_actions == n_actions && self.v.len() == n_states as usize && self.q.len() == n_states as usize * n_actions as usize && self.queue.iter().all(|(_, s)| *s < n_states)
     }
 
     /// `Q(s, a)`.

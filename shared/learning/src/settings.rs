@@ -17,10 +17,7 @@ pub fn apply<T: Serialize + DeserializeOwned, S: AsRef<str>>(value: &T, settings
         let setting = setting.as_ref();
         let refuse = |message: String| LearningError::Setting { setting: setting.to_string(), message };
         let (key, raw) = setting.split_once('=').ok_or_else(|| refuse("expected KEY=VALUE".into()))?;
-        let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {}", raw.trim()))
-            .ok()
-            .and_then(|mut t| t.remove("v"))
-            .unwrap_or_else(|| toml::Value::String(raw.trim().to_string()));
+        let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {}", raw.trim())).ok().and_then(|mut t| t.remove("v")).unwrap_or_else(|| toml::Value::String(raw.trim().to_string()));
         let path: Vec<&str> = key.trim().split('.').collect();
         let (last, parents) = path.split_last().expect("split yields one part at least");
         let mut at = &mut table;

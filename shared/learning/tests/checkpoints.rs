@@ -10,8 +10,7 @@ fn trained(seed: u64) -> LearningSystem {
         let d = sys.act(s).unwrap();
         let next = (s * 7 + d.action * 3 + t % 5) % 50;
         let r = if next == 0 { 1.0 } else { 0.0 };
-        sys.observe(Experience { state: s, action: d.action, reward: r, next: if t % 97 == 96 { None } else { Some(next) }, tau: 1 + t % 3 })
-            .unwrap();
+        sys.observe(Experience { state: s, action: d.action, reward: r, next: if t % 97 == 96 { None } else { Some(next) }, tau: 1 + t % 3 }).unwrap();
         if t % 97 == 96 {
             sys.end_trial();
         }

@@ -1,7 +1,7 @@
 //! A synthetic environment whose transition law switches between two known modes at known
 //! times. Once learnt, the gate must follow the true mode; a monolithic learner must do worse.
 
-use rivals_learning::{Exploration, Experience, LearningConfig, LearningSystem, Ties};
+use rivals_learning::{Experience, Exploration, LearningConfig, LearningSystem, Ties};
 
 const S: u32 = 30;
 const A: u32 = 3;
@@ -37,22 +37,14 @@ fn run(system: &mut LearningSystem, segments: usize, first_mode: usize) -> Trace
 }
 
 fn config(max_modules: usize) -> LearningConfig {
-    LearningConfig {
-        initial_modules: max_modules.min(2),
-        max_modules,
-        exploration: Exploration::EpsilonGreedy { epsilon: 1.0 },
-        ..LearningConfig::default()
-    }
+    LearningConfig { initial_modules: max_modules.min(2), max_modules, exploration: Exploration::EpsilonGreedy { epsilon: 1.0 }, ..LearningConfig::default() }
 }
 
 /// Module that best predicts `mode` (most pairs whose most frequent successor matches it).
 fn module_of_mode(system: &LearningSystem, mode: usize) -> usize {
     let score = |m: usize| {
         let model = &system.modules()[m].model;
-        (0..S)
-            .flat_map(|s| (0..A).map(move |a| (s, a)))
-            .filter(|&(s, a)| model.probability(s, a, Some(step(mode, s, a))) > 0.5)
-            .count()
+        (0..S).flat_map(|s| (0..A).map(move |a| (s, a))).filter(|&(s, a)| model.probability(s, a, Some(step(mode, s, a))) > 0.5).count()
     };
     (0..system.modules().len()).max_by_key(|&m| score(m)).unwrap()
 }

@@ -28,13 +28,7 @@ pub trait Io {
     /// Publishes on `output`: `write` fills the slot in place (it holds whatever bytes the slot
     /// last held: write every field you need). `origin_ns` is the capture time of the camera
     /// frame the sample derives from (`None` for a source: the publish time).
-    fn send_with<T: Sample>(
-        &mut self,
-        output: Output<T>,
-        frame: u64,
-        origin_ns: Option<u64>,
-        write: impl FnOnce(&mut T) -> Result<(), NodeError>,
-    ) -> Result<(), NodeError>;
+    fn send_with<T: Sample>(&mut self, output: Output<T>, frame: u64, origin_ns: Option<u64>, write: impl FnOnce(&mut T) -> Result<(), NodeError>) -> Result<(), NodeError>;
 
     /// Publishes a small sample by value.
     fn send<T: Sample>(&mut self, output: Output<T>, frame: u64, origin_ns: Option<u64>, value: T) -> Result<(), NodeError> {
@@ -337,17 +331,10 @@ impl<X: Transport> Io for Wired<X> {
         self.typed_input(input)?.take()
     }
 
-    fn send_with<T: Sample>(
-        &mut self,
-        output: Output<T>,
-        frame: u64,
-        origin_ns: Option<u64>,
-        write: impl FnOnce(&mut T) -> Result<(), NodeError>,
-    ) -> Result<(), NodeError> {
+    fn send_with<T: Sample>(&mut self, output: Output<T>, frame: u64, origin_ns: Option<u64>, write: impl FnOnce(&mut T) -> Result<(), NodeError>) -> Result<(), NodeError> {
         let port = self.outputs.get_mut(output.index()).ok_or_else(|| NodeError::logic(format!("output #{} is not declared", output.index())))?;
         let topic = port.topic();
-        let port: &mut OutPort<T, X::Out<T>> =
-            port.as_any_mut().downcast_mut().ok_or_else(|| NodeError::port(topic, format!("output #{} is not of type {}", output.index(), T::TYPE_NAME)))?;
+        let port: &mut OutPort<T, X::Out<T>> = port.as_any_mut().downcast_mut().ok_or_else(|| NodeError::port(topic, format!("output #{} is not of type {}", output.index(), T::TYPE_NAME)))?;
         let mut write = Some(write);
         port.raw.send_with(frame, origin_ns, &mut |slot| (write.take().expect("written once"))(slot))?;
         self.note_sent(frame);

@@ -23,7 +23,7 @@ pub mod stats;
 
 pub use error::NodeError;
 pub use io::{Delivered, Io, Transport, Wired};
-pub use ports::{AnyInput, AnyOutput, Input, Output, PortDecl, PortsDecl, Ports, Role};
+pub use ports::{AnyInput, AnyOutput, Input, Output, PortDecl, Ports, PortsDecl, Role};
 pub use settings::{ClockMode, ClockModeError, Settings, SettingsError};
 
 /// Wakes a node that is fed from outside its ports (a network link, a device thread): calling

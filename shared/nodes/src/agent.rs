@@ -106,7 +106,22 @@ impl AgentNode {
         let percepts = ports.input(&topics::percept(options.agent));
         let events = ports.input(&topics::TRIAL_EVENTS);
         let commands = ports.output(&topics::command(options.agent));
-        AgentNode { ports, percepts, events, commands, options, brain: None, records: None, checkpoint: None, frames: 0, trials: 0, outcomes: [0; 4], run_over: false, boundaries: None, last_frame: None }
+        AgentNode {
+            ports,
+            percepts,
+            events,
+            commands,
+            options,
+            brain: None,
+            records: None,
+            checkpoint: None,
+            frames: 0,
+            trials: 0,
+            outcomes: [0; 4],
+            run_over: false,
+            boundaries: None,
+            last_frame: None,
+        }
     }
 
     /// An agent driven by `brain` as it is (the in-process pipeline builds brains itself).

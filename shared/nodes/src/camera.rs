@@ -227,7 +227,9 @@ impl Node for CameraNode {
         }
         let geometry = match &self.geometry {
             GeometrySpec::Ready(g) => g.clone(),
-            GeometrySpec::Omni { camera, calibration } => Geometry::Omni { camera: camera.clone(), calibration: rivals_capture::OmniCalibration::load(calibration).map_err(|e| NodeError::logic(e.to_string()))? },
+            GeometrySpec::Omni { camera, calibration } => {
+                Geometry::Omni { camera: camera.clone(), calibration: rivals_capture::OmniCalibration::load(calibration).map_err(|e| NodeError::logic(e.to_string()))? }
+            }
         };
         let source = match self.provided.take() {
             Some(source) => source,

@@ -101,7 +101,15 @@ impl CameraArgs {
         if !(self.timeout_s.is_finite() && self.timeout_s > 0.0) {
             return Err(NodeError::logic(format!("--timeout-s {}: must be a positive number of seconds", self.timeout_s)));
         }
-        Ok(CameraSetup { agent: self.agent, camera: self.camera, input, calibration: self.calibration.clone(), scene: scene(self.scene.as_deref())?, timeout: Duration::from_secs_f64(self.timeout_s), record_raw: self.record_raw.clone() })
+        Ok(CameraSetup {
+            agent: self.agent,
+            camera: self.camera,
+            input,
+            calibration: self.calibration.clone(),
+            scene: scene(self.scene.as_deref())?,
+            timeout: Duration::from_secs_f64(self.timeout_s),
+            record_raw: self.record_raw.clone(),
+        })
     }
 
     /// The camera node.

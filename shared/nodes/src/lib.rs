@@ -10,14 +10,14 @@ pub mod logger;
 pub mod motors;
 pub mod perception;
 pub mod pipeline;
-pub mod referee;
 mod records;
+pub mod referee;
 pub mod replay;
 pub mod sim;
 
 pub use agent::{AgentNode, AgentOptions};
-pub use camera_args::CameraArgs;
 pub use camera::{CameraInput, CameraNode, CameraOptions, CameraSetup, GeometrySpec};
+pub use camera_args::CameraArgs;
 pub use logger::{LoggerNode, LoggerOptions};
 pub use motors::MotorsNode;
 pub use perception::PerceptionNode;

@@ -62,9 +62,7 @@ pub fn select(names: &[String]) -> Result<Vec<&'static TopicInfo>, NodeError> {
     }
     names
         .iter()
-        .map(|n| {
-            topics::find(n).ok_or_else(|| NodeError::logic(format!("--topics: unknown service {n:?} (known: {})", run_topics().iter().map(|t| t.name).collect::<Vec<_>>().join(", "))))
-        })
+        .map(|n| topics::find(n).ok_or_else(|| NodeError::logic(format!("--topics: unknown service {n:?} (known: {})", run_topics().iter().map(|t| t.name).collect::<Vec<_>>().join(", ")))))
         .collect()
 }
 
@@ -143,7 +141,23 @@ impl LoggerNode {
         // The run's end is announced on the trial events: watch them even if they are not recorded.
         let events = if selected.iter().any(|t| t.name == topics::TRIAL_EVENTS.name) { None } else { Some(ports.input(&topics::TRIAL_EVENTS)) };
         let acks = if options.attach { None } else { Some(ports.output(&topics::LOG_ACK)) };
-        Ok(LoggerNode { ports, options, selected, taps, events, drains, acks, writer: None, out: PathBuf::new(), run_id: String::new(), total: 0, acked: None, run_ended: false, boundaries: None, pending: Vec::new() })
+        Ok(LoggerNode {
+            ports,
+            options,
+            selected,
+            taps,
+            events,
+            drains,
+            acks,
+            writer: None,
+            out: PathBuf::new(),
+            run_id: String::new(),
+            total: 0,
+            acked: None,
+            run_ended: false,
+            boundaries: None,
+            pending: Vec::new(),
+        })
     }
 
     fn drain<I: Io>(&mut self, io: &mut I) -> Result<(), NodeError> {

@@ -305,7 +305,11 @@ mod tests {
     }
 
     fn percept(visible: u16, ball_dist_rho: f32, ball_angle: f32, left_angle: f32) -> Percept {
-        Percept { visible, features: PerceptFeatures { ball_omni_dist: ball_dist_rho, ball_omni_angle: ball_angle, receiver_left_omni_angle: left_angle, ..bytemuck::Zeroable::zeroed() }, ..Percept::default() }
+        Percept {
+            visible,
+            features: PerceptFeatures { ball_omni_dist: ball_dist_rho, ball_omni_angle: ball_angle, receiver_left_omni_angle: left_angle, ..bytemuck::Zeroable::zeroed() },
+            ..Percept::default()
+        }
     }
 
     #[test]

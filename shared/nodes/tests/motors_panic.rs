@@ -21,7 +21,9 @@ fn a_panicking_driver_zeroes_the_wheels_from_its_panic_hook() {
     // Serves until, after the panic, both servos were set to zero again (or 5 s passed).
     let bus = std::thread::spawn(move || {
         let deadline = std::time::Instant::now() + Duration::from_secs(5);
-        let zeroed = |e: &Emulator| [1u8, 2].iter().all(|id| e.events().iter().rev().find(|ev| ev.id == *id && matches!(ev.kind, EventKind::GoalVelocity(_))).is_some_and(|ev| ev.kind == EventKind::GoalVelocity(0)));
+        let zeroed = |e: &Emulator| {
+            [1u8, 2].iter().all(|id| e.events().iter().rev().find(|ev| ev.id == *id && matches!(ev.kind, EventKind::GoalVelocity(_))).is_some_and(|ev| ev.kind == EventKind::GoalVelocity(0)))
+        };
         while std::time::Instant::now() < deadline && !(flag.load(Ordering::Relaxed) && zeroed(&emulator)) {
             emulator.serve_once(Duration::from_millis(2)).unwrap();
         }

@@ -2,8 +2,8 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use rivals_contract::{Agent, Command, MAX_MODULES, NONE_U16, Percept};
+use serde::{Deserialize, Serialize};
 
 use crate::PolicyError;
 use crate::control;
@@ -41,8 +41,7 @@ pub enum Policy {
 
 impl Policy {
     /// The policies' names on the command line (`alternate` takes its period separately).
-    pub const NAMES: &'static [&'static str] =
-        &["learn", "approach", "pass-left", "pass-right", "pass-random", "block-left", "block-right", "random", "schedule", "alternate", "still"];
+    pub const NAMES: &'static [&'static str] = &["learn", "approach", "pass-left", "pass-right", "pass-random", "block-left", "block-right", "random", "schedule", "alternate", "still"];
 
     /// The policy named `name` (one of [`Policy::NAMES`]); `period` is `alternate`'s.
     pub fn from_name(name: &str, period: u32) -> Option<Policy> {
@@ -152,7 +151,9 @@ fn percept_bytes(p: &Percept) -> Vec<u8> {
     for x in [p.trial, p.trial_frame, p.state_primitive, p.state_macro, p.visible as u32] {
         v.extend_from_slice(&x.to_le_bytes());
     }
-    for x in [f.ball_front_x, f.ball_front_y, f.opponent_front_x, f.opponent_front_y, f.ball_omni_angle, f.ball_omni_dist, f.opponent_omni_angle, f.receiver_left_omni_angle, f.receiver_right_omni_angle] {
+    for x in
+        [f.ball_front_x, f.ball_front_y, f.opponent_front_x, f.opponent_front_y, f.ball_omni_angle, f.ball_omni_dist, f.opponent_omni_angle, f.receiver_left_omni_angle, f.receiver_right_omni_angle]
+    {
         v.extend_from_slice(&x.to_bits().to_le_bytes());
     }
     v
@@ -174,7 +175,18 @@ impl Brain {
             _ => {}
         }
         let learner = if policy == Policy::Learn { learner } else { None };
-        Ok(Brain { agent, policy, learner, rng: ChaCha8Rng::seed_from_u64(seed), block_left: false, trial: 0, current: TrialRecord::default(), last: None, digest: 0xcbf29ce484222325, task: Task::default() })
+        Ok(Brain {
+            agent,
+            policy,
+            learner,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            block_left: false,
+            trial: 0,
+            current: TrialRecord::default(),
+            last: None,
+            digest: 0xcbf29ce484222325,
+            task: Task::default(),
+        })
     }
 
     /// This brain with `task`'s rewards and approach (the default task otherwise).
@@ -238,12 +250,7 @@ impl Brain {
             _ => false,
         };
         let modules = self.learner.as_ref().map_or(0, |l| l.system().config().max_modules);
-        self.current = TrialRecord {
-            trial,
-            blocked_left: self.policy.is_blocking().then_some(self.block_left),
-            module_frames: vec![0; modules],
-            ..TrialRecord::default()
-        };
+        self.current = TrialRecord { trial, blocked_left: self.policy.is_blocking().then_some(self.block_left), module_frames: vec![0; modules], ..TrialRecord::default() };
     }
 
     /// The trial ends with `outcome` (wire value): the learner gets its terminal reward.

@@ -26,11 +26,7 @@ pub const AIM_SECTOR: f32 = std::f32::consts::PI / 7.0;
 
 /// Angle from the ball to a receiver on the omni image, if both are seen.
 fn receiver_offset(f: &PerceptFeatures, visible: u16, left: bool) -> Option<f32> {
-    let (angle, flag) = if left {
-        (f.receiver_left_omni_angle, VIS_RECEIVER_LEFT_OMNI)
-    } else {
-        (f.receiver_right_omni_angle, VIS_RECEIVER_RIGHT_OMNI)
-    };
+    let (angle, flag) = if left { (f.receiver_left_omni_angle, VIS_RECEIVER_LEFT_OMNI) } else { (f.receiver_right_omni_angle, VIS_RECEIVER_RIGHT_OMNI) };
     (visible & flag != 0 && visible & VIS_BALL_OMNI != 0).then(|| wrap_angle(angle - f.ball_omni_angle))
 }
 
@@ -77,11 +73,7 @@ pub fn pass_to(f: &PerceptFeatures, visible: u16, left: bool) -> Velocity {
 /// Interceptor: stand between the ball and a receiver (`left = true`: the left one), facing the
 /// ball at a safe distance, so the pass way to that receiver is blocked.
 pub fn block(f: &PerceptFeatures, visible: u16, left: bool) -> Velocity {
-    let (angle, flag) = if left {
-        (f.receiver_left_omni_angle, VIS_RECEIVER_LEFT_OMNI)
-    } else {
-        (f.receiver_right_omni_angle, VIS_RECEIVER_RIGHT_OMNI)
-    };
+    let (angle, flag) = if left { (f.receiver_left_omni_angle, VIS_RECEIVER_LEFT_OMNI) } else { (f.receiver_right_omni_angle, VIS_RECEIVER_RIGHT_OMNI) };
     if visible & VIS_BALL_OMNI == 0 || visible & flag == 0 {
         return [0.0, 0.0, 1.5];
     }

@@ -117,7 +117,6 @@ impl Schema {
     }
 }
 
-
 impl Decoded {
     /// A header or payload value by name (first element).
     pub fn value(&self, name: &str) -> Option<Number> {

@@ -193,9 +193,7 @@ fn later_segments(path: &Path) -> Vec<(u32, PathBuf)> {
     let (Some(dir), Some(name)) = (path.parent(), path.file_name().and_then(|n| n.to_str())) else { return Vec::new() };
     let Some(stem) = name.strip_suffix(".mcap").filter(|s| !s.contains(crate::SEGMENT_INFIX)) else { return Vec::new() };
     let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
-    let mut found: Vec<(u32, PathBuf)> = std::fs::read_dir(dir)
-        .map(|d| d.flatten().filter_map(|e| Some((segment_trial(e.file_name().to_str()?, stem)?, e.path()))).collect())
-        .unwrap_or_default();
+    let mut found: Vec<(u32, PathBuf)> = std::fs::read_dir(dir).map(|d| d.flatten().filter_map(|e| Some((segment_trial(e.file_name().to_str()?, stem)?, e.path()))).collect()).unwrap_or_default();
     found.sort();
     found
 }

@@ -41,9 +41,15 @@ const BATCH_SPAN_NS: u64 = 50_000_000;
 /// One message of a batch: its stamp and where its bytes end in the batch's buffer.
 #[derive(Debug, Clone, Copy)]
 enum Item {
-    Sample { stamp: Stamp, end: usize },
+    Sample {
+        stamp: Stamp,
+        end: usize,
+    },
     /// A gap report (JSON bytes) at a receive time.
-    Gap { at_ns: u64, end: usize },
+    Gap {
+        at_ns: u64,
+        end: usize,
+    },
 }
 
 /// Messages in receive order with their bytes in one buffer.
@@ -137,7 +143,13 @@ impl Writer {
         let file = File::create(path).map_err(|source| RecordingError::Io { path: path.to_path_buf(), source })?;
         let compression = if compress { Some(mcap::Compression::Zstd) } else { None };
         // Small chunks: a killed recorder loses at most one chunk.
-        let options = mcap::WriteOptions::new().compression(compression).compression_threads(0).chunk_size(Some(1 << 20)).compression_level(1).profile("rivals").library(concat!("rivals-recording ", env!("CARGO_PKG_VERSION")));
+        let options = mcap::WriteOptions::new()
+            .compression(compression)
+            .compression_threads(0)
+            .chunk_size(Some(1 << 20))
+            .compression_level(1)
+            .profile("rivals")
+            .library(concat!("rivals-recording ", env!("CARGO_PKG_VERSION")));
         let mut w = options.create(BufWriter::new(file)).map_err(|e| mcap_err(path, e))?;
         let mut ids = Vec::new();
         for t in topics {
@@ -152,7 +164,9 @@ impl Writer {
         }
         // The channel ids that are delta-coded, each with its previous payload.
         let bases = topics.iter().zip(&ids).filter(|(t, _)| crate::delta_coded(t.type_name)).map(|(_, &id)| (id, Vec::new())).collect();
-        let gap_schema = w.add_schema("rivals/Gap", "jsonschema", br#"{"type":"object","properties":{"topic":{"type":"string"},"first_missing_seq":{"type":"integer"},"missing":{"type":"integer"}}}"#).map_err(|e| mcap_err(path, e))?;
+        let gap_schema = w
+            .add_schema("rivals/Gap", "jsonschema", br#"{"type":"object","properties":{"topic":{"type":"string"},"first_missing_seq":{"type":"integer"},"missing":{"type":"integer"}}}"#)
+            .map_err(|e| mcap_err(path, e))?;
         let gap_channel = w.add_channel(gap_schema, GAP_TOPIC, "json", &BTreeMap::new()).map_err(|e| mcap_err(path, e))?;
         // The two clocks together: log times are monotonic, this dates them.
         let realtime_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);

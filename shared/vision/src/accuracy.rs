@@ -29,10 +29,7 @@ pub struct Accuracy {
 pub fn random_scene(world: &mut World, rng: &mut ChaCha8Rng) {
     let c = world.config().clone();
     let (hx, hy) = (c.field_width / 2.0 - 0.2, c.field_length / 2.0 - 0.2);
-    let pose = |rng: &mut ChaCha8Rng| Pose {
-        p: Position::new(rng.random_range(-hx..hx), rng.random_range(-hy..hy)),
-        theta: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
-    };
+    let pose = |rng: &mut ChaCha8Rng| Pose { p: Position::new(rng.random_range(-hx..hx), rng.random_range(-hy..hy)), theta: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI) };
     let passer = pose(rng);
     let interceptor = pose(rng);
     let ball = if rng.random_bool(0.5) {

@@ -320,10 +320,13 @@ mod tests {
         let (front, omni) = (FrontCamera::default(), OmniCamera::default());
         let classes = [Class::Ball, Class::Passer, Class::Interceptor, Class::ReceiverLeft];
         let scene_at = |t: usize| -> Vec<Seen> {
-            (0..4).map(|k| {
-                let a = 0.37 * t as f64 + 1.7 * k as f64;
-                Seen { class: classes[k], local: Vec2::new(0.2 + 1.4 * (a.sin() + 1.0), 1.6 * (1.3 * a).cos()), size: 0.02 + 0.03 * k as f64 }
-            }).take(1 + t % 4).collect()
+            (0..4)
+                .map(|k| {
+                    let a = 0.37 * t as f64 + 1.7 * k as f64;
+                    Seen { class: classes[k], local: Vec2::new(0.2 + 1.4 * (a.sin() + 1.0), 1.6 * (1.3 * a).cos()), size: 0.02 + 0.03 * k as f64 }
+                })
+                .take(1 + t % 4)
+                .collect()
         };
         let fs = front.width as usize * front.height as usize * 3;
         let os = omni.size as usize * omni.size as usize * 3;

@@ -10,10 +10,10 @@ pub mod percept;
 pub mod segment;
 pub mod states;
 
-pub use config::{SceneConfig, SceneError};
-pub use percept::to_percept;
 pub use camera::{Class, Drawn, FrontCamera, OmniCamera, render_front, render_front_over, render_omni, render_omni_over, scene};
+pub use config::{SceneConfig, SceneError};
 pub use features::{Cameras, Features, opponent};
+pub use percept::to_percept;
 pub use states::{INTERCEPTOR_MACRO, PASSER_MACRO, PRIMITIVE, StateSpace, interceptor_macro, passer_macro, passer_primitive};
 
 /// The state indices of an agent's features: (primitive, macro). The interceptor has no

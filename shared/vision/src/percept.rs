@@ -1,9 +1,6 @@
 //! The wire percept of an agent's features: visibility flags, features and state indices.
 
-use rivals_contract::{
-    Agent, NO_STATE, Percept, PerceptFeatures, VIS_BALL_FRONT, VIS_BALL_OMNI, VIS_OPPONENT_FRONT, VIS_OPPONENT_OMNI,
-    VIS_RECEIVER_LEFT_OMNI, VIS_RECEIVER_RIGHT_OMNI,
-};
+use rivals_contract::{Agent, NO_STATE, Percept, PerceptFeatures, VIS_BALL_FRONT, VIS_BALL_OMNI, VIS_OPPONENT_FRONT, VIS_OPPONENT_OMNI, VIS_RECEIVER_LEFT_OMNI, VIS_RECEIVER_RIGHT_OMNI};
 use rivals_world::Robot;
 
 use crate::features::Features;
@@ -50,4 +47,3 @@ pub fn to_percept(agent: Agent, trial: u32, trial_frame: u32, f: &Features) -> P
         },
     }
 }
-

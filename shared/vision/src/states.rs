@@ -88,35 +88,19 @@ fn ball_image_bins(f: &Features, n: u32) -> (u32, u32) {
 /// The passer's primitive state (61952).
 pub fn passer_primitive(f: &Features) -> u32 {
     let (bx, by) = ball_image_bins(f, 11);
-    PRIMITIVE.encode(&[
-        bx,
-        by,
-        angle_bin(f.angle_from_ball(f.opponent_omni), 8),
-        angle_bin(f.angle_from_ball(f.receiver_left_omni), 8),
-        angle_bin(f.angle_from_ball(f.receiver_right_omni), 8),
-    ])
+    PRIMITIVE.encode(&[bx, by, angle_bin(f.angle_from_ball(f.opponent_omni), 8), angle_bin(f.angle_from_ball(f.receiver_left_omni), 8), angle_bin(f.angle_from_ball(f.receiver_right_omni), 8)])
 }
 
 /// The passer's macro-action state (3773).
 pub fn passer_macro(f: &Features) -> u32 {
     let (_, by) = ball_image_bins(f, 11);
-    PASSER_MACRO.encode(&[
-        by,
-        angle_bin(f.angle_from_ball(f.opponent_omni), 7),
-        angle_bin(f.angle_from_ball(f.receiver_left_omni), 7),
-        angle_bin(f.angle_from_ball(f.receiver_right_omni), 7),
-    ])
+    PASSER_MACRO.encode(&[by, angle_bin(f.angle_from_ball(f.opponent_omni), 7), angle_bin(f.angle_from_ball(f.receiver_left_omni), 7), angle_bin(f.angle_from_ball(f.receiver_right_omni), 7)])
 }
 
 /// The interceptor's macro-action state (2695); the opponent is the passer.
 pub fn interceptor_macro(f: &Features) -> u32 {
     let py = f.opponent_front.map_or(0, |(_, y)| image_bin(y, 11));
-    INTERCEPTOR_MACRO.encode(&[
-        py,
-        angle_bin(f.angle_from_ball(f.opponent_omni), 5),
-        angle_bin(f.angle_from_ball(f.receiver_left_omni), 7),
-        angle_bin(f.angle_from_ball(f.receiver_right_omni), 7),
-    ])
+    INTERCEPTOR_MACRO.encode(&[py, angle_bin(f.angle_from_ball(f.opponent_omni), 5), angle_bin(f.angle_from_ball(f.receiver_left_omni), 7), angle_bin(f.angle_from_ball(f.receiver_right_omni), 7)])
 }
 
 #[cfg(test)]

@@ -150,11 +150,7 @@ impl WorldConfig {
             return Err(bad("position_jitter / heading_jitter", "must be >= 0"));
         }
         let inside = |p: [f64; 2], f: &'static str| {
-            if p[0].abs() <= self.field_width / 2.0 && p[1].abs() <= self.field_length / 2.0 {
-                Ok(())
-            } else {
-                Err(bad(f, format!("({}, {}) is outside the field", p[0], p[1])))
-            }
+            if p[0].abs() <= self.field_width / 2.0 && p[1].abs() <= self.field_length / 2.0 { Ok(()) } else { Err(bad(f, format!("({}, {}) is outside the field", p[0], p[1]))) }
         };
         inside([self.passer_start[0], self.passer_start[1]], "passer_start")?;
         inside(self.ball_start, "ball_start")?;

@@ -16,4 +16,4 @@ mod sim;
 
 pub use config::{ConfigError, PassSuccess, WorldConfig};
 pub use geometry::{Pose, Position, Vec2, angle_of, unit, wrap_angle};
-pub use sim::{Outcome, Robot, StepResult, World, primitive_action, PRIMITIVE_ACTIONS};
+pub use sim::{Outcome, PRIMITIVE_ACTIONS, Robot, StepResult, World, primitive_action};

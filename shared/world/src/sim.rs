@@ -80,17 +80,8 @@ impl World {
     /// A world seeded with `seed`; call [`World::start_trial`] before stepping.
     pub fn new(config: WorldConfig, seed: u64) -> Result<World, ConfigError> {
         config.validate()?;
-        let mut w = World {
-            config,
-            seed,
-            rng: ChaCha8Rng::seed_from_u64(seed),
-            robots: [Pose::default(); 4],
-            ball: Position::origin(),
-            ball_vel: Vec2::zeros(),
-            trial: 0,
-            frame: 0,
-            passer_kicked: false,
-        };
+        let mut w =
+            World { config, seed, rng: ChaCha8Rng::seed_from_u64(seed), robots: [Pose::default(); 4], ball: Position::origin(), ball_vel: Vec2::zeros(), trial: 0, frame: 0, passer_kicked: false };
         w.place();
         Ok(w)
     }
@@ -153,18 +144,11 @@ impl World {
         let c = self.config.clone();
         let pj = c.position_jitter;
         let hj = c.heading_jitter;
-        let pose = |p: [f64; 3], w: &mut World| Pose {
-            p: Position::new(p[0] + w.jitter(pj), p[1] + w.jitter(pj)),
-            theta: wrap_angle(p[2] + w.jitter(hj)),
-        };
+        let pose = |p: [f64; 3], w: &mut World| Pose { p: Position::new(p[0] + w.jitter(pj), p[1] + w.jitter(pj)), theta: wrap_angle(p[2] + w.jitter(hj)) };
         let passer = pose(c.passer_start, self);
         let interceptor = pose(c.interceptor_start, self);
-        self.robots = [
-            passer,
-            interceptor,
-            Pose::new(c.receiver_left[0], c.receiver_left[1], -std::f64::consts::FRAC_PI_2),
-            Pose::new(c.receiver_right[0], c.receiver_right[1], -std::f64::consts::FRAC_PI_2),
-        ];
+        self.robots =
+            [passer, interceptor, Pose::new(c.receiver_left[0], c.receiver_left[1], -std::f64::consts::FRAC_PI_2), Pose::new(c.receiver_right[0], c.receiver_right[1], -std::f64::consts::FRAC_PI_2)];
         self.ball = Position::new(c.ball_start[0] + self.jitter(pj), c.ball_start[1] + self.jitter(pj));
         self.ball_vel = Vec2::zeros();
     }
@@ -308,8 +292,7 @@ mod tests {
 
     #[test]
     fn primitive_actions_cover_the_27_combinations() {
-        let all: std::collections::HashSet<[i64; 3]> =
-            (0..PRIMITIVE_ACTIONS).map(|a| primitive_action(a).map(|v| v as i64)).collect();
+        let all: std::collections::HashSet<[i64; 3]> = (0..PRIMITIVE_ACTIONS).map(|a| primitive_action(a).map(|v| v as i64)).collect();
         assert_eq!(all.len(), 27);
         assert_eq!(primitive_action(13), [0.0, 0.0, 0.0]);
     }

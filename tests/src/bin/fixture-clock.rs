@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use clap::Parser;
-use rivals_bus::{Bus, ClockMode, RunContext, Settings, Wake, Waiter, waitset};
+use rivals_bus::{Bus, ClockMode, RunContext, Settings, Waiter, Wake, waitset};
 use rivals_node::stats::DeadlineStats;
 use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 

@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use clap::Parser;
-use rivals_bus::{Bus, RunContext, Wake, Waiter, waitset};
+use rivals_bus::{Bus, RunContext, Waiter, Wake, waitset};
 use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
 
 #[derive(Parser)]

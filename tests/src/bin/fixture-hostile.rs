@@ -13,7 +13,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use rivals_bus::{Bus, RunContext, RunnerArgs, Wake, Waiter, waitset};
+use rivals_bus::{Bus, RunContext, RunnerArgs, Waiter, Wake, waitset};
 use rivals_contract::{Agent, Command, Percept, topics};
 use rivals_node::{Ended, Flow, Io, Kind, Node, NodeError, Output, Ports, Settings};
 use rivals_nodes::{AgentNode, AgentOptions, PerceptionNode};
