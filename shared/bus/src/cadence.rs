@@ -50,7 +50,8 @@ pub struct Cadence {
     live: Cell<bool>,
 }
 
-fn nanos(d: Duration) -> u64 {
+/// `d` in nanoseconds (saturating).
+pub(crate) fn nanos(d: Duration) -> u64 {
     u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
 
@@ -105,9 +106,9 @@ impl Cadence {
         self.live.get().then(|| (self.boundary(now_ns) + self.period_ns - self.lead_ns).max(now_ns))
     }
 
-    /// How long before a tick a realtime source polls for it.
-    pub fn lead(&self) -> Duration {
-        Duration::from_nanos(self.lead_ns)
+    /// When a realtime source starts polling for its tick at `tick_ns`: `lead` before it.
+    pub fn tick_poll_from(&self, tick_ns: u64) -> u64 {
+        tick_ns.saturating_sub(self.lead_ns)
     }
 }
 
@@ -176,6 +177,6 @@ mod tests {
         c.data(EPOCH + 5 * MS + 100 * US);
         assert_eq!(c.poll_until(EPOCH + 5 * MS + 200 * US), Some(EPOCH + 5 * MS + 350 * US));
         assert_eq!(c.poll_until(EPOCH + 5 * MS + 950 * US), Some(EPOCH + 6 * MS + 250 * US));
-        assert_eq!(c.lead(), Duration::from_micros(100));
+        assert_eq!(c.tick_poll_from(EPOCH + 6 * MS), EPOCH + 5 * MS + 900 * US);
     }
 }

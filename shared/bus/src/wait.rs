@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 
-use crate::cadence::Cadence;
+use crate::cadence::{Cadence, nanos};
 use crate::error::BusError;
 use crate::ports::Waitable;
 
@@ -197,15 +197,21 @@ impl<'a> Waiter<'a> {
         ready
     }
 
-    /// Polls, yielding, until data (or for a clock, its tick) or `until_ns`. True if it came.
-    fn poll_until(&self, until_ns: u64) -> bool {
+    /// Polls until data (for a clock: its tick) or `until_ns`, yielding the CPU or spinning
+    /// between polls. True if it came. The clock is read every few polls: a poll finds data
+    /// sooner when it is all it does.
+    fn poll(&self, until_ns: u64, yielding: bool) -> bool {
         let clocked = self.ticks.is_some();
         loop {
             for _ in 0..POLLS_PER_CLOCK_READ {
                 if !clocked && self.any_ready() {
                     return true;
                 }
-                std::thread::yield_now();
+                if yielding {
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
             }
             let now = rivals_contract::monotonic_ns();
             if clocked && self.ticks.as_ref().is_some_and(|t| now >= t.next_ns()) {
@@ -222,11 +228,10 @@ impl<'a> Waiter<'a> {
     fn poll_ahead(&self, now_ns: u64, deadline_ns: u64) -> Option<bool> {
         let c = self.cadence.as_ref()?;
         if let Some(t) = &self.ticks {
-            let lead = u64::try_from(c.lead().as_nanos()).unwrap_or(u64::MAX);
-            return (now_ns.saturating_add(lead) >= t.next_ns()).then(|| self.poll_until(t.next_ns()));
+            return (now_ns >= c.tick_poll_from(t.next_ns())).then(|| self.poll(t.next_ns(), true));
         }
         let window_end = c.poll_until(now_ns)?;
-        let came = self.poll_until(window_end.min(deadline_ns));
+        let came = self.poll(window_end.min(deadline_ns), true);
         if !came && window_end <= deadline_ns {
             c.closed(rivals_contract::monotonic_ns());
         }
@@ -237,7 +242,7 @@ impl<'a> Waiter<'a> {
     fn until_next_poll(&self, now_ns: u64) -> Option<Duration> {
         let c = self.cadence.as_ref()?;
         let open = match &self.ticks {
-            Some(t) => t.next_ns().saturating_sub(u64::try_from(c.lead().as_nanos()).unwrap_or(u64::MAX)),
+            Some(t) => c.tick_poll_from(t.next_ns()),
             None => c.next_open(now_ns)?,
         };
         Some(Duration::from_nanos(open.saturating_sub(now_ns)))
@@ -258,30 +263,14 @@ impl<'a> Waiter<'a> {
         if !clocked && self.any_ready() {
             return Ok(Wake::Data);
         }
-        if !clocked && !self.spin.is_zero() {
-            let spin_end = Instant::now() + self.spin.min(timeout);
-            // The clock is read every few polls: a poll finds data sooner when it is all it does.
-            loop {
-                for _ in 0..POLLS_PER_CLOCK_READ {
-                    if self.any_ready() {
-                        return Ok(Wake::Data);
-                    }
-                    if self.yielding {
-                        std::thread::yield_now();
-                    } else {
-                        std::hint::spin_loop();
-                    }
-                }
-                if Instant::now() >= spin_end {
-                    break;
-                }
-            }
+        if !clocked && !self.spin.is_zero() && self.poll(rivals_contract::monotonic_ns().saturating_add(nanos(self.spin.min(timeout))), self.yielding) {
+            return Ok(Wake::Data);
         }
         if let Some(t) = &self.ticks {
             t.skip_passed(rivals_contract::monotonic_ns());
         }
         let deadline = Instant::now() + timeout;
-        let deadline_ns = rivals_contract::monotonic_ns().saturating_add(u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX));
+        let deadline_ns = rivals_contract::monotonic_ns().saturating_add(nanos(timeout));
         loop {
             crate::health::beat();
             if self.ticked() {

@@ -3,6 +3,7 @@
 //! in-process [`pipeline`] wires the same types over memory. Nothing here knows of IPC.
 
 pub mod agent;
+pub mod agent_args;
 mod boundary;
 pub mod camera;
 pub mod camera_args;
@@ -16,6 +17,7 @@ pub mod replay;
 pub mod sim;
 
 pub use agent::{AgentNode, AgentOptions};
+pub use agent_args::AgentArgs;
 pub use camera::{CameraInput, CameraNode, CameraOptions, CameraSetup, GeometrySpec};
 pub use camera_args::CameraArgs;
 pub use logger::{LoggerNode, LoggerOptions};
