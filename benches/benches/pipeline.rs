@@ -185,7 +185,7 @@ fn main() {
             "realtime at 30 Hz with everything on: learning, the recorder of every service (launch/record.toml), `rivals hz` watching camera/passer/omni live; {realtime_frames} frames ({:.0} s)",
             realtime_frames as f64 / 30.0
         );
-        let frames_arg = format!("process.sim.args=[\"--frames\", \"{realtime_frames}\"]");
+        let frames_arg = format!("args.frames={realtime_frames}");
         let (line, _, breakdown) = launch_file(&runs, "record.toml", &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg], Some("camera/passer/omni"));
         println!("  [sim] {line}");
         for l in &breakdown {

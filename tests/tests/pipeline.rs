@@ -120,19 +120,19 @@ fn check_takes_the_whole_launch_directory() {
     assert!(String::from_utf8_lossy(&out.stdout).contains(": ok") && String::from_utf8_lossy(&out.stderr).contains("unknown field `sped`"));
 }
 
-/// `record.toml` is the main job plus the recorder: its other processes are `sim.toml`'s, field
-/// for field, so the recorder's measured cost is against the same graph.
+/// `record.toml` is the main job plus the recorder: it includes `sim.toml` and adds only the
+/// logger (a process named as one of `sim.toml`'s would be merged into it key by key), so the
+/// recorder's measured cost is against the same graph.
 #[test]
 fn the_recording_launch_file_is_the_main_job_plus_a_logger() {
-    let processes = |name: &str| -> Vec<toml::Value> {
-        let text = std::fs::read_to_string(launch_file(name)).unwrap();
-        let value: toml::Value = toml::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
-        value["process"].as_array().unwrap_or_else(|| panic!("{name}: no [[process]]")).clone()
-    };
-    let (main, mut record) = (processes("sim.toml"), processes("record.toml"));
-    let logger = record.iter().position(|p| p["exe"].as_str() == Some("rivals-logger")).expect("record.toml has a logger");
-    record.remove(logger);
-    assert_eq!(record, main, "record.toml's processes other than the logger differ from sim.toml's");
+    let text = std::fs::read_to_string(launch_file("record.toml")).unwrap();
+    let value: toml::Value = toml::from_str(&text).unwrap();
+    let include: Vec<&str> = value["include"].as_array().expect("record.toml includes the main job").iter().filter_map(|v| v.as_str()).collect();
+    assert_eq!(include, ["sim.toml"]);
+    let processes = value["process"].as_array().expect("record.toml adds a process");
+    let names: Vec<&str> = processes.iter().filter_map(|p| p["name"].as_str()).collect();
+    assert_eq!(names, ["logger"], "record.toml adds the logger and nothing else");
+    assert_eq!(processes[0]["exe"].as_str(), Some("rivals-logger"));
 }
 
 #[test]
@@ -158,7 +158,7 @@ fn a_run_whose_learner_never_received_a_percept_fails() {
     let file = s.write("starved.toml", &graph);
     let id = unique_run_id("starved");
     let out =
-        rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet", "--set", "run.mode=\"realtime\"", "--set", "run.rate_hz=200.0", "--set", "process.sim.args=[\"--frames\", \"40\"]"]);
+        rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet", "--set", "run.mode=\"realtime\"", "--set", "run.rate_hz=200.0", "--set", "args.frames=40"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("process \"interceptor\" never received a sample on its input \"percept/interceptor\""), "{stderr}");

@@ -1,5 +1,6 @@
 //! The whole lockstep pipeline in one process with no IPC: the same node types as the
-//! multi-process run (sim, perception, passer, interceptor) wired over memory by
+//! multi-process main job (`launch/sim.toml`: the sim drawing the interceptor's cameras, a
+//! renderer drawing the passer's, perception, passer, interceptor) wired over memory by
 //! [`rivals_node::local::Local`]. A lockstep multi-process run and an in-process run of the same
 //! config and seed give the same trials and the same agent digests (checked by
 //! `tests/tests/pipeline.rs`); the benchmark `benches/benches/pipeline.rs` uses it as the floor.
@@ -12,6 +13,7 @@ use rivals_vision::SceneConfig;
 
 use crate::agent::AgentNode;
 use crate::perception::PerceptionNode;
+use crate::render::RenderNode;
 use crate::sim::{SimNode, SimOptions};
 
 /// One finished trial: its outcome and both agents' records.
@@ -48,7 +50,8 @@ impl Pipeline {
         cfg.validate().map_err(NodeError::logic)?;
         let settings = Settings { run_id: "in-process".into(), seed, trials, ..Settings::default() };
         let mut graph = Local::new(settings);
-        let sim = graph.add(SimNode::new(cfg.clone(), SimOptions::default()))?;
+        let sim = graph.add(SimNode::new(cfg.clone(), SimOptions { render: vec![Agent::Interceptor], ..SimOptions::default() }))?;
+        graph.add(RenderNode::new(cfg.clone(), &[Agent::Passer])?)?;
         graph.add(PerceptionNode::new(cfg))?;
         let agents = [graph.add(AgentNode::with_brain(passer))?, graph.add(AgentNode::with_brain(interceptor))?];
         Ok(Pipeline { graph, sim, agents })
@@ -82,7 +85,7 @@ impl Pipeline {
         self.sim().frames()
     }
 
-    /// Each node's name and step time so far (sim, perception, passer, interceptor): the floor's
+    /// Each node's name and step time so far (sim, render, perception, passer, interceptor): the floor's
     /// compute per stage.
     pub fn step_times(&self) -> Vec<(String, rivals_node::local::StepTime)> {
         self.graph.step_times()

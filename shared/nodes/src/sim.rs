@@ -1,20 +1,22 @@
 //! The world simulator as a source node: each step takes both agents' commands of the frame it
 //! published last, steps the world, announces trial ends and starts, and publishes the next
-//! frame: each agent's front and omni camera frames (rendered straight into the loaned
-//! samples) and the ground truth.
+//! frame: the ground truth, and the front and omni camera frames (rendered straight into the
+//! loaned samples) of the agents it draws itself ([`SimOptions::render`]; the others' come from
+//! [`crate::RenderNode`]s).
 
 use std::time::Instant;
 
-use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Command, GroundTruth, Outcome, TrialEvent, TrialEventKind, monotonic_ns, topics};
+use rivals_contract::{Agent, Command, GroundTruth, Outcome, TrialEvent, TrialEventKind, topics};
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Kind, Node, NodeError, Output, Ports, Settings};
-use rivals_vision::{Drawn, SceneConfig, render_front_over, render_omni_over, robot, scene};
+use rivals_vision::SceneConfig;
 use rivals_world::World;
 use serde::{Deserialize, Serialize};
 
 use crate::boundary::Boundaries;
+use crate::render::{Cameras, ground_truth};
 
 /// What the simulator is told besides the run's settings.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SimOptions {
     /// Trials (default: the run's).
     pub trials: Option<u32>,
@@ -22,6 +24,15 @@ pub struct SimOptions {
     pub seed: Option<u64>,
     /// Stop after this many frames, cutting the trial in progress (0 = no limit).
     pub frames: u64,
+    /// The agents whose cameras the simulator draws itself (default: both). The others'
+    /// frames are drawn from the ground truth by [`crate::RenderNode`]s.
+    pub render: Vec<Agent>,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions { trials: None, seed: None, frames: 0, render: Agent::ALL.to_vec() }
+    }
 }
 
 /// What the simulator keeps at a trial boundary: with per-trial seeding the world needs only
@@ -44,7 +55,7 @@ const STATE_VERSION: u32 = 1;
 /// The simulator node.
 pub struct SimNode {
     ports: Ports,
-    cameras: Vec<(Agent, CameraKind, Output<CameraFrame>)>,
+    cameras: Cameras,
     truth: Output<GroundTruth>,
     events: Output<TrialEvent>,
     commands: [Input<Command>; 2],
@@ -63,10 +74,6 @@ pub struct SimNode {
     boundaries: Option<Boundaries>,
     /// The frame to publish first (a resumed run starts mid-way).
     first_frame: u64,
-    /// What was drawn into each loaned slot, by camera and slot address: a publisher's slots
-    /// are reused, and a slot that holds this camera's earlier render is redrawn only where
-    /// discs were and are (the same bytes as a full render; a slot not seen yet is drawn whole).
-    drawn: std::collections::HashMap<(usize, usize), Drawn>,
 }
 
 fn velocity(c: &Command) -> [f64; 3] {
@@ -85,12 +92,7 @@ impl SimNode {
     /// A simulator of the scene `cfg`.
     pub fn new(cfg: SceneConfig, options: SimOptions) -> SimNode {
         let mut ports = Ports::new();
-        let mut cameras = Vec::new();
-        for a in Agent::ALL {
-            for c in CameraKind::ALL {
-                cameras.push((*a, *c, ports.output(&topics::camera(*a, *c))));
-            }
-        }
+        let cameras = Cameras::declare(&mut ports, &options.render);
         let truth = ports.output(&topics::GROUND_TRUTH);
         let events = ports.output(&topics::TRIAL_EVENTS);
         let commands = [ports.barrier(&topics::COMMAND_PASSER), ports.barrier(&topics::COMMAND_INTERCEPTOR)];
@@ -113,7 +115,6 @@ impl SimNode {
             started: None,
             boundaries: None,
             first_frame: 0,
-            drawn: std::collections::HashMap::new(),
         }
     }
 
@@ -147,33 +148,13 @@ impl SimNode {
         io.send(self.events, frame, None, e)
     }
 
+    /// Publishes frame `frame`: the ground truth first (the renderers of other processes start
+    /// on it), then the camera frames this process draws, from that same ground truth.
     fn publish_frame<I: Io>(&mut self, io: &mut I, frame: u64) -> Result<(), NodeError> {
         let world = self.world.as_ref().ok_or_else(|| NodeError::logic("the simulator was not started"))?;
-        let drawn = &mut self.drawn;
-        for (index, (agent, kind, out)) in self.cameras.iter().enumerate() {
-            let seen = scene(world, robot(*agent));
-            let (cams, agent, kind) = (&self.cfg.cameras, *agent, *kind);
-            let (width, height) = match kind {
-                CameraKind::Front => (cams.front.width, cams.front.height),
-                CameraKind::Omni => (cams.omni.size, cams.omni.size),
-            };
-            io.send_with(*out, frame, None, |slot| {
-                let key = (index, std::ptr::from_ref(&*slot) as usize);
-                let image = slot.set_meta(CameraFrameMeta { agent, camera: kind, width, height, capture_ns: monotonic_ns() }).map_err(NodeError::logic)?;
-                let previous = drawn.get(&key);
-                let now = match kind {
-                    CameraKind::Front => render_front_over(&cams.front, &seen, image, previous),
-                    CameraKind::Omni => render_omni_over(&cams.omni, &seen, image, previous),
-                };
-                drawn.insert(key, now);
-                Ok(())
-            })?;
-        }
-        let p = world.poses();
-        let pose = |i: usize| [p[i].p.x as f32, p[i].p.y as f32, p[i].theta as f32];
-        let (b, v) = (world.ball(), world.ball_velocity());
-        let truth = GroundTruth { trial: world.trial(), trial_frame: world.frame(), ball: [b.x as f32, b.y as f32, v.x as f32, v.y as f32], robots: [pose(0), pose(1), pose(2), pose(3)] };
-        io.send(self.truth, frame, None, truth)
+        let truth = ground_truth(world);
+        io.send(self.truth, frame, None, truth)?;
+        self.cameras.publish(io, &self.cfg, frame, None, &truth)
     }
 
     fn end_run<I: Io>(&mut self, io: &mut I, frame: u64) -> Result<Flow, NodeError> {

@@ -10,7 +10,7 @@
 use nalgebra::{IsometryMatrix3, Matrix3, Point3, Rotation3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use rivals_world::{Pose, Robot, Vec2, World};
+use rivals_world::{Pose, Position, Robot, Vec2, World, WorldConfig};
 
 /// RGB of the field.
 pub const FIELD: [u8; 3] = [30, 110, 40];
@@ -190,14 +190,19 @@ pub struct Seen {
 
 /// The objects around `viewer` (every robot but itself, and the ball), farthest first.
 pub fn scene(world: &World, viewer: Robot) -> Vec<Seen> {
-    let me: Pose = world.pose(viewer);
-    let c = world.config();
+    scene_at(world.poses(), world.ball(), world.config(), viewer)
+}
+
+/// [`scene`] of a world given by its robots' poses (in [`Robot`] order) and its ball: what a
+/// renderer that is told the ground truth, not handed the world, draws.
+pub fn scene_at(poses: &[Pose; 4], ball: Position, config: &WorldConfig, viewer: Robot) -> Vec<Seen> {
+    let me = poses[viewer as usize];
     let mut seen: Vec<Seen> = [Robot::Passer, Robot::Interceptor, Robot::ReceiverLeft, Robot::ReceiverRight]
         .into_iter()
         .filter(|r| *r != viewer)
-        .map(|r| Seen { class: Class::of_robot(r), local: me.to_local(world.pose(r).p), size: c.robot_radius * MARKER_FRACTION })
+        .map(|r| Seen { class: Class::of_robot(r), local: me.to_local(poses[r as usize].p), size: config.robot_radius * MARKER_FRACTION })
         .collect();
-    seen.push(Seen { class: Class::Ball, local: me.to_local(world.ball()), size: c.ball_radius });
+    seen.push(Seen { class: Class::Ball, local: me.to_local(ball), size: config.ball_radius });
     seen.sort_by(|a, b| b.local.norm().total_cmp(&a.local.norm()));
     seen
 }

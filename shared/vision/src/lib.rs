@@ -10,7 +10,7 @@ pub mod percept;
 pub mod segment;
 pub mod states;
 
-pub use camera::{Class, Drawn, FrontCamera, OmniCamera, render_front, render_front_over, render_omni, render_omni_over, scene};
+pub use camera::{Class, Drawn, FrontCamera, OmniCamera, render_front, render_front_over, render_omni, render_omni_over, scene, scene_at};
 pub use config::{SceneConfig, SceneError};
 pub use features::{Cameras, Features, opponent};
 pub use percept::to_percept;
