@@ -56,11 +56,17 @@ fn floor_breakdown(times: &[(String, StepTime)], frames: u64, seconds: f64) -> V
 /// Where each process's wall time went in a run (`stats/<process>.toml`): its steps (and per
 /// frame of the run, to set against the floor's), its waits, the rest, and its wake-up latency.
 fn breakdown(run: &Path) -> Vec<String> {
-    let reports: Vec<(&str, rivals_node::stats::NodeReport)> = ["sim", "perception", "perception-passer", "perception-interceptor", "passer", "interceptor"]
+    // Every process that wrote a report, the sim first, the others by name.
+    let mut processes: Vec<String> = std::fs::read_dir(run.join("stats"))
+        .map(|dir| dir.filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(str::to_string)).collect())
+        .unwrap_or_default();
+    processes.sort_by_key(|p| (p != "sim", p.clone()));
+    let reports: Vec<(String, rivals_node::stats::NodeReport)> = processes
         .into_iter()
         .filter_map(|process| {
-            let text = std::fs::read_to_string(rivals_node::stats::NodeReport::path(run, process)).ok()?;
-            Some((process, toml::from_str(&text).ok()?))
+            let text = std::fs::read_to_string(rivals_node::stats::NodeReport::path(run, &process)).ok()?;
+            let report = toml::from_str(&text).ok()?;
+            Some((process, report))
         })
         .collect();
     // The source's frames: a reactive node publishes no frame numbers of its own.
@@ -72,7 +78,7 @@ fn breakdown(run: &Path) -> Vec<String> {
         let pct = |x: f64| 100.0 * x / r.wall_s.max(1e-9);
         let wake = wake.map_or("-".to_string(), |w| format!("p50 {:.0} us, p99 {:.0} us", w.p50_us, w.p99_us));
         lines.push(format!(
-            "{process:<12} steps {:>7.1} s ({:>4.1} %, {:>6.1} us each, {:>5.1} us per frame)  waits {:>6.1} s ({:>4.1} %)  other {:>5.1} s  wake-up {wake}",
+            "{process:<22} steps {:>7.1} s ({:>4.1} %, {:>6.1} us each, {:>5.1} us per frame)  waits {:>6.1} s ({:>4.1} %)  other {:>5.1} s  wake-up {wake}",
             t.step_s,
             pct(t.step_s),
             1e6 * t.step_s / t.steps.max(1) as f64,
