@@ -110,13 +110,15 @@ fn main() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/");
     let trials_set = format!("run.trials={trials}");
     println!("recorder cost, lockstep main-job pipeline, {trials} trials, seed 1");
+    let small_services = "process.logger.args=[\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"]".to_string();
     let cases = [
         ("every service, zstd chunks", vec![trials_set.clone()]),
         ("every service, uncompressed", vec![trials_set.clone(), "process.logger.args=[\"--no-compression\"]".into()]),
         (
             "all but camera frames, zstd",
-            vec![trials_set.clone(), "process.logger.args=[\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"]".into()],
+            vec![trials_set.clone(), small_services.clone()],
         ),
+        ("all but camera frames, zstd, recorder at nice 19", vec![trials_set.clone(), small_services.clone(), "process.logger.nice=19".into()]),
     ];
     // Rounds alternate the plain run and every case; medians are compared (the machine's
     // run-to-run noise is about +-10 %).

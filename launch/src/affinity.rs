@@ -1,4 +1,5 @@
-//! CPU affinity of a launched process: `cpus = [..]` in its launch-file entry.
+//! Where and how eagerly a launched process runs: `cpus = [..]` (its CPU affinity) and
+//! `nice = N` (its scheduling niceness) in its launch-file entry, both set between fork and exec.
 //!
 //! On two cores, a process that reads camera frames another core has just drawn pays for
 //! moving every drawn cache line across; pinning each robot's render and perception to one core
@@ -48,6 +49,27 @@ pub fn pin(cmd: &mut Command, cpus: &[usize]) {
     }
 }
 
+/// The niceness a launch file may give (the kernel's range).
+pub const NICE_RANGE: std::ops::RangeInclusive<i32> = -20..=19;
+
+/// Gives the child `cmd` starts the niceness `nice`, between fork and exec (nothing for 0). A
+/// niceness below the launcher's needs privileges: the start then fails with the OS error.
+pub fn nice(cmd: &mut Command, nice: i32) {
+    if nice == 0 {
+        return;
+    }
+    // SAFETY: setpriority is async-signal-safe. PRIO_PROCESS with 0 is the calling thread,
+    // the child's only thread before exec; threads it starts later inherit the value.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::setpriority(libc::PRIO_PROCESS, 0, nice) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -69,6 +91,25 @@ mod tests {
         let all = allowed();
         if all.len() > 1 {
             assert_ne!(text.split(':').nth(1).map(str::trim), Some(first.to_string().as_str()), "no cpus: not pinned ({text})");
+        }
+    }
+
+    /// The child really runs at the niceness asked for: field 19 of its `/proc/self/stat`.
+    #[test]
+    fn a_niced_child_runs_at_the_niceness_asked_for() {
+        let niceness = |n: i32| {
+            let mut cmd = Command::new("cat");
+            cmd.arg("/proc/self/stat");
+            nice(&mut cmd, n);
+            let out = String::from_utf8(cmd.output().expect("run cat").stdout).unwrap();
+            // The fields after the command name in parentheses; niceness is field 19 overall.
+            out.rsplit(')').next().unwrap().split_whitespace().nth(16).unwrap().parse::<i32>().unwrap()
+        };
+        let own = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+        assert_eq!(niceness(0), own);
+        assert_eq!(niceness(19), 19);
+        if own <= 7 {
+            assert_eq!(niceness(7), 7);
         }
     }
 

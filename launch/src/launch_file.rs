@@ -130,6 +130,10 @@ fn default_backoff() -> u64 {
 
 /// Heartbeats move at least every 50 ms, also while a process waits; 10 s without one is a
 /// process that no longer runs, not a slow one.
+fn is_zero(n: &i32) -> bool {
+    *n == 0
+}
+
 fn default_health_timeout() -> f64 {
     10.0
 }
@@ -198,6 +202,11 @@ pub struct ProcessSpec {
     /// the launcher's own affinity lacks are dropped with a warning ([`crate::affinity`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cpus: Vec<usize>,
+    /// Scheduling niceness, -20 (eager) to 19 (takes only what the others leave); set between
+    /// fork and exec, so every thread of the process inherits it. Below 0 needs privileges.
+    /// A recorder of small samples at 19 costs the lockstep run less.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub nice: i32,
     /// Topics published (default: asked from `exe --ports`).
     pub publishes: Option<Vec<Spanned<String>>>,
     /// Topics subscribed (default: asked from `exe --ports`).
@@ -221,6 +230,7 @@ impl ProcessSpec {
             ends_run: false,
             stop_last: false,
             cpus: Vec::new(),
+            nice: 0,
             publishes: None,
             subscribes: None,
         }
@@ -438,6 +448,9 @@ fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, ove
         }
         if let Some(c) = p.cpus.iter().find(|&&c| c > crate::affinity::MAX_CPU) {
             return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: cpus: {c} is not a CPU number (0 to {})", crate::affinity::MAX_CPU)));
+        }
+        if !(crate::affinity::NICE_RANGE).contains(&p.nice) {
+            return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: nice = {}: must be -20 to 19", p.nice)));
         }
         if let Some(g) = p.restart_group.as_deref().filter(|g| g.is_empty()) {
             return Err(src.error_at(span_of(i, |p| p.name.span()), format!("process {name:?}: restart_group = {g:?}: name the group")));

@@ -414,6 +414,7 @@ fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io:
         crate::console::eline(&format!("[rivals] {name}: cpus {missing:?} are not available here; pinned to {cpus:?}{}", if cpus.is_empty() { " (not pinned)" } else { "" }));
     }
     crate::affinity::pin(&mut cmd, &cpus);
+    crate::affinity::nice(&mut cmd, spec.nice);
     let launcher = std::process::id() as libc::pid_t;
     // SAFETY: only async-signal-safe calls between fork and exec.
     unsafe {

@@ -28,6 +28,12 @@ fn cpus_that_are_not_cpu_numbers() {
 }
 
 #[test]
+fn a_niceness_out_of_the_kernels_range() {
+    check(&format!("{OK_HEAD}nice = 20\n"), &["bad.toml:5:8", "process \"clock\": nice = 20: must be -20 to 19"]);
+    check(&format!("{OK_HEAD}nice = \"low\"\n"), &["bad.toml:7"]);
+}
+
+#[test]
 fn unknown_run_key() {
     check("[run]\nmode = \"lockstep\"\nsped = 3\n", &["bad.toml:3:1", "unknown field `sped`"]);
 }
