@@ -8,6 +8,7 @@
 //! trials = 1500
 //! stop_timeout_ms = 2000 # SIGTERM -> SIGKILL grace per process
 //! recovery_every = 10    # stateful processes save a recovery state every N trials (0: off)
+//! lead_us = 0            # realtime: waits poll from this long before each frame (0: off)
 //! external = []          # topics published from outside this file (a replay, another host)
 //! host = "robot"         # with [[host]] groups: the one this launcher runs (`rivals launch --host`)
 //!
@@ -84,6 +85,12 @@ pub struct RunSettings {
     /// process rewinds the run only to the last such boundary (0: recovery off).
     #[serde(default = "default_recovery_every")]
     pub recovery_every: u32,
+    /// Realtime: every process's waits poll (yielding) from this many microseconds before each
+    /// frame's boundary until its samples came, instead of sleeping through the wake-up
+    /// (`rivals_bus::Cadence`); 0: off. For graphs whose sources tick on the run's epoch (the
+    /// simulator), not for cameras with their own clock.
+    #[serde(default, skip_serializing_if = "is_zero_u64")]
+    pub lead_us: u64,
     /// Topics that come from outside this file's processes (a replay, a bridge from another
     /// host): processes may subscribe to them, and `rivals replay --into` replays them when no
     /// `--topics` are given.
@@ -134,6 +141,10 @@ fn is_zero(n: &i32) -> bool {
     *n == 0
 }
 
+fn is_zero_u64(n: &u64) -> bool {
+    *n == 0
+}
+
 fn default_health_timeout() -> f64 {
     10.0
 }
@@ -147,6 +158,7 @@ impl Default for RunSettings {
             trials: default_trials(),
             stop_timeout_ms: default_stop_timeout(),
             recovery_every: default_recovery_every(),
+            lead_us: 0,
             external: Vec::new(),
             host: None,
         }

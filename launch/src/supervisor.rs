@@ -151,7 +151,7 @@ pub fn run(
         subscribers: counts,
         flow_control,
         spin_us: None,
-        lead_us: None,
+        lead_us: (plan.run.lead_us > 0).then_some(plan.run.lead_us),
         recovery_every: plan.run.recovery_every,
         resume,
         kill_at_frame: None,

@@ -1,4 +1,5 @@
-//! When a realtime waiter polls instead of sleeping (opt-in: `RIVALS_LEAD_US`). A realtime
+//! When a realtime waiter polls instead of sleeping (per run: the launch file's `[run] lead_us`,
+//! `RIVALS_LEAD_US` in a process's environment; `launch/sim.toml` sets 100 us). A realtime
 //! run's sources tick on absolute period boundaries since the run's epoch ([`crate::wait::Ticks`]),
 //! so every frame starts at a boundary and ripples through its stages within a millisecond or
 //! so. A consumer asleep in the kernel when its sample comes must be woken through it, and on
@@ -18,8 +19,14 @@
 //!   from the one doing the work (likely: a yielding poller that slept most of the period is
 //!   ahead of the worker in the scheduler's fairness, so it keeps being picked).
 //!
-//! So it is off by default: it halves the latency of a lean realtime graph, and does not pay
-//! where the recorder shares the cores.
+//! So it was off by default. Since the main job draws the passer's cameras in a process of
+//! their own (`rivals-render`, one more hop in realtime), it pays with everything on too: the
+//! recorder of every service, 900 frames, 5 alternating rounds, p50 506-597 us against
+//! 819-999 us and p99 2191-2373 us against 2010-2596 us (lower in 4 of 5; medians 2252 against
+//! 2507 us), 0 deadline misses against 1, for 0.15-0.2 s more CPU per process in 30 s (about
+//! 0.6 % of a core). So `launch/sim.toml` (and `record.toml`, which includes it) sets
+//! `lead_us = 100`. It stays off where sources keep their own clock (cameras): a stream that
+//! does not arrive on the boundaries would cost a window in vain each period.
 
 use std::cell::Cell;
 use std::time::Duration;

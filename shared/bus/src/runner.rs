@@ -295,9 +295,9 @@ fn waiter_for<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable
 }
 
 /// A realtime run's cadence (its period since its epoch) if polling ahead is on
-/// (`RIVALS_LEAD_US`, off by default): its waits then poll around each frame's arrival instead
-/// of sleeping through it ([`Cadence`]). Off by default because on 2 cores with the recorder
-/// it made the realtime p99 worse (see ARCHITECTURE.md).
+/// (`RIVALS_LEAD_US`, from the launch file's `[run] lead_us`; off unless set): its waits then
+/// poll around each frame's arrival instead of sleeping through it ([`Cadence`]). Only for
+/// graphs whose sources tick on the epoch (see ARCHITECTURE.md).
 fn cadence(settings: &Settings) -> Option<Cadence> {
     let period = settings.mode.period()?;
     let epoch = settings.epoch_ns?;
