@@ -66,6 +66,7 @@ fn open(file: &Path) -> anyhow::Result<Recording> {
 fn damage_note(r: &Recording) -> String {
     match (&r.damage, &r.summary) {
         (Some(d), _) => format!("damaged or cut short: reading stopped at: {d}; everything before it was read"),
+        (None, None) if !r.is_rivals() && !r.ended() => "cut short: the file ends without its footer (not a rivals recording); everything in it was read".into(),
         (None, None) if !r.is_rivals() => "complete MCAP file of another tool (not a rivals recording): its channels are listed; the recorder's checks (summary, sequence gaps) do not apply".into(),
         (None, None) => "cut short: the recorder did not finish the file (killed?); everything in it was read".into(),
         (None, Some(_)) => "complete".into(),

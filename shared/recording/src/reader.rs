@@ -91,6 +91,9 @@ pub struct Segment {
     pub summary: Option<BTreeMap<String, String>>,
     /// Why reading this file stopped before its end, if it did.
     pub damage: Option<String>,
+    /// True if the file ends with an MCAP footer (its writer finished it); a file that stops
+    /// between records was cut short.
+    pub ended: bool,
     /// The trial boundaries the recorder marked as durable: trial -> first frame after it.
     pub boundaries: BTreeMap<u32, u64>,
     /// The MCAP profile of the file (`rivals` for the recorder's files).
@@ -119,9 +122,10 @@ const MAX_CHUNK_BYTES: u64 = 64 << 20;
 /// Checks every record before the MCAP library sees the bytes: each record fits in the file,
 /// each chunk's sizes fit its record and a sane bound, and each chunk inflates to the bytes its
 /// CRC describes (the library trusts the lengths inside a chunk as it inflates it, so corrupt
-/// compressed data could otherwise turn into a huge allocation). Returns the offset and the
+/// compressed data could otherwise turn into a huge allocation). Returns whether the records
+/// end with a footer (a file that stops between records was cut short), or the offset and the
 /// reason of the first bad record.
-fn check_framing(bytes: &[u8]) -> Result<(), (usize, String)> {
+fn check_framing(bytes: &[u8]) -> Result<bool, (usize, String)> {
     let u64_at = |b: &[u8], at: usize| b.get(at..at + 8).map(|s| u64::from_le_bytes(s.try_into().expect("8 bytes")));
     let mut at = mcap::MAGIC.len();
     while at < bytes.len() {
@@ -150,11 +154,11 @@ fn check_framing(bytes: &[u8]) -> Result<(), (usize, String)> {
             check_chunk(name, stored, uncompressed as usize, crc).map_err(|why| (at, format!("chunk at byte {at}: {why}")))?;
         }
         if op == OP_FOOTER {
-            return Ok(());
+            return Ok(true);
         }
         at = body_start + len as usize;
     }
-    Ok(())
+    Ok(false)
 }
 
 /// Inflates one chunk's records (bounded by its declared size) and checks its CRC. A CRC of 0
@@ -236,10 +240,14 @@ impl Segment {
         let mut profile = None;
         let mut clock_offset_ns = None;
         // Only the well-framed records before the first damaged one are handed on.
-        if let Err((at, why)) = check_framing(&bytes) {
-            bytes.truncate(at);
-            damage = Some(why);
-        }
+        let ended = match check_framing(&bytes) {
+            Ok(ended) => ended,
+            Err((at, why)) => {
+                bytes.truncate(at);
+                damage = Some(why);
+                false
+            }
+        };
         match LinearReader::new_with_options(&bytes, Options::IgnoreEndMagic | Options::ValidateChunkCrcs) {
             Ok(reader) => {
                 for r in reader {
@@ -267,7 +275,7 @@ impl Segment {
                 damage.get_or_insert(format!("{e}"));
             }
         }
-        Ok(Segment { path: path.to_path_buf(), bytes, summary, damage, boundaries, profile, clock_offset_ns, after_trial, keep_until: None, join: None })
+        Ok(Segment { path: path.to_path_buf(), bytes, summary, damage, ended, boundaries, profile, clock_offset_ns, after_trial, keep_until: None, join: None })
     }
 }
 
@@ -310,10 +318,16 @@ impl Recording {
         Ok(Recording { path: path.to_path_buf(), segments, summary, damage })
     }
 
-    /// True if the recorder finished the file (summary written, nothing damaged). A file of
-    /// another tool (no `rivals` profile) has no recorder summary: whole if undamaged.
+    /// True if the recorder finished the file (summary written, nothing damaged, the footer
+    /// written). A file of another tool (no `rivals` profile) has no recorder summary: whole if
+    /// undamaged and ended with its footer.
     pub fn complete(&self) -> bool {
-        self.damage.is_none() && (self.summary.is_some() || !self.is_rivals())
+        self.damage.is_none() && self.ended() && (self.summary.is_some() || !self.is_rivals())
+    }
+
+    /// True if the last segment ends with an MCAP footer (its writer finished it).
+    pub fn ended(&self) -> bool {
+        self.segments.last().is_some_and(|s| s.ended)
     }
 
     /// True if the recorder of this project wrote it (MCAP profile `rivals`).

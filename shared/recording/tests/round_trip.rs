@@ -161,3 +161,17 @@ fn camera_frames_are_stored_delta_coded_and_read_back_byte_for_byte() {
     assert!(c.is_rivals());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A file cut short between records (here right after the leading magic, as a recorder killed
+/// before its first write leaves it) is not complete: it has no footer.
+#[test]
+fn a_file_that_ends_without_a_footer_is_not_complete() {
+    let dir = std::env::temp_dir().join(format!("rivals-cut-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("magic-only.mcap");
+    std::fs::write(&path, mcap::MAGIC).unwrap();
+    let r = Recording::open(&path).unwrap();
+    assert!(!r.complete());
+    assert!(!r.ended() && r.damage.is_none(), "cut between records: nothing damaged, only short ({:?})", r.damage);
+    let _ = std::fs::remove_dir_all(&dir);
+}
