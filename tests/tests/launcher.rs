@@ -345,3 +345,27 @@ fn a_restart_group_restarts_its_members_together_and_no_one_else() {
     assert!(summary.contains("[processes.f1]\nrestarts = 1") && summary.contains("[processes.f2]\nrestarts = 0"), "{summary}");
     assert_nothing_left(&id, &logged_pids(&run_dir));
 }
+
+/// A process starts with what its launch-file entry and the `[run]` table ask for: its
+/// niceness (`nice`, set between fork and exec) and the realtime poll lead (`[run] lead_us`,
+/// passed as `RIVALS_LEAD_US`); without them it gets neither.
+#[test]
+fn a_process_starts_with_its_niceness_and_the_runs_poll_lead() {
+    let s = Scratch::new("probe");
+    let probe = |run_extra: &str, process_extra: &str| -> String {
+        let text = format!(
+            "[run]\nmode = \"realtime\"\n{run_extra}\n\n[[process]]\nname = \"probe\"\nexe = \"/bin/sh\"\nargs = [\"-c\", \"echo lead=$RIVALS_LEAD_US nice=$(cut -d' ' -f19 /proc/self/stat)\"]\nends_run = true\npublishes = []\nsubscribes = []\n{process_extra}\n"
+        );
+        let file = s.write("probe.toml", &text);
+        let id = unique_run_id("probe");
+        let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let run_dir = s.path.join("runs").join(&id);
+        let log = std::fs::read_to_string(run_dir.join("logs/probe.log")).unwrap();
+        assert_nothing_left(&id, &logged_pids(&run_dir));
+        log.lines().find(|l| l.starts_with("lead=")).unwrap_or_else(|| panic!("no probe line in {log}")).to_string()
+    };
+    let own = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+    assert_eq!(probe("lead_us = 150", "nice = 19"), "lead=150 nice=19");
+    assert_eq!(probe("", ""), format!("lead= nice={own}"));
+}
