@@ -89,7 +89,7 @@ pub struct RunSettings {
     /// frame's boundary until its samples came, instead of sleeping through the wake-up
     /// (`rivals_bus::Cadence`); 0: off. For graphs whose sources tick on the run's epoch (the
     /// simulator), not for cameras with their own clock.
-    #[serde(default, skip_serializing_if = "is_zero_u64")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub lead_us: u64,
     /// Topics that come from outside this file's processes (a replay, a bridge from another
     /// host): processes may subscribe to them, and `rivals replay --into` replays them when no
@@ -137,12 +137,9 @@ fn default_backoff() -> u64 {
 
 /// Heartbeats move at least every 50 ms, also while a process waits; 10 s without one is a
 /// process that no longer runs, not a slow one.
-fn is_zero(n: &i32) -> bool {
-    *n == 0
-}
-
-fn is_zero_u64(n: &u64) -> bool {
-    *n == 0
+/// True for a key at its default (left out when a launch file is written back).
+fn is_default<T: Default + PartialEq>(value: &T) -> bool {
+    *value == T::default()
 }
 
 fn default_health_timeout() -> f64 {
@@ -217,7 +214,7 @@ pub struct ProcessSpec {
     /// Scheduling niceness, -20 (eager) to 19 (takes only what the others leave); set between
     /// fork and exec, so every thread of the process inherits it. Below 0 needs privileges.
     /// A recorder of small samples at 19 costs the lockstep run less.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub nice: i32,
     /// Topics published (default: asked from `exe --ports`).
     pub publishes: Option<Vec<Spanned<String>>>,
