@@ -2,8 +2,8 @@
 //! without `rivals-logger` recording every service, in one benchmark run, and the throughput it
 //! sustained with no loss (MB/s and samples/s), with all topics and without the camera frames;
 //! then the recorder's CPU per recorded MB next to this machine's floors for the same bytes
-//! (the camera frames of the recording): `memcpy`, zstd level 1 (the chunk compression) and the
-//! recorder's delta coder.
+//! (the camera frames of the recording): `memcpy`, the two chunk compressions (lz4, the
+//! default, and zstd level 1) and the recorder's delta coder.
 //!
 //! `cargo build --release && cargo bench -p rivals-benches --bench recording`
 //! Environment: `RECORDING_TRIALS` (default 100), `RECORDING_ROUNDS` (default 3).
@@ -92,6 +92,11 @@ fn floors(frames: &[Vec<u8>]) {
     let zstd1 = throughput(frames, |f| {
         std::hint::black_box(z.compress(f).expect("compress"));
     });
+    // The block compressor the chunks' LZ4 frames are made of, into a reused buffer.
+    let mut packed = vec![0u8; lz4::block::compress_bound(frames[0].len()).expect("lz4 bound") * 2];
+    let lz4 = throughput(frames, |f| {
+        std::hint::black_box(lz4::block::compress_to_buffer(f, None, false, &mut packed).expect("compress"));
+    });
     let (mut base, mut out) = (Vec::new(), Vec::new());
     let delta = throughput(frames, |f| {
         out.clear();
@@ -99,7 +104,7 @@ fn floors(frames: &[Vec<u8>]) {
         std::hint::black_box(&out);
     });
     println!(
-        "  floors on this machine, one core, over {} recorded 128x128 camera frames: memcpy {memcpy:.0} MB/s, zstd level 1 {zstd1:.0} MB/s, the recorder's delta coder {delta:.0} MB/s",
+        "  floors on this machine, one core, over {} recorded 128x128 camera frames: memcpy {memcpy:.0} MB/s, lz4 {lz4:.0} MB/s, zstd level 1 {zstd1:.0} MB/s, the recorder's delta coder {delta:.0} MB/s",
         frames.len()
     );
 }
@@ -110,22 +115,22 @@ fn main() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/");
     let trials_set = format!("run.trials={trials}");
     println!("recorder cost, lockstep main-job pipeline, {trials} trials, seed 1");
-    let small_services = "process.logger.args=[\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"]".to_string();
+    let logger_args = |args: &str| format!("process.logger.args=[{args}]");
+    let small = "\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"";
     let cases = [
-        ("every service, zstd chunks", vec![trials_set.clone()]),
-        ("every service, uncompressed", vec![trials_set.clone(), "process.logger.args=[\"--no-compression\"]".into()]),
-        (
-            "all but camera frames, zstd",
-            vec![trials_set.clone(), small_services.clone()],
-        ),
-        ("all but camera frames, zstd, recorder at nice 19", vec![trials_set.clone(), small_services.clone(), "process.logger.nice=19".into()]),
+        ("every service, lz4 (default)", vec![trials_set.clone()]),
+        ("every service, zstd", vec![trials_set.clone(), logger_args("\"--compression\", \"zstd\"")]),
+        ("every service, uncompressed", vec![trials_set.clone(), logger_args("\"--compression\", \"none\"")]),
+        ("all but camera frames, lz4", vec![trials_set.clone(), logger_args(small)]),
+        ("all but camera frames, zstd", vec![trials_set.clone(), logger_args(&format!("{small}, \"--compression\", \"zstd\""))]),
     ];
     // Rounds alternate the plain run and every case; medians are compared (the machine's
     // run-to-run noise is about +-10 %).
     let rounds: usize = std::env::var("RECORDING_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3).max(1);
     let mut base = Vec::new();
-    /// Per round of a case: frames/s, MB/s, samples/s, lost, recorder CPU ms per recorded MB.
-    type Round = (f64, f64, f64, f64, f64);
+    /// Per round of a case: frames/s, MB/s, samples/s, lost, recorder CPU ms per recorded MB,
+    /// MB on disk.
+    type Round = (f64, f64, f64, f64, f64, f64);
     let mut per_case: Vec<Vec<Round>> = vec![Vec::new(); cases.len()];
     let mut frames = Vec::new();
     for _ in 0..rounds {
@@ -139,7 +144,8 @@ fn main() {
                 frames = camera_frames(&run.dir.join("recording.mcap"), 300);
             }
             let per_mb = 1e3 * run.logger_cpu_s / mb.max(1e-9);
-            per_case[i].push((field(&run.sim, "(", " frames/s)"), mb / secs.max(1e-9), field(&run.logger, "logger:", " samples") / secs.max(1e-9), field(&run.logger, ",", " lost"), per_mb));
+            let on_disk = std::fs::metadata(run.dir.join("recording.mcap")).map_or(0.0, |m| m.len() as f64 / 1e6);
+            per_case[i].push((field(&run.sim, "(", " frames/s)"), mb / secs.max(1e-9), field(&run.logger, "logger:", " samples") / secs.max(1e-9), field(&run.logger, ",", " lost"), per_mb, on_disk));
             let _ = std::fs::remove_dir_all(&run.dir);
         }
         let _ = std::fs::remove_dir_all(&plain.dir);
@@ -152,9 +158,11 @@ fn main() {
         let sps = median(runs.iter().map(|r| r.2).collect());
         let lost: f64 = runs.iter().map(|r| r.3).sum();
         let cpu = median(runs.iter().map(|r| r.4).collect());
+        let disk = median(runs.iter().map(|r| r.5).collect());
         println!(
-            "  recording {label:<28} {fps:.0} frames/s ({:+.0} %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
+            "  recording {label:<29} {fps:.0} frames/s ({:+.0} %; rounds {:.0?}), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs; {disk:.1} MB on disk; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
             100.0 * (fps / base_fps - 1.0),
+            runs.iter().map(|r| r.0).collect::<Vec<_>>(),
             1e3 / cpu.max(1e-9)
         );
     }

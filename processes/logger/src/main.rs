@@ -8,6 +8,11 @@ use std::process::ExitCode;
 use clap::Parser;
 use rivals_bus::RunnerArgs;
 use rivals_nodes::{LoggerNode, LoggerOptions};
+use rivals_nodes::Compression;
+
+fn parse_compression(s: &str) -> Result<Compression, String> {
+    s.parse()
+}
 
 #[derive(Parser, Debug)]
 #[command(about = "Rivals recorder: every sample of a run into one MCAP file")]
@@ -18,8 +23,11 @@ struct Args {
     /// Record only these services (comma-separated names; default: every run service).
     #[arg(long, value_delimiter = ',')]
     topics: Vec<String>,
-    /// Write uncompressed chunks.
-    #[arg(long)]
+    /// Chunk compression: lz4 (the least CPU), zstd (level 1: the smallest files) or none.
+    #[arg(long, default_value_t = Compression::default(), value_parser = parse_compression)]
+    compression: Compression,
+    /// Write uncompressed chunks (the same as `--compression none`).
+    #[arg(long, conflicts_with = "compression")]
     no_compression: bool,
     /// Attached to a run that did not plan for a recorder: no flow control, best effort.
     #[arg(long)]
@@ -31,6 +39,6 @@ struct Args {
 fn main() -> ExitCode {
     rivals_bus::init_logging();
     let args = Args::parse();
-    let options = LoggerOptions { out: args.out, topics: args.topics, no_compression: args.no_compression, attach: args.attach };
+    let options = LoggerOptions { out: args.out, topics: args.topics, compression: if args.no_compression { Compression::None } else { args.compression }, attach: args.attach };
     rivals_bus::runner::main(LoggerNode::new(options), &args.runner)
 }

@@ -21,7 +21,7 @@ pub use agent::{AgentNode, AgentOptions};
 pub use agent_args::AgentArgs;
 pub use camera::{CameraInput, CameraNode, CameraOptions, CameraSetup, GeometrySpec};
 pub use camera_args::CameraArgs;
-pub use logger::{LoggerNode, LoggerOptions};
+pub use logger::{Compression, LoggerNode, LoggerOptions};
 pub use motors::MotorsNode;
 pub use perception::PerceptionNode;
 pub use pipeline::{Pipeline, Trial};

@@ -19,6 +19,7 @@ use std::path::PathBuf;
 
 use rivals_contract::{Ack, DrainRequest, Sample as _, TopicInfo, TrialEvent, monotonic_ns, topics};
 use rivals_node::{AnyInput, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Role, Settings};
+pub use rivals_recording::Compression;
 use rivals_recording::{Stamp, Writer};
 use serde::{Deserialize, Serialize};
 
@@ -44,8 +45,8 @@ pub struct LoggerOptions {
     pub out: Option<PathBuf>,
     /// Services to record (default: every run service).
     pub topics: Vec<String>,
-    /// Write uncompressed chunks.
-    pub no_compression: bool,
+    /// How the chunks are compressed.
+    pub compression: Compression,
     /// Attached to a run that did not plan for a recorder: no flow control.
     pub attach: bool,
 }
@@ -288,7 +289,7 @@ impl Node for LoggerNode {
             let stem = self.out.file_stem().map_or("recording".into(), |s| s.to_string_lossy().to_string());
             self.out = self.out.with_file_name(format!("{stem}.after-trial-{k:06}.mcap"));
         }
-        let (writer, channels) = Writer::create(&self.out, &self.selected, !self.options.no_compression).map_err(NodeError::logic)?;
+        let (writer, channels) = Writer::create(&self.out, &self.selected, self.options.compression).map_err(NodeError::logic)?;
         for (tap, ch) in self.taps.iter_mut().zip(channels) {
             tap.channel = ch;
         }

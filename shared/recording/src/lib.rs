@@ -31,7 +31,7 @@ pub mod writer;
 pub use decode::{Decoded, Schema};
 pub use error::RecordingError;
 pub use reader::{ChannelInfo, Recording};
-pub use writer::{Stamp, Writer, WriterStats};
+pub use writer::{Compression, Stamp, Writer, WriterStats};
 
 /// Message encoding of the sample channels.
 pub const MESSAGE_ENCODING: &str = "rivals-raw";

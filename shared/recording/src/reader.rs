@@ -174,6 +174,14 @@ fn check_chunk(compression: &[u8], stored: &[u8], uncompressed: usize, crc: u32)
             inflated = zstd::bulk::decompress(stored, uncompressed).map_err(|e| format!("cannot inflate: {e}"))?;
             &inflated[..]
         }
+        b"lz4" => {
+            // One byte more than declared is read, so a chunk that inflates to more is told.
+            let mut out = Vec::with_capacity(uncompressed.min(MAX_CHUNK_BYTES as usize));
+            let decoder = lz4::Decoder::new(stored).map_err(|e| format!("cannot inflate: {e}"))?;
+            std::io::Read::read_to_end(&mut std::io::Read::take(decoder, uncompressed as u64 + 1), &mut out).map_err(|e| format!("cannot inflate: {e}"))?;
+            inflated = out;
+            &inflated[..]
+        }
         _ => return Ok(()),
     };
     if data.len() != uncompressed {
@@ -425,5 +433,35 @@ impl Recording {
             }
         }
         channels
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::check_chunk;
+
+    fn lz4(data: &[u8]) -> Vec<u8> {
+        let mut e = lz4::EncoderBuilder::new().level(1).build(Vec::new()).unwrap();
+        std::io::Write::write_all(&mut e, data).unwrap();
+        let (out, done) = e.finish();
+        done.unwrap();
+        out
+    }
+
+    #[test]
+    fn an_lz4_chunk_is_inflated_and_its_crc_checked() {
+        let data: Vec<u8> = (0..5000u32).map(|i| (i % 251) as u8).collect();
+        let (stored, crc) = (lz4(&data), crc32fast::hash(&data));
+        assert_eq!(check_chunk(b"lz4", &stored, data.len(), crc), Ok(()));
+        assert!(check_chunk(b"lz4", &stored, data.len(), crc ^ 1).unwrap_err().contains("CRC"));
+        // Declared smaller or larger than it inflates to.
+        assert!(check_chunk(b"lz4", &stored, data.len() - 1, crc).unwrap_err().contains("inflates to"));
+        assert!(check_chunk(b"lz4", &stored, data.len() + 1, crc).unwrap_err().contains("inflates to"));
+        // Damaged compressed bytes: refused, never a panic.
+        let mut bad = stored.clone();
+        let mid = bad.len() / 2;
+        bad[mid] ^= 0xff;
+        bad.truncate(bad.len() - 3);
+        assert!(check_chunk(b"lz4", &bad, data.len(), crc).is_err());
     }
 }

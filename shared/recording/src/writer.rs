@@ -17,6 +17,51 @@ use rivals_contract::layout::schema_json;
 use crate::RecordingError;
 use crate::{BOUNDARY_NAME, DELTA_ENCODING, GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_ENCODING, SUMMARY_NAME};
 
+/// How a recording's chunks are compressed (both are MCAP's standard compressions, which
+/// Foxglove, the `mcap` CLI and its Python reader inflate).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Compression {
+    /// LZ4 frames: the recorder's default. On the recorded main job it cost the run less than
+    /// zstd (a recorder of every service about 17 % faster) for files about 40 % larger.
+    #[default]
+    Lz4,
+    /// zstd level 1: the smallest files, the most CPU.
+    Zstd,
+    /// Uncompressed chunks.
+    None,
+}
+
+impl Compression {
+    /// Every choice, by the name [`Compression::from_str`] reads.
+    pub const ALL: [(&'static str, Compression); 3] = [("lz4", Compression::Lz4), ("zstd", Compression::Zstd), ("none", Compression::None)];
+
+    /// The choice's name (`lz4`, `zstd`, `none`).
+    pub fn name(self) -> &'static str {
+        Self::ALL.iter().find(|(_, c)| *c == self).map_or("none", |(n, _)| n)
+    }
+
+    fn mcap(self) -> Option<mcap::Compression> {
+        match self {
+            Compression::Lz4 => Some(mcap::Compression::Lz4),
+            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::None => None,
+        }
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.iter().find(|(n, _)| *n == s).map(|(_, c)| *c).ok_or_else(|| format!("unknown compression `{s}`: expected lz4, zstd or none"))
+    }
+}
+
+impl std::fmt::Display for Compression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Where a received sample goes and its times: everything of a message but its bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Stamp {
@@ -136,15 +181,14 @@ fn stopped(path: &Path, what: &str) -> RecordingError {
 impl Writer {
     /// Creates `path` with a schema and a channel per topic (plus the gap channel); returns the
     /// writer and the channel id of each topic, in `topics` order.
-    pub fn create(path: &Path, topics: &[&TopicInfo], compress: bool) -> Result<(Writer, Vec<u16>), RecordingError> {
+    pub fn create(path: &Path, topics: &[&TopicInfo], compression: Compression) -> Result<(Writer, Vec<u16>), RecordingError> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|source| RecordingError::Io { path: dir.to_path_buf(), source })?;
         }
         let file = File::create(path).map_err(|source| RecordingError::Io { path: path.to_path_buf(), source })?;
-        let compression = if compress { Some(mcap::Compression::Zstd) } else { None };
         // Small chunks: a killed recorder loses at most one chunk.
         let options = mcap::WriteOptions::new()
-            .compression(compression)
+            .compression(compression.mcap())
             .compression_threads(0)
             .chunk_size(Some(1 << 20))
             .compression_level(1)

@@ -12,15 +12,17 @@ use std::sync::OnceLock;
 use proptest::prelude::*;
 use rivals_contract::layout::schema_json;
 use rivals_contract::{CameraFrame, Header, TrialEvent, topics};
-use rivals_recording::{Recording, Schema, Stamp, Writer};
+use rivals_recording::{Compression, Recording, Schema, Stamp, Writer};
 
-/// A small recording of every service of the contract (a few samples each, varied bytes).
-fn recording() -> &'static [u8] {
-    static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
-    BYTES.get_or_init(|| {
-        let path = scratch("original");
+/// A small recording of every service of the contract (a few samples each, varied bytes), its
+/// chunks compressed with the `which`th of [`Compression::ALL`].
+fn recording(which: usize) -> &'static [u8] {
+    static BYTES: [OnceLock<Vec<u8>>; 3] = [const { OnceLock::new() }; 3];
+    BYTES[which].get_or_init(|| {
+        let (name, compression) = Compression::ALL[which];
+        let path = scratch(&format!("original-{name}"));
         let all: Vec<_> = topics::ALL_TOPICS.iter().collect();
-        let (mut w, ids) = Writer::create(&path, &all, true).unwrap();
+        let (mut w, ids) = Writer::create(&path, &all, compression).unwrap();
         for frame in 0..6u64 {
             for (t, id) in all.iter().zip(&ids) {
                 let h = Header { frame, seq: frame, publish_ns: 10 + frame, origin_ns: 9 + frame, layout_version: rivals_contract::LAYOUT_VERSION, reserved: 0 };
@@ -100,8 +102,8 @@ fn apply(bytes: &mut Vec<u8>, damage: &[Damage]) {
 }
 
 /// Opens, scans and decodes every message of a damaged copy; returns whether it read as whole.
-fn read_damaged(damage: &[Damage]) -> Result<bool, TestCaseError> {
-    let mut bytes = recording().to_vec();
+fn read_damaged(damage: &[Damage], which: usize) -> Result<bool, TestCaseError> {
+    let mut bytes = recording(which).to_vec();
     apply(&mut bytes, damage);
     let path = scratch("damaged");
     std::fs::write(&path, &bytes).unwrap();
@@ -130,8 +132,8 @@ proptest! {
 
     /// The fast subset of the recording fuzz (the default tests).
     #[test]
-    fn a_damaged_recording_is_read_or_refused_never_a_panic(damage in prop::collection::vec(damage(), 1..4)) {
-        read_damaged(&damage)?;
+    fn a_damaged_recording_is_read_or_refused_never_a_panic(damage in prop::collection::vec(damage(), 1..4), which in 0..Compression::ALL.len()) {
+        read_damaged(&damage, which)?;
     }
 
     /// Any bytes given to any sample type's schema decoder: decoded if long enough, else an
@@ -177,12 +179,14 @@ proptest! {
     /// The full recording fuzz: 10 000 damaged recordings.
     #[test]
     #[ignore]
-    fn ten_thousand_damaged_recordings(damage in prop::collection::vec(damage(), 1..5)) {
-        read_damaged(&damage)?;
+    fn ten_thousand_damaged_recordings(damage in prop::collection::vec(damage(), 1..5), which in 0..Compression::ALL.len()) {
+        read_damaged(&damage, which)?;
     }
 }
 
 #[test]
 fn the_undamaged_recording_reads_whole() {
-    assert!(read_damaged(&[]).unwrap());
+    for which in 0..Compression::ALL.len() {
+        assert!(read_damaged(&[], which).unwrap(), "{}", Compression::ALL[which].0);
+    }
 }

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 use rivals_contract::{Command, Header, topics};
-use rivals_recording::{GAP_TOPIC, Recording, Stamp, Writer};
+use rivals_recording::{Compression, GAP_TOPIC, Recording, Stamp, Writer};
 
 fn bytes<T>(v: &T) -> Vec<u8> {
     // SAFETY: repr(C) plain data.
@@ -21,10 +21,16 @@ fn sample(channel: u16, seq: u64, vx: f32) -> (Stamp, Vec<u8>) {
 
 #[test]
 fn what_is_written_is_read_back_and_decoded() {
-    let dir = std::env::temp_dir().join(format!("rivals-rec-test-{}", std::process::id()));
+    for (name, compression) in Compression::ALL {
+        read_back(name, compression);
+    }
+}
+
+fn read_back(name: &str, compression: Compression) {
+    let dir = std::env::temp_dir().join(format!("rivals-rec-test-{name}-{}", std::process::id()));
     let path = dir.join("a.mcap");
     let info = topics::find("command/passer").unwrap();
-    let (mut w, ids) = Writer::create(&path, &[info], true).unwrap();
+    let (mut w, ids) = Writer::create(&path, &[info], compression).unwrap();
     for seq in [0u64, 1, 2, 5] {
         let (stamp, data) = sample(ids[0], seq, seq as f32 * 0.5);
         w.write(stamp, &data[..40], &data[40..]).unwrap();
@@ -32,8 +38,15 @@ fn what_is_written_is_read_back_and_decoded() {
     w.gap(3000, "command/passer", 3, 2).unwrap();
     w.finish(BTreeMap::from([("run_id".to_string(), "t".to_string())])).unwrap();
 
+    // The chunks are compressed as asked (MCAP names the compression in each chunk record).
+    let all = std::fs::read(&path).unwrap();
+    let named = |c: &[u8]| all.windows(c.len() + 4).any(|w| w[..4] == (c.len() as u32).to_le_bytes() && &w[4..] == c);
+    match compression {
+        Compression::None => assert!(!named(b"lz4") && !named(b"zstd"), "{name}"),
+        c => assert!(named(c.name().as_bytes()), "{name}: no chunk says {}", c.name()),
+    }
     let mut r = Recording::open(&path).unwrap();
-    assert!(r.complete());
+    assert!(r.complete(), "{name}");
     assert_eq!(r.summary.as_ref().unwrap()["run_id"], "t");
     let mut vx = Vec::new();
     let channels = r.scan(|m| {
@@ -75,7 +88,7 @@ fn a_restarted_runs_segments_read_as_one_and_a_gap_between_them_is_reported() {
     // The first segment: frames 0..8, boundary 1 made durable at frame 5, then its recorder
     // dies (no summary) after frames 5..8 that the restarted run repeats.
     let first = dir.join("recording.mcap");
-    let (mut w, ids) = Writer::create(&first, &[info], true).unwrap();
+    let (mut w, ids) = Writer::create(&first, &[info], Compression::Zstd).unwrap();
     for f in 0..5 {
         let (stamp, data) = sample(ids[0], f, 0.0);
         w.write(stamp, &data[..40], &data[40..]).unwrap();
@@ -92,7 +105,7 @@ fn a_restarted_runs_segments_read_as_one_and_a_gap_between_them_is_reported() {
     assert_eq!(frames(&mut alone), (0..8).collect::<Vec<_>>());
     assert!(!alone.complete(), "a recorder that died leaves no summary");
     // The restarted run records frames 5..12 after trial 1, and finishes.
-    let (mut w, ids) = Writer::create(&dir.join("recording.after-trial-000001.mcap"), &[info], true).unwrap();
+    let (mut w, ids) = Writer::create(&dir.join("recording.after-trial-000001.mcap"), &[info], Compression::Lz4).unwrap();
     for f in 5..12 {
         let (stamp, data) = sample(ids[0], f, 0.0);
         w.write(stamp, &data[..40], &data[40..]).unwrap();
@@ -139,7 +152,7 @@ fn camera_frames_are_stored_delta_coded_and_read_back_byte_for_byte() {
     let dir = std::env::temp_dir().join(format!("rivals-rec-delta-{}", std::process::id()));
     let path = dir.join("frames.mcap");
     let info = topics::find("camera/passer/front").unwrap();
-    let (mut w, ids) = Writer::create(&path, &[info], false).unwrap();
+    let (mut w, ids) = Writer::create(&path, &[info], Compression::None).unwrap();
     let written: Vec<Vec<u8>> = (0..20u64).map(|i| camera_frame(i, 2 + 2 * i as usize)).collect();
     for (i, data) in written.iter().enumerate() {
         w.write(Stamp { channel: ids[0], recv_ns: 5000 + i as u64, publish_ns: 1000 + i as u64, seq: i as u64 }, &data[..40], &data[40..]).unwrap();
