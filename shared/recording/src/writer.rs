@@ -22,7 +22,8 @@ use crate::{BOUNDARY_NAME, DELTA_ENCODING, GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_E
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
     /// LZ4 frames: the recorder's default. On the recorded main job it cost the run less than
-    /// zstd (a recorder of every service about 17 % faster) for files about 40 % larger.
+    /// zstd (without camera frames -12 % against -20 %, faster in 7 of 7 rounds; every service
+    /// about the same) for files 30-40 % larger (`cargo bench -p rivals-benches --bench recording`).
     #[default]
     Lz4,
     /// zstd level 1: the smallest files, the most CPU.
