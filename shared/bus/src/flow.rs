@@ -5,7 +5,8 @@
 //! Lockstep: the source may run [`RECORDER_LAG`] frames ahead of the newest acknowledged
 //! frame (the recorder's queues hold [`DRAINED_BUFFER`]); it asks for a drain when it is
 //! [`DRAIN_AT`] frames ahead, so a recorder that keeps up never makes it wait. Realtime: no
-//! waiting (a frame is never held back for a recorder); a drain request after every frame.
+//! waiting (a frame is never held back for a recorder); a drain request for every frame, sent
+//! once its barrier inputs are in (the runner), so the recorder drains while the pipeline is idle.
 
 use std::cell::Cell;
 use std::time::{Duration, Instant};
@@ -100,7 +101,8 @@ impl RecorderFlow {
         }
     }
 
-    /// Realtime, after publishing frame `frame`: a drain request, never a wait.
+    /// Realtime, once frame `frame`'s barrier inputs are in (or at the next tick): a drain
+    /// request, never a wait.
     pub fn after_frame(&self, frame: u64) -> Result<(), RunnerError> {
         self.take_acks()?;
         self.request(frame + 1, true)

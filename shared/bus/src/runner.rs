@@ -366,7 +366,7 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
         None => waiter_for(&ws, &refs, settings)?,
         Some(p) => {
             align_to_epoch(settings.epoch_ns, p);
-            waiter_for(&ws, &refs, settings)?.with_ticks(settings.epoch_ns, p)?
+            waiter_for(&ws, &refs, settings)?.with_ticks(settings.epoch_ns, p)?.reporting_notifications()
         }
     };
     // A recorder in the run: lockstep paces on its acknowledgements, so the recording loses
@@ -404,9 +404,10 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
         }
         inject_fault(io, settings);
         let Some(frame) = io.last_sent() else { continue };
-        if let Some(f) = recorder.as_ref().filter(|_| !settings.mode.is_lockstep()) {
-            f.after_frame(frame)?;
-        }
+        // Realtime: the recorder is asked to drain once the frame's barrier inputs are in (the
+        // pipeline is then idle until the next tick, so the recorder's work does not delay the
+        // frame), or at the tick if they are late.
+        let mut drain_due = recorder.is_some() && !settings.mode.is_lockstep();
         if settings.mode.is_lockstep() {
             let deadline = Instant::now() + stall;
             loop {
@@ -428,8 +429,15 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
                 match stats.waiting(|| waiter.wait(Duration::from_secs(3600)))? {
                     Wake::Stop => return Ok((Ended::Stopped, stats)),
                     Wake::Tick => break,
+                    Wake::Data if drain_due && barrier_missing(io, frame)?.is_empty() => {
+                        recorder.as_ref().expect("a due drain has a recorder").after_frame(frame)?;
+                        drain_due = false;
+                    }
                     _ => {}
                 }
+            }
+            if drain_due {
+                recorder.as_ref().expect("a due drain has a recorder").after_frame(frame)?;
             }
             stats.deadlines.skipped = waiter.ticks().map_or(0, |t| t.skipped());
             judged = Some((frame, barrier_missing(io, frame)?.is_empty()));

@@ -133,6 +133,11 @@ pub struct Waiter<'a> {
     spin: Duration,
     yielding: bool,
     cadence: Option<Cadence>,
+    /// A waiter with a clock also returns when a publisher notified it.
+    reports_notifications: bool,
+    /// The last wait of a clocked waiter returned [`Wake::Data`]: the next one continues it, so
+    /// a tick that came in between is taken, not skipped as if a step had overrun.
+    resumed: std::cell::Cell<bool>,
 }
 
 impl<'a> Waiter<'a> {
@@ -143,7 +148,7 @@ impl<'a> Waiter<'a> {
             let attachment = s.attachment().ok_or_else(|| BusError::new("waitset", "cannot attach a passive subscriber (it has no listener)".to_string()))?;
             guards.push(waitset.attach_notification(attachment).map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?);
         }
-        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, ticks: None, keep_alive: None, spin: DEFAULT_SPIN, yielding: false, cadence: None })
+        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, ticks: None, keep_alive: None, spin: DEFAULT_SPIN, yielding: false, cadence: None, reports_notifications: false, resumed: std::cell::Cell::new(false) })
     }
 
     /// Adds a realtime clock: [`Wake::Tick`] at every `period` boundary since `epoch_ns` (the
@@ -165,6 +170,14 @@ impl<'a> Waiter<'a> {
     /// True if the clock's next tick has come (and takes it).
     fn ticked(&self) -> bool {
         self.ticks.as_ref().is_some_and(|t| t.take(rivals_contract::monotonic_ns()))
+    }
+
+    /// A waiter with a clock also returns [`Wake::Data`] when one of its subscribers' publishers
+    /// notified it while it blocked: an edge, not a level (a clocked waiter's samples may stay
+    /// queued until its tick, so it cannot ask whether data is there).
+    pub fn reporting_notifications(mut self) -> Self {
+        self.reports_notifications = true;
+        self
     }
 
     /// Sets the bounded spin before blocking (zero: block at once).
@@ -267,7 +280,13 @@ impl<'a> Waiter<'a> {
             return Ok(Wake::Data);
         }
         if let Some(t) = &self.ticks {
-            t.skip_passed(rivals_contract::monotonic_ns());
+            if self.resumed.replace(false) {
+                if self.ticked() {
+                    return Ok(Wake::Tick);
+                }
+            } else {
+                t.skip_passed(rivals_contract::monotonic_ns());
+            }
         }
         let deadline = Instant::now() + timeout;
         let deadline_ns = rivals_contract::monotonic_ns().saturating_add(nanos(timeout));
@@ -293,7 +312,14 @@ impl<'a> Waiter<'a> {
             if let Some(next) = self.until_next_poll(rivals_contract::monotonic_ns()) {
                 block = block.min(next);
             }
-            let result = self.waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, block);
+            let notified = std::cell::Cell::new(false);
+            let result = self.waitset.wait_and_process_once_with_timeout(
+                |id| {
+                    notified.set(notified.get() || self.guards.iter().any(|g| id.has_event_from(g)));
+                    CallbackProgression::Continue
+                },
+                block,
+            );
             self.drain_listeners();
             match result {
                 Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => return Ok(Wake::Stop),
@@ -304,6 +330,10 @@ impl<'a> Waiter<'a> {
                 return Ok(Wake::Tick);
             }
             if !clocked && self.any_ready() {
+                return Ok(Wake::Data);
+            }
+            if clocked && self.reports_notifications && notified.get() {
+                self.resumed.set(true);
                 return Ok(Wake::Data);
             }
             if Instant::now() >= deadline {
@@ -411,6 +441,39 @@ mod tests {
         let t = std::thread::spawn(move || waker.wake());
         assert_eq!(waiter.wait(Duration::from_secs(10)).unwrap(), Wake::Data);
         t.join().unwrap();
+    }
+
+    /// The realtime source's wait: a publisher's notification ends it early (the runner then
+    /// asks the recorder to drain), and no tick is lost or skipped for it, even when the wait
+    /// is resumed after its boundary passed.
+    #[test]
+    fn a_clock_waiter_reports_notifications_and_still_takes_every_tick() {
+        let wakeup = crate::wakeup::Wakeup::new().unwrap();
+        let ws = waitset().unwrap();
+        let period = Duration::from_secs(1);
+        let w = Waiter::new(&ws, &[&wakeup as &dyn Waitable]).unwrap().with_ticks(Some(rivals_contract::monotonic_ns()), period).unwrap().reporting_notifications();
+        let due = w.ticks().unwrap().next_ns();
+        let waker = wakeup.waker();
+        let t = std::thread::spawn(move || waker.wake());
+        assert_eq!(w.wait(Duration::from_secs(5)).unwrap(), Wake::Data);
+        t.join().unwrap();
+        assert!(rivals_contract::monotonic_ns() < due, "the notification was reported only at the tick");
+        // The wake stays pending (a source reads its inputs at its next step): an edge, so the
+        // next wait ends at the tick, not at once.
+        assert!(wakeup.ready());
+        assert_eq!(w.wait(Duration::from_secs(5)).unwrap(), Wake::Tick);
+        assert!(rivals_contract::monotonic_ns() >= due, "a tick before its boundary");
+        // Resumed after its boundary passed: the tick is taken, not skipped.
+        let due = w.ticks().unwrap().next_ns();
+        assert!(wakeup.take(), "the step takes the pending wake");
+        wakeup.waker().wake();
+        assert_eq!(w.wait(Duration::from_secs(5)).unwrap(), Wake::Data);
+        while rivals_contract::monotonic_ns() <= due {
+            std::hint::spin_loop();
+        }
+        assert_eq!(w.wait(Duration::from_secs(5)).unwrap(), Wake::Tick);
+        assert_eq!(w.ticks().unwrap().skipped(), 0);
+        assert!(w.ticks().unwrap().next_ns() > due);
     }
 
     #[test]
