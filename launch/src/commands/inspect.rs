@@ -1,6 +1,8 @@
 //! Live introspection of a running run, without disturbing it: `rivals topics`, `rivals echo`,
 //! `rivals hz` and `rivals latency`. They join the run's bus as one more subscriber (lockstep
-//! sources do not wait for it; its queue overflows safely if it is slow).
+//! sources do not wait for it; its queue overflows safely if it is slow). `rivals hz` is a
+//! passive one, drained every 20 ms and counting by sequence numbers, so watching a run's
+//! rate costs the run no notification and no wake-up per sample.
 
 use anyhow::{Context as _, anyhow, bail};
 use std::process::ExitCode;
@@ -240,22 +242,61 @@ impl Visit for Echo {
 }
 
 struct Hz(u64, Until);
+
+/// How often `rivals hz` drains its queue.
+const HZ_DRAIN: Duration = Duration::from_millis(20);
+
 impl Visit for Hz {
+    /// A passive subscriber, drained on a clock: the publisher neither notifies this tool nor
+    /// wakes it per sample (in a realtime run, a watcher woken by every camera frame delayed
+    /// the frame's perception). The rate comes from the publisher's sequence numbers, so it is
+    /// exact even when the tool's queue overflows (a fast lockstep run); what the queue dropped
+    /// is counted as not seen.
     fn visit<T: Sample>(&mut self, run: &Live, topic: &Topic<T>, _: &TopicInfo) -> anyhow::Result<()> {
-        let sub = run.bus.subscriber(topic)?;
+        let sub = run.bus.passive_subscriber(topic)?;
+        let ws = waitset()?;
+        let clock = Waiter::new(&ws, &[])?.with_ticks(None, HZ_DRAIN)?;
+        // The sequence number of the newest sample seen before the current second.
+        let mut before: Option<u64> = None;
         for _ in 0..self.0 {
-            let mut n = 0u64;
-            let until = receive(run, &sub, 1.0, |_, _| {
-                n += 1;
-                true
-            })?;
-            if until == Until::RunEnded {
-                self.1 = until;
-                return Ok(());
+            let (mut first, mut newest, mut seen) = (None, None, 0u64);
+            let start = Instant::now();
+            let end = start + Duration::from_secs(1);
+            while Instant::now() < end {
+                while let Some(s) = sub.try_recv()? {
+                    let seq = s.user_header().seq;
+                    first.get_or_insert(seq);
+                    newest = Some(seq);
+                    seen += 1;
+                }
+                if run.ended() {
+                    self.1 = Until::RunEnded;
+                    return Ok(());
+                }
+                if clock.wait(HZ_DRAIN)? == Wake::Stop {
+                    return Ok(());
+                }
             }
-            println!("{}: {n} Hz, {} lost so far", topic.name, sub.gaps());
+            let published = published(before, first, newest);
+            if newest.is_some() {
+                before = newest;
+            }
+            // The second ends at the first drain after it: a rate over the time it took.
+            let hz = published as f64 / start.elapsed().as_secs_f64();
+            println!("{}: {hz:.0} Hz, {} not seen by this tool so far ({seen} seen in this second)", topic.name, sub.gaps());
         }
         Ok(())
+    }
+}
+
+/// Samples published in a second, from the sequence numbers seen: from the newest one seen
+/// before it (`before`; in the first second, from the first one seen in it) to the newest one
+/// seen in it. A publisher that restarted (its numbers begin again) counts from its restart.
+fn published(before: Option<u64>, first: Option<u64>, newest: Option<u64>) -> u64 {
+    match (before, first, newest) {
+        (Some(b), Some(f), Some(n)) if f > b => n - b,
+        (_, Some(f), Some(n)) => n.saturating_sub(f) + 1,
+        _ => 0,
     }
 }
 
@@ -364,4 +405,21 @@ fn latency(bus: &Bus, seconds: u64) -> anyhow::Result<()> {
         println!("{label}: p50 {:.0} us, p99 {:.0} us, max {:.0} us over {} commands", at(0.5), at(0.99), at(1.0), v.len());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::published;
+
+    #[test]
+    fn a_rate_is_counted_by_sequence_numbers_whatever_the_queue_dropped() {
+        // First second: samples 0..=29 published, 0, 7 and 29 seen.
+        assert_eq!(published(None, Some(0), Some(29)), 30);
+        // Next second: 30..=59 published, only 58 and 59 seen (the queue overflowed).
+        assert_eq!(published(Some(29), Some(58), Some(59)), 30);
+        // Nothing seen: nothing counted.
+        assert_eq!(published(Some(59), None, None), 0);
+        // The publisher restarted (numbers begin at 0 again): counted from its restart.
+        assert_eq!(published(Some(59), Some(0), Some(9)), 10);
+    }
 }
