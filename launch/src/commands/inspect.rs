@@ -1,8 +1,8 @@
 //! Live introspection of a running run, without disturbing it: `rivals topics`, `rivals echo`,
 //! `rivals hz` and `rivals latency`. They join the run's bus as one more subscriber (lockstep
-//! sources do not wait for it; its queue overflows safely if it is slow). `rivals hz` is a
-//! passive one, drained every 20 ms and counting by sequence numbers, so watching a run's
-//! rate costs the run no notification and no wake-up per sample.
+//! sources do not wait for it; its queue overflows safely if it is slow). `rivals hz` and
+//! `rivals topics` use passive ones, drained every 20 ms and counting by sequence numbers, so
+//! watching a run's rates costs the run no notification and no wake-up per sample.
 
 use anyhow::{Context as _, anyhow, bail};
 use std::process::ExitCode;
@@ -157,22 +157,25 @@ fn receive<T: Sample>(run: &Live, sub: &Subscriber<T>, secs: f64, mut f: impl Fn
     }
 }
 
-/// A subscriber of any type, counting what arrives (for `topics`).
+/// The sequence numbers a subscriber saw: the first and the newest.
+#[derive(Default)]
+struct Seen {
+    first: Option<u64>,
+    newest: Option<u64>,
+}
+
+/// A passive subscriber of any type, noting the sequence numbers of what arrives (for `topics`).
 trait Counter {
-    fn drain(&self) -> anyhow::Result<u64>;
-    fn waitable(&self) -> &dyn rivals_bus::Waitable;
+    fn drain(&self, seen: &mut Seen) -> anyhow::Result<()>;
 }
 
 impl<T: Sample> Counter for Subscriber<T> {
-    fn drain(&self) -> anyhow::Result<u64> {
-        let mut n = 0;
-        while self.try_recv()?.is_some() {
-            n += 1;
+    fn drain(&self, seen: &mut Seen) -> anyhow::Result<()> {
+        while let Some(s) = self.try_recv()? {
+            seen.first.get_or_insert(s.user_header().seq);
+            seen.newest = Some(s.user_header().seq);
         }
-        Ok(n)
-    }
-    fn waitable(&self) -> &dyn rivals_bus::Waitable {
-        self
+        Ok(())
     }
 }
 
@@ -182,7 +185,7 @@ impl Visit for Rows {
     fn visit<T: Sample>(&mut self, run: &Live, topic: &Topic<T>, info: &TopicInfo) -> anyhow::Result<()> {
         let Some((pubs, subs)) = run.bus.peek(topic)? else { return Ok(()) };
         let info = topics::find(info.name).expect("a contract topic");
-        self.0.push((info, pubs, subs, Box::new(run.bus.subscriber(topic)?)));
+        self.0.push((info, pubs, subs, Box::new(run.bus.passive_subscriber(topic)?)));
         Ok(())
     }
 }
@@ -192,21 +195,22 @@ fn list_topics(run: &Live) -> anyhow::Result<()> {
     for t in topics::ALL_TOPICS {
         dispatch(run, t.name, &mut rows)?;
     }
-    // One second for all of them together.
+    // One second for all of them together, drained on a clock (passive subscribers, as for
+    // `hz`: the run's publishers neither notify nor wake this tool), counted by sequence numbers.
     let ws = waitset()?;
-    let waitables: Vec<&dyn rivals_bus::Waitable> = rows.0.iter().map(|r| r.3.waitable()).collect();
-    let waiter = Waiter::new(&ws, &waitables)?;
-    let mut counts = vec![0u64; rows.0.len()];
-    let end = Instant::now() + Duration::from_secs(1);
+    let clock = Waiter::new(&ws, &[])?.with_ticks(None, HZ_DRAIN)?;
+    let mut seen: Vec<Seen> = rows.0.iter().map(|_| Seen::default()).collect();
+    let start = Instant::now();
     loop {
-        for (c, r) in counts.iter_mut().zip(&rows.0) {
-            *c += r.3.drain()?;
+        for (s, r) in seen.iter_mut().zip(&rows.0) {
+            r.3.drain(s)?;
         }
-        let left = end.saturating_duration_since(Instant::now());
-        if left.is_zero() || waiter.wait(left)? == Wake::Stop {
+        if start.elapsed() >= Duration::from_secs(1) || clock.wait(HZ_DRAIN)? == Wake::Stop {
             break;
         }
     }
+    let secs = start.elapsed().as_secs_f64();
+    let counts = seen.iter().map(|s| (published(None, s.first, s.newest) as f64 / secs).round() as u64);
     println!("{:<26} {:<24} {:>10} {:>11} {:>9}", "service", "type", "publishers", "subscribers", "samples/s");
     for ((info, pubs, subs, _), n) in rows.0.iter().zip(counts) {
         // This tool's own subscriber is not one of the run's.
