@@ -157,14 +157,16 @@ fn receive<T: Sample>(run: &Live, sub: &Subscriber<T>, secs: f64, mut f: impl Fn
     }
 }
 
-/// The sequence numbers a subscriber saw: the first and the newest.
+/// What a subscriber saw: the first and the newest sequence number, and how many samples.
 #[derive(Default)]
 struct Seen {
     first: Option<u64>,
     newest: Option<u64>,
+    count: u64,
 }
 
-/// A passive subscriber of any type, noting the sequence numbers of what arrives (for `topics`).
+/// A passive subscriber of any type, noting the sequence numbers of what arrives (for `topics`
+/// and `hz`).
 trait Counter {
     fn drain(&self, seen: &mut Seen) -> anyhow::Result<()>;
 }
@@ -174,6 +176,7 @@ impl<T: Sample> Counter for Subscriber<T> {
         while let Some(s) = self.try_recv()? {
             seen.first.get_or_insert(s.user_header().seq);
             seen.newest = Some(s.user_header().seq);
+            seen.count += 1;
         }
         Ok(())
     }
@@ -263,16 +266,11 @@ impl Visit for Hz {
         // The sequence number of the newest sample seen before the current second.
         let mut before: Option<u64> = None;
         for _ in 0..self.0 {
-            let (mut first, mut newest, mut seen) = (None, None, 0u64);
+            let mut seen = Seen::default();
             let start = Instant::now();
             let end = start + Duration::from_secs(1);
             while Instant::now() < end {
-                while let Some(s) = sub.try_recv()? {
-                    let seq = s.user_header().seq;
-                    first.get_or_insert(seq);
-                    newest = Some(seq);
-                    seen += 1;
-                }
+                sub.drain(&mut seen)?;
                 if run.ended() {
                     self.1 = Until::RunEnded;
                     return Ok(());
@@ -281,13 +279,11 @@ impl Visit for Hz {
                     return Ok(());
                 }
             }
-            let published = published(before, first, newest);
-            if newest.is_some() {
-                before = newest;
-            }
+            let published = published(before, seen.first, seen.newest);
+            before = seen.newest.or(before);
             // The second ends at the first drain after it: a rate over the time it took.
             let hz = published as f64 / start.elapsed().as_secs_f64();
-            println!("{}: {hz:.0} Hz, {} not seen by this tool so far ({seen} seen in this second)", topic.name, sub.gaps());
+            println!("{}: {hz:.0} Hz, {} not seen by this tool so far ({} seen in this second)", topic.name, sub.gaps(), seen.count);
         }
         Ok(())
     }

@@ -7,12 +7,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use rivals_bus::RunnerArgs;
-use rivals_nodes::{LoggerNode, LoggerOptions};
-use rivals_nodes::Compression;
-
-fn parse_compression(s: &str) -> Result<Compression, String> {
-    s.parse()
-}
+use rivals_nodes::{Compression, LoggerNode, LoggerOptions};
 
 #[derive(Parser, Debug)]
 #[command(about = "Rivals recorder: every sample of a run into one MCAP file")]
@@ -24,7 +19,7 @@ struct Args {
     #[arg(long, value_delimiter = ',')]
     topics: Vec<String>,
     /// Chunk compression: lz4 (the least CPU), zstd (level 1: the smallest files) or none.
-    #[arg(long, default_value_t = Compression::default(), value_parser = parse_compression)]
+    #[arg(long, default_value_t = Compression::default())]
     compression: Compression,
     /// Write uncompressed chunks (the same as `--compression none`).
     #[arg(long, conflicts_with = "compression")]

@@ -34,11 +34,19 @@ pub enum Compression {
 
 impl Compression {
     /// Every choice, by the name [`Compression::from_str`] reads.
-    pub const ALL: [(&'static str, Compression); 3] = [("lz4", Compression::Lz4), ("zstd", Compression::Zstd), ("none", Compression::None)];
+    pub const ALL: [(&'static str, Compression); 3] = [
+        (Compression::Lz4.name(), Compression::Lz4),
+        (Compression::Zstd.name(), Compression::Zstd),
+        (Compression::None.name(), Compression::None),
+    ];
 
     /// The choice's name (`lz4`, `zstd`, `none`).
-    pub fn name(self) -> &'static str {
-        Self::ALL.iter().find(|(_, c)| *c == self).map_or("none", |(n, _)| n)
+    pub const fn name(self) -> &'static str {
+        match self {
+            Compression::Lz4 => "lz4",
+            Compression::Zstd => "zstd",
+            Compression::None => "none",
+        }
     }
 
     fn mcap(self) -> Option<mcap::Compression> {
@@ -53,7 +61,10 @@ impl Compression {
 impl std::str::FromStr for Compression {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL.iter().find(|(n, _)| *n == s).map(|(_, c)| *c).ok_or_else(|| format!("unknown compression `{s}`: expected lz4, zstd or none"))
+        Self::ALL.iter().find(|(n, _)| *n == s).map(|(_, c)| *c).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|(n, _)| *n).collect();
+            format!("unknown compression `{s}`: expected {}", names.join(", "))
+        })
     }
 }
 
