@@ -7,7 +7,8 @@
 //! Environment: `PIPELINE_TRIALS` (default 1500, the main job), `PIPELINE_ROUNDS` (default 3:
 //! floor and multi-process alternate, medians are compared; this machine's run-to-run noise is
 //! about +-10 %), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes
-//! frames / 30 seconds).
+//! frames / 30 seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed
+//! before it, 10 s).
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -191,6 +192,11 @@ fn main() {
             "realtime at 30 Hz with everything on: learning, the recorder of every service (launch/record.toml), `rivals hz` watching camera/passer/omni live; {realtime_frames} frames ({:.0} s)",
             realtime_frames as f64 / 30.0
         );
+        // The machine's floor: how late an idle core wakes at the same 30 Hz boundaries.
+        let floor_ticks = env_or("REALTIME_FLOOR_TICKS", 300) as u32;
+        for (cpu, p) in rivals_benches::idle_wakeup_floor(Duration::from_secs(1) / 30, floor_ticks) {
+            println!("  floor: an idle CPU {cpu} woken at 30 Hz boundaries ({floor_ticks} ticks) is late by {}", p.us());
+        }
         let frames_arg = format!("args.frames={realtime_frames}");
         let (line, _, breakdown) = launch_file(&runs, "record.toml", &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg], Some("camera/passer/omni"));
         println!("  [sim] {line}");
