@@ -40,17 +40,18 @@ impl Percentiles {
     }
 }
 
-/// The machine's floor for a realtime frame's wake-ups: one thread pinned to each CPU sleeps to
-/// the same absolute `period` boundaries (`clock_nanosleep`, `TIMER_ABSTIME`, on
-/// `CLOCK_MONOTONIC`) for `ticks` periods with nothing else to do, as a realtime run's processes
-/// sleep between frames, and measures how late each wake-up is. On a VM an idle vCPU halts, and
-/// its wake-up waits for the host to run it again; no process on that core can start its part of
-/// a frame sooner. Returns each CPU's lateness percentiles, in CPU order.
+/// The machine's floor for a realtime frame's wake-ups: one thread pinned to each CPU this
+/// process may use sleeps to the same absolute `period` boundaries (`clock_nanosleep`,
+/// `TIMER_ABSTIME`, on `CLOCK_MONOTONIC`) for `ticks` periods with nothing else to do, as a
+/// realtime run's processes sleep between frames, and measures how late each wake-up is. On a
+/// VM an idle vCPU halts, and its wake-up waits for the host to run it again; no process on that
+/// core can start its part of a frame sooner. Returns each CPU's lateness percentiles, in CPU
+/// order.
 pub fn idle_wakeup_floor(period: Duration, ticks: u32) -> Vec<(usize, Percentiles)> {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     let period_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX).max(1);
-    let first = now_ns() + period_ns;
-    let threads: Vec<_> = (0..cpus)
+    let first = rivals_contract::monotonic_ns() + period_ns;
+    let threads: Vec<_> = allowed_cpus()
+        .into_iter()
         .map(|cpu| {
             std::thread::spawn(move || {
                 pin_to(cpu);
@@ -60,7 +61,7 @@ pub fn idle_wakeup_floor(period: Duration, ticks: u32) -> Vec<(usize, Percentile
                     let ts = libc::timespec { tv_sec: (at / 1_000_000_000) as libc::time_t, tv_nsec: (at % 1_000_000_000) as libc::c_long };
                     // SAFETY: clock_nanosleep reads `ts` and writes nothing with a null remainder.
                     while unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) } == libc::EINTR {}
-                    late.push(now_ns().saturating_sub(at));
+                    late.push(rivals_contract::monotonic_ns().saturating_sub(at));
                 }
                 (cpu, Percentiles::of(&mut late))
             })
@@ -69,20 +70,24 @@ pub fn idle_wakeup_floor(period: Duration, ticks: u32) -> Vec<(usize, Percentile
     threads.into_iter().map(|t| t.join().expect("wake-up floor thread")).collect()
 }
 
-/// `CLOCK_MONOTONIC` now, in nanoseconds.
-fn now_ns() -> u64 {
-    rivals_contract::monotonic_ns()
+/// The CPUs this process may run on (its affinity mask).
+fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity writes at most its size.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) } != 0 {
+        return vec![0];
+    }
+    // SAFETY: CPU_ISSET reads one bit below CPU_SETSIZE.
+    (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect()
 }
 
-/// Pins the calling thread to `cpu` (a failure leaves it unpinned).
+/// Pins the calling thread to `cpu`, one of [`allowed_cpus`].
 fn pin_to(cpu: usize) {
     // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes one bit below CPU_SETSIZE.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if cpu < libc::CPU_SETSIZE as usize {
-            libc::CPU_SET(cpu, &mut set);
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-        }
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
 }
 
