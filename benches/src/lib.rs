@@ -50,7 +50,7 @@ impl Percentiles {
 pub fn idle_wakeup_floor(period: Duration, ticks: u32) -> Vec<(usize, Percentiles)> {
     let period_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX).max(1);
     let first = rivals_contract::monotonic_ns() + period_ns;
-    let threads: Vec<_> = allowed_cpus()
+    let threads: Vec<_> = rivals::affinity::allowed()
         .into_iter()
         .map(|cpu| {
             std::thread::spawn(move || {
@@ -70,18 +70,8 @@ pub fn idle_wakeup_floor(period: Duration, ticks: u32) -> Vec<(usize, Percentile
     threads.into_iter().map(|t| t.join().expect("wake-up floor thread")).collect()
 }
 
-/// The CPUs this process may run on (its affinity mask).
-fn allowed_cpus() -> Vec<usize> {
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity writes at most its size.
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) } != 0 {
-        return vec![0];
-    }
-    // SAFETY: CPU_ISSET reads one bit below CPU_SETSIZE.
-    (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect()
-}
-
-/// Pins the calling thread to `cpu`, one of [`allowed_cpus`].
+/// Pins the calling thread to `cpu`, one of [`rivals::affinity::allowed`] (the launcher's
+/// `affinity::pin` pins a child between fork and exec, not a running thread).
 fn pin_to(cpu: usize) {
     // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes one bit below CPU_SETSIZE.
     unsafe {
