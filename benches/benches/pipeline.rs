@@ -6,15 +6,16 @@
 //! `cargo build --release && cargo bench -p rivals-benches --bench pipeline`
 //! Environment: `PIPELINE_TRIALS` (default 1500, the main job), `PIPELINE_ROUNDS` (default 3:
 //! floor and multi-process alternate, medians are compared; this machine's run-to-run noise is
-//! about +-10 %), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes
-//! frames / 30 seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed
+//! about +-10 %), `PIPELINE_MODEL_FRAMES` (default 100000; 0 skips the hand-off model, the
+//! operating system's floor for the graph, run in each round: [`rivals_benches::handoff`]),
+//! `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30 seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed
 //! before it, 10 s).
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rivals_benches::helper;
+use rivals_benches::{handoff, helper};
 use rivals_contract::Agent;
 use rivals_node::local::StepTime;
 use rivals_nodes::Pipeline;
@@ -54,9 +55,17 @@ fn floor_breakdown(times: &[(String, StepTime)], frames: u64, seconds: f64) -> V
     lines
 }
 
+/// One process of a multi-process run: its mean step time per frame of the run and its line of
+/// the breakdown.
+struct ProcessTime {
+    name: String,
+    step_us_per_frame: f64,
+    line: String,
+}
+
 /// Where each process's wall time went in a run (`stats/<process>.toml`): its steps (and per
 /// frame of the run, to set against the floor's), its waits, the rest, and its wake-up latency.
-fn breakdown(run: &Path) -> Vec<String> {
+fn breakdown(run: &Path) -> Vec<ProcessTime> {
     // Every process that wrote a report, the sim first, the others by name.
     let mut processes: Vec<String> = std::fs::read_dir(run.join("stats"))
         .map(|dir| dir.filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(str::to_string)).collect())
@@ -78,7 +87,7 @@ fn breakdown(run: &Path) -> Vec<String> {
         let other = (r.wall_s - t.step_s - t.wait_s).max(0.0);
         let pct = |x: f64| 100.0 * x / r.wall_s.max(1e-9);
         let wake = wake.map_or("-".to_string(), |w| format!("p50 {:.0} us, p99 {:.0} us", w.p50_us, w.p99_us));
-        lines.push(format!(
+        let line = format!(
             "{process:<22} steps {:>7.1} s ({:>4.1} %, {:>6.1} us each, {:>5.1} us per frame)  waits {:>6.1} s ({:>4.1} %)  other {:>5.1} s  wake-up {wake}",
             t.step_s,
             pct(t.step_s),
@@ -87,21 +96,62 @@ fn breakdown(run: &Path) -> Vec<String> {
             t.wait_s,
             pct(t.wait_s),
             other
-        ));
+        );
+        lines.push(ProcessTime { step_us_per_frame: 1e6 * t.step_s / frames.max(1) as f64, name: process, line });
     }
     lines
 }
 
+/// The main job's graph as a [`handoff::Model`]: its six processes on the CPUs `launch/sim.toml`
+/// pins them to, each stage spinning for `step_us(process)` per frame. The sim waits for both
+/// commands of the frame it published last, then publishes the ground truth (the passer's
+/// renderer starts on it) and draws the interceptor's cameras (its perception starts on them).
+/// The sim's whole step is put after its ground truth, which favours the model: the world step
+/// really comes before it.
+fn handoff_model(step_us: impl Fn(&str) -> f64) -> handoff::Model {
+    let file = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml"));
+    let plan = rivals::launch_file::load(file, &[]).expect("launch/sim.toml");
+    let cpu = |name: &str| plan.processes.iter().find(|p| p.spec.name.get_ref() == name).and_then(|p| (p.spec.cpus.len() == 1).then(|| p.spec.cpus[0]));
+    let stage = |name: &str, inputs: Vec<(usize, bool)>, us: f64| handoff::Stage { name: name.to_string(), inputs, work: Duration::from_secs_f64(us.max(0.0) / 1e6) };
+    // Stage indices: 0-1 the sim, 2-4 the passer's lane, 5-6 the interceptor's.
+    let stages = vec![
+        stage("sim: ground truth", vec![(4, true), (6, true)], 0.0),
+        stage("sim", vec![], step_us("sim")),
+        stage("render-passer", vec![(0, false)], step_us("render-passer")),
+        stage("perception-passer", vec![(2, false)], step_us("perception-passer")),
+        stage("passer", vec![(3, false)], step_us("passer")),
+        stage("perception-interceptor", vec![(1, false)], step_us("perception-interceptor")),
+        stage("interceptor", vec![(5, false)], step_us("interceptor")),
+    ];
+    let processes = [("sim", vec![0, 1]), ("render-passer", vec![2]), ("perception-passer", vec![3]), ("passer", vec![4]), ("perception-interceptor", vec![5]), ("interceptor", vec![6])]
+        .into_iter()
+        .map(|(name, stages)| handoff::Process { stages, cpu: cpu(name) })
+        .collect();
+    handoff::Model { stages, processes }
+}
+
+/// The floor's step time per frame of the node a main-job process runs (one perception node
+/// serves both agents in one process: each agent's process gets half).
+fn floor_step_us(times: &[(String, StepTime)], frames: u64, process: &str) -> f64 {
+    let node = match process {
+        "render-passer" => "render",
+        p if p.starts_with("perception") => "perception",
+        p => p,
+    };
+    let share = if node == "perception" { 2.0 } else { 1.0 };
+    times.iter().find(|(n, _)| n == node).map_or(0.0, |(_, t)| 1e6 * t.total.as_secs_f64() / frames.max(1) as f64 / share)
+}
+
 /// Runs the main job through the launcher; returns the sim's final line, the wall time and the
 /// per-process breakdown.
-fn launch(runs: &Path, sets: &[&str]) -> (String, f64, Vec<String>) {
+fn launch(runs: &Path, sets: &[&str]) -> (String, f64, Vec<ProcessTime>) {
     launch_file(runs, "sim.toml", sets, None)
 }
 
 /// Runs `file` (in `launch/`) through the launcher; with `hz_topic`, `rivals hz` watches that
 /// service live for the whole run. Returns the sim's final line, the wall time and the
 /// per-process breakdown (and prints the watcher's last line).
-fn launch_file(runs: &Path, file: &str, sets: &[&str], hz_topic: Option<&str>) -> (String, f64, Vec<String>) {
+fn launch_file(runs: &Path, file: &str, sets: &[&str], hz_topic: Option<&str>) -> (String, f64, Vec<ProcessTime>) {
     let rivals = helper("rivals");
     assert!(rivals.exists(), "{} is missing: run `cargo build --release` first", rivals.display());
     let file = format!("{}/../launch/{file}", env!("CARGO_MANIFEST_DIR"));
@@ -156,7 +206,9 @@ fn main() {
     let runs = std::env::temp_dir().join(format!("rivals-bench-pipeline-{}", std::process::id()));
     println!("pipeline: sim + render + perception + two learning agents (macro, 2 modules), seed 1, {trials} trials");
     let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
+    let model_frames = env_or("PIPELINE_MODEL_FRAMES", 100_000);
     let (mut floors, mut multis) = (Vec::new(), Vec::new());
+    let (mut model_floor, mut model_multi) = (Vec::new(), Vec::new());
     let mut last_line = String::new();
     let (mut last_breakdown, mut last_floor) = (Vec::new(), Vec::new());
     for round in 1..=rounds {
@@ -166,6 +218,19 @@ fn main() {
         let (mp_frames, mp_fps) = sim_fps(&line);
         assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
         println!("  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s; {mp_frames} frames");
+        if model_frames > 0 {
+            let with_floor = handoff_model(|p| floor_step_us(&floor_times, floor_frames, p)).run(model_frames).expect("hand-off model");
+            let with_run = handoff_model(|p| breakdown.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame)).run(model_frames).expect("hand-off model");
+            println!(
+                "           hand-off model (yield-polling, no bus): the floor's step times {:.0} frames/s ({:.1} empty polls a frame), this run's step times {:.0} frames/s ({:.1})",
+                with_floor.frames_per_s(),
+                with_floor.empty_polls_per_frame,
+                with_run.frames_per_s(),
+                with_run.empty_polls_per_frame
+            );
+            model_floor.push(with_floor.frames_per_s());
+            model_multi.push(with_run.frames_per_s());
+        }
         floors.push(floor_fps);
         multis.push(mp_fps);
         last_line = line;
@@ -178,6 +243,14 @@ fn main() {
     };
     let (f, m) = (median(&mut floors), median(&mut multis));
     println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 1.0", m / f);
+    if model_frames > 0 {
+        let (mf, mm) = (median(&mut model_floor), median(&mut model_multi));
+        println!(
+            "  the OS's floor for this graph (rivals_benches::handoff: the six processes on launch/sim.toml's CPUs, each spinning its step time per frame and handing on by yield-polling a counter in shared memory; no bus, no samples, no node code; {model_frames} frames):"
+        );
+        println!("    with the floor's step times: {mf:.0} frames/s, ratio {:.2} to the floor (what yield hand-offs alone cost on this machine)", mf / f);
+        println!("    with this run's step times:  {mm:.0} frames/s, ratio {:.2} (the steps as the processes ran them, handed on with nothing else); the run reaches {:.2} of it", mm / f, m / mm);
+    }
     println!("  [sim] {last_line}");
     println!("  where the time went in one process (last floor round; compute only):");
     for l in &last_floor {
@@ -185,7 +258,7 @@ fn main() {
     }
     println!("  where the time went (last multi-process round; wake-up: from the publish of the sample that made a process runnable to its step):");
     for l in &last_breakdown {
-        println!("    {l}");
+        println!("    {}", l.line);
     }
     if realtime_frames > 0 {
         println!(
@@ -201,7 +274,7 @@ fn main() {
         let (line, _, breakdown) = launch_file(&runs, "record.toml", &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg], Some("camera/passer/omni"));
         println!("  [sim] {line}");
         for l in &breakdown {
-            println!("    {l}");
+            println!("    {}", l.line);
         }
         println!("  goals: 0 deadline misses over 10,000 frames, frame-to-command p99 < 1 ms");
     }

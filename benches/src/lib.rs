@@ -1,5 +1,7 @@
-//! Shared helpers of the benchmarks: percentiles, process CPU time, and the raw iceoryx2 ports
-//! the bus is compared against.
+//! Shared helpers of the benchmarks: percentiles, process CPU time, the raw iceoryx2 ports
+//! the bus is compared against, and the machine's floors (idle wake-up, [`handoff`]).
+
+pub mod handoff;
 
 use std::time::Duration;
 
