@@ -24,8 +24,21 @@ const BLOCK: usize = 16;
 /// Blobs with less coverage than this are noise.
 pub const MIN_MASS: f64 = 0.6;
 
+/// Eight bytes as one word (fewer are zero-padded).
+fn word(bytes: &[u8]) -> u64 {
+    let mut w = [0u8; 8];
+    let n = bytes.len().min(8);
+    w[..n].copy_from_slice(&bytes[..n]);
+    u64::from_ne_bytes(w)
+}
+
 /// Finds the centroid of every class in an RGB8 image.
 pub fn segment(image: &[u8], width: usize) -> [Option<Blob>; 5] {
+    segment_skipping(image, width, true)
+}
+
+/// [`segment`], skipping blocks of plain field or (`skip_field` false) looking at every pixel.
+fn segment_skipping(image: &[u8], width: usize, skip_field: bool) -> [Option<Blob>; 5] {
     let g = FIELD.map(|c| c as f64);
     let classes: Vec<([f64; 3], f64)> = Class::ALL
         .iter()
@@ -35,12 +48,7 @@ pub fn segment(image: &[u8], width: usize) -> [Option<Blob>; 5] {
         })
         .collect();
     let mut acc = [[0.0f64; 3]; 5];
-    // Most of an image is plain field: a block of it is skipped with one comparison.
-    let field_block: [u8; BLOCK * 3] = core::array::from_fn(|i| FIELD[i % 3]);
-    for (b, block) in image.chunks(BLOCK * 3).enumerate() {
-        if block == field_block.as_slice() {
-            continue;
-        }
+    let mut scan = |b: usize, block: &[u8]| {
         for (j, px) in block.chunks_exact(3).enumerate() {
             if px[0] == FIELD[0] && px[1] == FIELD[1] && px[2] == FIELD[2] {
                 continue;
@@ -65,6 +73,53 @@ pub fn segment(image: &[u8], width: usize) -> [Option<Blob>; 5] {
                 }
             }
         }
+    };
+    // Most of an image is plain field: a block of it is skipped after comparing its bytes, as
+    // 8-byte words, with the field's (a slice or array comparison calls `memcmp` for each
+    // block: a third of the segmentation's time).
+    let field_block: [u8; BLOCK * 3] = core::array::from_fn(|i| FIELD[i % 3]);
+    let field_words: Vec<u64> = field_block.chunks_exact(8).map(word).collect();
+    let mut blocks = image.chunks_exact(BLOCK * 3);
+    let mut b = 0;
+    for block in blocks.by_ref() {
+        let differs = block.chunks_exact(8).zip(&field_words).fold(0, |d, (w, f)| d | (word(w) ^ f));
+        if differs != 0 || !skip_field {
+            scan(b, block);
+        }
+        b += 1;
     }
+    scan(b, blocks.remainder());
     acc.map(|[sx, sy, m]| (m >= MIN_MASS).then(|| Blob { u: sx / m, v: sy / m, mass: m }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Skipping plain-field blocks finds what looking at every pixel finds: images of plain field
+    /// with patches of random pixels and of class colours (blended or not), at widths that are
+    /// and are not multiples of a block, with and without a partial last block.
+    #[test]
+    fn skipping_field_blocks_finds_what_every_pixel_finds() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for case in 0..400 {
+            let (width, height) = (rng.random_range(1..70usize), rng.random_range(1..40usize));
+            let mut image: Vec<u8> = (0..width * height).flat_map(|_| FIELD).collect();
+            for _ in 0..rng.random_range(0..6) {
+                let colour = if rng.random_bool(0.5) { Class::ALL[rng.random_range(0..Class::ALL.len())].colour() } else { [rng.random(), rng.random(), rng.random()] };
+                let (x0, y0) = (rng.random_range(0..width), rng.random_range(0..height));
+                let a: f64 = rng.random_range(0.0..=1.0);
+                for y in y0..(y0 + rng.random_range(1..8)).min(height) {
+                    for x in x0..(x0 + rng.random_range(1..8)).min(width) {
+                        let i = (y * width + x) * 3;
+                        for k in 0..3 {
+                            image[i + k] = (FIELD[k] as f64 + a * (colour[k] as f64 - FIELD[k] as f64)).round() as u8;
+                        }
+                    }
+                }
+            }
+            assert_eq!(segment_skipping(&image, width, true), segment_skipping(&image, width, false), "case {case}: {width}x{height}");
+        }
+    }
 }
