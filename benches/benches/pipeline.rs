@@ -7,7 +7,7 @@
 //! Environment: `PIPELINE_TRIALS` (default 1500, the main job), `PIPELINE_ROUNDS` (default 3:
 //! floor and multi-process alternate, medians are compared; this machine's run-to-run noise is
 //! about +-10 %), `PIPELINE_MODEL_FRAMES` (default 100000; 0 skips the hand-off model, the
-//! operating system's floor for the graph, run in each round: [`rivals_benches::handoff`]),
+//! operating system's floor for the graph, run after the rounds: [`rivals_benches::handoff`]),
 //! `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30 seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed
 //! before it, 10 s).
 
@@ -208,9 +208,9 @@ fn main() {
     let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
     let model_frames = env_or("PIPELINE_MODEL_FRAMES", 100_000);
     let (mut floors, mut multis) = (Vec::new(), Vec::new());
-    let (mut model_floor, mut model_multi) = (Vec::new(), Vec::new());
     let mut last_line = String::new();
     let (mut last_breakdown, mut last_floor) = (Vec::new(), Vec::new());
+    let mut last_floor_times = (Vec::new(), 0);
     for round in 1..=rounds {
         let (floor_frames, floor_s, floor_times) = floor(trials, 1);
         let floor_fps = floor_frames as f64 / floor_s;
@@ -218,38 +218,37 @@ fn main() {
         let (mp_frames, mp_fps) = sim_fps(&line);
         assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
         println!("  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s; {mp_frames} frames");
-        if model_frames > 0 {
-            let with_floor = handoff_model(|p| floor_step_us(&floor_times, floor_frames, p)).run(model_frames).expect("hand-off model");
-            let with_run = handoff_model(|p| breakdown.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame)).run(model_frames).expect("hand-off model");
-            println!(
-                "           hand-off model (yield-polling, no bus): the floor's step times {:.0} frames/s ({:.1} empty polls a frame), this run's step times {:.0} frames/s ({:.1})",
-                with_floor.frames_per_s(),
-                with_floor.empty_polls_per_frame,
-                with_run.frames_per_s(),
-                with_run.empty_polls_per_frame
-            );
-            model_floor.push(with_floor.frames_per_s());
-            model_multi.push(with_run.frames_per_s());
-        }
         floors.push(floor_fps);
         multis.push(mp_fps);
         last_line = line;
         last_breakdown = breakdown;
         last_floor = floor_breakdown(&floor_times, floor_frames, floor_s);
+        last_floor_times = (floor_times, floor_frames);
     }
-    let median = |v: &mut Vec<f64>| {
+    let median = |v: &mut [f64]| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
     let (f, m) = (median(&mut floors), median(&mut multis));
     println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 1.0", m / f);
     if model_frames > 0 {
-        let (mf, mm) = (median(&mut model_floor), median(&mut model_multi));
+        // After the rounds, so its processes come and go apart from the runs it is set against.
+        let (times, frames) = &last_floor_times;
+        let (mut with_floor, mut with_run) = (Vec::new(), Vec::new());
+        for _ in 0..rounds {
+            with_floor.push(handoff_model(|p| floor_step_us(times, *frames, p)).run(model_frames).expect("hand-off model"));
+            with_run.push(handoff_model(|p| last_breakdown.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame)).run(model_frames).expect("hand-off model"));
+        }
+        let fps = |v: &[handoff::Measured]| v.iter().map(handoff::Measured::frames_per_s).collect::<Vec<_>>();
+        let polls = |v: &[handoff::Measured]| v.iter().map(|m| m.empty_polls_per_frame).collect::<Vec<_>>();
+        let (mut floor_fps, mut run_fps) = (fps(&with_floor), fps(&with_run));
+        let (mut floor_polls, mut run_polls) = (polls(&with_floor), polls(&with_run));
+        let (mf, mm) = (median(&mut floor_fps), median(&mut run_fps));
         println!(
-            "  the OS's floor for this graph (rivals_benches::handoff: the six processes on launch/sim.toml's CPUs, each spinning its step time per frame and handing on by yield-polling a counter in shared memory; no bus, no samples, no node code; {model_frames} frames):"
+            "  the OS's floor for this graph (rivals_benches::handoff: the six processes on launch/sim.toml's CPUs, each spinning the last round's step times and handing on by yield-polling a counter in shared memory; no bus, no samples, no node code; {model_frames} frames, {rounds} alternating rounds after the runs):"
         );
-        println!("    with the floor's step times: {mf:.0} frames/s, ratio {:.2} to the floor (what yield hand-offs alone cost on this machine)", mf / f);
-        println!("    with this run's step times:  {mm:.0} frames/s, ratio {:.2} (the steps as the processes ran them, handed on with nothing else); the run reaches {:.2} of it", mm / f, m / mm);
+        println!("    with the floor's step times: {mf:.0} frames/s ({:.1} empty polls a frame), ratio {:.2} to the floor: what yield hand-offs alone cost on this machine", median(&mut floor_polls), mf / f);
+        println!("    with the run's step times:   {mm:.0} frames/s ({:.1} empty polls a frame), ratio {:.2}: the steps as the processes ran them, handed on with nothing else; the run reaches {:.2} of it", median(&mut run_polls), mm / f, m / mm);
     }
     println!("  [sim] {last_line}");
     println!("  where the time went in one process (last floor round; compute only):");
