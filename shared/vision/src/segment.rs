@@ -24,6 +24,10 @@ const BLOCK: usize = 16;
 /// Blobs with less coverage than this are noise.
 pub const MIN_MASS: f64 = 0.6;
 
+/// A block's bytes in 8-byte words (a block of RGB pixels is a whole number of words).
+const BLOCK_WORDS: usize = BLOCK * 3 / 8;
+const _: () = assert!(BLOCK * 3 % 8 == 0);
+
 /// Eight bytes as one word (fewer are zero-padded).
 fn word(bytes: &[u8]) -> u64 {
     let mut w = [0u8; 8];
@@ -78,7 +82,7 @@ fn segment_skipping(image: &[u8], width: usize, skip_field: bool) -> [Option<Blo
     // 8-byte words, with the field's (a slice or array comparison calls `memcmp` for each
     // block: a third of the segmentation's time).
     let field_block: [u8; BLOCK * 3] = core::array::from_fn(|i| FIELD[i % 3]);
-    let field_words: Vec<u64> = field_block.chunks_exact(8).map(word).collect();
+    let field_words: [u64; BLOCK_WORDS] = core::array::from_fn(|k| word(&field_block[8 * k..]));
     let mut blocks = image.chunks_exact(BLOCK * 3);
     let mut b = 0;
     for block in blocks.by_ref() {
