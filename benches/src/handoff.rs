@@ -185,23 +185,35 @@ impl Model {
                 return Err(e);
             }
             if pid == 0 {
-                if let Some(cpu) = process.cpu {
-                    pin(cpu);
-                }
-                shared.at(ready_at).fetch_add(1, Ordering::SeqCst);
-                while shared.at(start_at).load(Ordering::Acquire) == 0 {
-                    // SAFETY: no preconditions.
-                    unsafe { libc::sched_yield() };
-                }
-                let polls = self.child_loop(process, frames, &shared);
-                shared.at(polls_at + p).store(polls, Ordering::Relaxed);
-                shared.at(end_at + p).store(epoch.elapsed().as_nanos() as u64, Ordering::Release);
+                // A panic must not unwind into the parent's code that this child is a copy of.
+                let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    if let Some(cpu) = process.cpu {
+                        pin(cpu);
+                    }
+                    shared.at(ready_at).fetch_add(1, Ordering::SeqCst);
+                    while shared.at(start_at).load(Ordering::Acquire) == 0 {
+                        // SAFETY: no preconditions.
+                        unsafe { libc::sched_yield() };
+                    }
+                    let polls = self.child_loop(process, frames, &shared);
+                    shared.at(polls_at + p).store(polls, Ordering::Relaxed);
+                    shared.at(end_at + p).store(epoch.elapsed().as_nanos() as u64, Ordering::Release);
+                }));
                 // SAFETY: ends the child without running the parent's exit handlers.
-                unsafe { libc::_exit(0) };
+                unsafe { libc::_exit(if ran.is_ok() { 0 } else { 1 }) };
             }
             children.push(pid);
         }
         while shared.at(ready_at).load(Ordering::Acquire) < procs as u64 {
+            // A child that died before it was ready would leave this wait without an end.
+            if children.iter().any(|&pid| exited(pid)) {
+                for &pid in &children {
+                    // SAFETY: signals our own child.
+                    unsafe { libc::kill(pid, libc::SIGKILL) };
+                }
+                reap(&children);
+                return Err(ModelError::Child("a process ended before the start".to_string()));
+            }
             std::thread::sleep(Duration::from_millis(1));
         }
         let started = epoch.elapsed().as_nanos() as u64;
@@ -239,6 +251,13 @@ impl Model {
         }
         polls
     }
+}
+
+/// True if child `pid` has ended (it is then reaped, and [`reap`] counts it as failed).
+fn exited(pid: libc::pid_t) -> bool {
+    let mut status = 0;
+    // SAFETY: polls our own child without blocking; `status` is a valid out-pointer.
+    unsafe { libc::waitpid(pid, &mut status, libc::WNOHANG) == pid }
 }
 
 /// Waits for every child; returns how many did not exit with status 0.
