@@ -36,13 +36,38 @@ fn word(bytes: &[u8]) -> u64 {
     u64::from_ne_bytes(w)
 }
 
-/// Finds the centroid of every class in an RGB8 image.
-pub fn segment(image: &[u8], width: usize) -> [Option<Blob>; 5] {
-    segment_skipping(image, width, true)
+/// The class a non-field pixel of `colour` blends with the field (`g`), its coverage and the
+/// residual of that blend; `None` if no class covers it by more than 3 %.
+fn classify(colour: [u8; 3], g: [f64; 3], classes: &[([f64; 3], f64)]) -> Option<(usize, f64, f64)> {
+    let p = [colour[0] as f64 - g[0], colour[1] as f64 - g[1], colour[2] as f64 - g[2]];
+    let mut best: Option<(usize, f64, f64)> = None;
+    for (k, (d, n2)) in classes.iter().enumerate() {
+        let alpha = ((p[0] * d[0] + p[1] * d[1] + p[2] * d[2]) / n2).clamp(0.0, 1.0);
+        let r = [0, 1, 2].map(|j| p[j] - alpha * d[j]);
+        let residual = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+        if alpha > 0.03 && best.is_none_or(|(_, _, br)| residual < br) {
+            best = Some((k, alpha, residual));
+        }
+    }
+    best
 }
 
-/// [`segment`], skipping blocks of plain field or (`skip_field` false) looking at every pixel.
-fn segment_skipping(image: &[u8], width: usize, skip_field: bool) -> [Option<Blob>; 5] {
+/// Finds the centroid of every class in an RGB8 image.
+pub fn segment(image: &[u8], width: usize) -> [Option<Blob>; 5] {
+    segment_with(image, width, Shortcuts { skip_field: true, reuse_class: true })
+}
+
+/// The ways [`segment`] saves work; each leaves its result unchanged.
+#[derive(Debug, Clone, Copy)]
+struct Shortcuts {
+    /// Skip blocks of plain field after one comparison (else look at every pixel).
+    skip_field: bool,
+    /// Reuse the last pixel's class for a pixel of the same colour (else classify each).
+    reuse_class: bool,
+}
+
+/// [`segment`] with or without its shortcuts.
+fn segment_with(image: &[u8], width: usize, shortcuts: Shortcuts) -> [Option<Blob>; 5] {
     let g = FIELD.map(|c| c as f64);
     let classes: Vec<([f64; 3], f64)> = Class::ALL
         .iter()
@@ -52,22 +77,24 @@ fn segment_skipping(image: &[u8], width: usize, skip_field: bool) -> [Option<Blo
         })
         .collect();
     let mut acc = [[0.0f64; 3]; 5];
+    // The class of a pixel depends on its colour alone, and a disc's inside is one colour: the
+    // last colour's class is reused for the next pixel of that colour.
+    let mut last: Option<([u8; 3], Option<(usize, f64, f64)>)> = None;
     let mut scan = |b: usize, block: &[u8]| {
         for (j, px) in block.chunks_exact(3).enumerate() {
             if px[0] == FIELD[0] && px[1] == FIELD[1] && px[2] == FIELD[2] {
                 continue;
             }
             let i = b * BLOCK + j;
-            let p = [px[0] as f64 - g[0], px[1] as f64 - g[1], px[2] as f64 - g[2]];
-            let mut best: Option<(usize, f64, f64)> = None;
-            for (k, (d, n2)) in classes.iter().enumerate() {
-                let alpha = ((p[0] * d[0] + p[1] * d[1] + p[2] * d[2]) / n2).clamp(0.0, 1.0);
-                let r = [0, 1, 2].map(|j| p[j] - alpha * d[j]);
-                let residual = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-                if alpha > 0.03 && best.is_none_or(|(_, _, br)| residual < br) {
-                    best = Some((k, alpha, residual));
+            let colour = [px[0], px[1], px[2]];
+            let best = match last {
+                Some((c, best)) if shortcuts.reuse_class && c == colour => best,
+                _ => {
+                    let best = classify(colour, g, &classes);
+                    last = Some((colour, best));
+                    best
                 }
-            }
+            };
             if let Some((k, alpha, residual)) = best {
                 if residual < 40.0 * 40.0 {
                     let (x, y) = ((i % width) as f64 + 0.5, (i / width) as f64 + 0.5);
@@ -87,7 +114,7 @@ fn segment_skipping(image: &[u8], width: usize, skip_field: bool) -> [Option<Blo
     let mut b = 0;
     for block in blocks.by_ref() {
         let differs = block.chunks_exact(8).zip(&field_words).fold(0, |d, (w, f)| d | (word(w) ^ f));
-        if differs != 0 || !skip_field {
+        if differs != 0 || !shortcuts.skip_field {
             scan(b, block);
         }
         b += 1;
@@ -101,11 +128,12 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// Skipping plain-field blocks finds what looking at every pixel finds: images of plain field
-    /// with patches of random pixels and of class colours (blended or not), at widths that are
-    /// and are not multiples of a block, with and without a partial last block.
+    /// The shortcuts (skipping plain-field blocks, reusing a colour's class) find what
+    /// classifying every pixel finds: images of plain field with patches of random pixels and of
+    /// class colours (blended or not), at widths that are and are not multiples of a block, with
+    /// and without a partial last block.
     #[test]
-    fn skipping_field_blocks_finds_what_every_pixel_finds() {
+    fn the_shortcuts_find_what_classifying_every_pixel_finds() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         for case in 0..400 {
             let (width, height) = (rng.random_range(1..70usize), rng.random_range(1..40usize));
@@ -123,7 +151,10 @@ mod tests {
                     }
                 }
             }
-            assert_eq!(segment_skipping(&image, width, true), segment_skipping(&image, width, false), "case {case}: {width}x{height}");
+            let plain = segment_with(&image, width, Shortcuts { skip_field: false, reuse_class: false });
+            for (skip_field, reuse_class) in [(true, true), (true, false), (false, true)] {
+                assert_eq!(segment_with(&image, width, Shortcuts { skip_field, reuse_class }), plain, "case {case}: {width}x{height}, skip {skip_field}, reuse {reuse_class}");
+            }
         }
     }
 }
