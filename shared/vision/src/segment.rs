@@ -26,7 +26,7 @@ pub const MIN_MASS: f64 = 0.6;
 
 /// A block's bytes in 8-byte words (a block of RGB pixels is a whole number of words).
 const BLOCK_WORDS: usize = BLOCK * 3 / 8;
-const _: () = assert!(BLOCK * 3 % 8 == 0);
+const _: () = assert!((BLOCK * 3).is_multiple_of(8));
 
 /// Eight bytes as one word (fewer are zero-padded).
 fn word(bytes: &[u8]) -> u64 {
@@ -36,11 +36,14 @@ fn word(bytes: &[u8]) -> u64 {
     u64::from_ne_bytes(w)
 }
 
+/// A pixel's class (index into [`Class::ALL`]), its coverage and the residual of the blend.
+type Classified = Option<(usize, f64, f64)>;
+
 /// The class a non-field pixel of `colour` blends with the field (`g`), its coverage and the
 /// residual of that blend; `None` if no class covers it by more than 3 %.
-fn classify(colour: [u8; 3], g: [f64; 3], classes: &[([f64; 3], f64)]) -> Option<(usize, f64, f64)> {
+fn classify(colour: [u8; 3], g: [f64; 3], classes: &[([f64; 3], f64)]) -> Classified {
     let p = [colour[0] as f64 - g[0], colour[1] as f64 - g[1], colour[2] as f64 - g[2]];
-    let mut best: Option<(usize, f64, f64)> = None;
+    let mut best: Classified = None;
     for (k, (d, n2)) in classes.iter().enumerate() {
         let alpha = ((p[0] * d[0] + p[1] * d[1] + p[2] * d[2]) / n2).clamp(0.0, 1.0);
         let r = [0, 1, 2].map(|j| p[j] - alpha * d[j]);
@@ -79,7 +82,7 @@ fn segment_with(image: &[u8], width: usize, shortcuts: Shortcuts) -> [Option<Blo
     let mut acc = [[0.0f64; 3]; 5];
     // The class of a pixel depends on its colour alone, and a disc's inside is one colour: the
     // last colour's class is reused for the next pixel of that colour.
-    let mut last: Option<([u8; 3], Option<(usize, f64, f64)>)> = None;
+    let mut last: Option<([u8; 3], Classified)> = None;
     let mut scan = |b: usize, block: &[u8]| {
         for (j, px) in block.chunks_exact(3).enumerate() {
             if px[0] == FIELD[0] && px[1] == FIELD[1] && px[2] == FIELD[2] {
