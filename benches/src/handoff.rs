@@ -134,15 +134,6 @@ fn spin(work: Duration) {
     }
 }
 
-fn pin(cpu: usize) {
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes one bit below CPU_SETSIZE.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-    }
-}
-
 impl Model {
     fn check(&self) -> Result<(), ModelError> {
         let mut owner = vec![None; self.stages.len()];
@@ -188,7 +179,7 @@ impl Model {
                 // A panic must not unwind into the parent's code that this child is a copy of.
                 let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                     if let Some(cpu) = process.cpu {
-                        pin(cpu);
+                        crate::pin_to(cpu);
                     }
                     shared.at(ready_at).fetch_add(1, Ordering::SeqCst);
                     while shared.at(start_at).load(Ordering::Acquire) == 0 {

@@ -74,7 +74,7 @@ pub fn idle_wakeup_floor(period: Duration, ticks: u32) -> Vec<(usize, Percentile
 
 /// Pins the calling thread to `cpu`, one of [`rivals::affinity::allowed`] (the launcher's
 /// `affinity::pin` pins a child between fork and exec, not a running thread).
-fn pin_to(cpu: usize) {
+pub(crate) fn pin_to(cpu: usize) {
     // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes one bit below CPU_SETSIZE.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
