@@ -8,8 +8,9 @@
 //! floor and multi-process alternate, medians are compared; this machine's run-to-run noise is
 //! about +-10 %), `PIPELINE_MODEL_FRAMES` (default 100000; 0 skips the hand-off model, the
 //! operating system's floor for the graph, run after the rounds: [`rivals_benches::handoff`]),
-//! `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30 seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed
-//! before it, 10 s).
+//! `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30
+//! seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed before
+//! it, 10 s).
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -102,16 +103,21 @@ fn breakdown(run: &Path) -> Vec<ProcessTime> {
     lines
 }
 
-/// The main job's graph as a [`handoff::Model`]: its six processes on the CPUs `launch/sim.toml`
-/// pins them to, each stage spinning for `step_us(process)` per frame. The sim waits for both
-/// commands of the frame it published last, then publishes the ground truth (the passer's
+/// The CPU `launch/sim.toml` pins each of its processes to (those pinned to exactly one).
+fn main_job_cpus() -> Vec<(String, usize)> {
+    let file = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml"));
+    let plan = rivals::launch_file::load(file, &[]).expect("launch/sim.toml");
+    plan.processes.iter().filter(|p| p.spec.cpus.len() == 1).map(|p| (p.spec.name.get_ref().clone(), p.spec.cpus[0])).collect()
+}
+
+/// The main job's graph as a [`handoff::Model`]: its six processes on `cpus` (from
+/// [`main_job_cpus`]), each stage spinning for `step_us(process)` per frame. The sim waits for
+/// both commands of the frame it published last, then publishes the ground truth (the passer's
 /// renderer starts on it) and draws the interceptor's cameras (its perception starts on them).
 /// The sim's whole step is put after its ground truth, which favours the model: the world step
 /// really comes before it.
-fn handoff_model(step_us: impl Fn(&str) -> f64) -> handoff::Model {
-    let file = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml"));
-    let plan = rivals::launch_file::load(file, &[]).expect("launch/sim.toml");
-    let cpu = |name: &str| plan.processes.iter().find(|p| p.spec.name.get_ref() == name).and_then(|p| (p.spec.cpus.len() == 1).then(|| p.spec.cpus[0]));
+fn handoff_model(cpus: &[(String, usize)], step_us: impl Fn(&str) -> f64) -> handoff::Model {
+    let cpu = |name: &str| cpus.iter().find(|(n, _)| n == name).map(|&(_, c)| c);
     let stage = |name: &str, inputs: Vec<(usize, bool)>, us: f64| handoff::Stage { name: name.to_string(), inputs, work: Duration::from_secs_f64(us.max(0.0) / 1e6) };
     // Stage indices: 0-1 the sim, 2-4 the passer's lane, 5-6 the interceptor's.
     let stages = vec![
@@ -234,10 +240,13 @@ fn main() {
     if model_frames > 0 {
         // After the rounds, so its processes come and go apart from the runs it is set against.
         let (times, frames) = &last_floor_times;
+        let cpus = main_job_cpus();
+        let floor_model = handoff_model(&cpus, |p| floor_step_us(times, *frames, p));
+        let run_model = handoff_model(&cpus, |p| last_breakdown.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame));
         let (mut with_floor, mut with_run) = (Vec::new(), Vec::new());
         for _ in 0..rounds {
-            with_floor.push(handoff_model(|p| floor_step_us(times, *frames, p)).run(model_frames).expect("hand-off model"));
-            with_run.push(handoff_model(|p| last_breakdown.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame)).run(model_frames).expect("hand-off model"));
+            with_floor.push(floor_model.run(model_frames).expect("hand-off model"));
+            with_run.push(run_model.run(model_frames).expect("hand-off model"));
         }
         let fps = |v: &[handoff::Measured]| v.iter().map(handoff::Measured::frames_per_s).collect::<Vec<_>>();
         let polls = |v: &[handoff::Measured]| v.iter().map(|m| m.empty_polls_per_frame).collect::<Vec<_>>();

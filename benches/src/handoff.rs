@@ -67,28 +67,19 @@ impl Measured {
 }
 
 /// Why a model could not run.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ModelError {
     /// A process or an input names a stage that does not exist, or a stage belongs to no process
     /// or to two.
+    #[error("malformed hand-off model: {0}")]
     Malformed(String),
     /// The shared mapping or a fork failed.
+    #[error("hand-off model: {0}")]
     Os(String),
     /// A child did not finish its frames.
+    #[error("hand-off model: {0}")]
     Child(String),
 }
-
-impl std::fmt::Display for ModelError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            ModelError::Malformed(m) => write!(f, "malformed hand-off model: {m}"),
-            ModelError::Os(m) => write!(f, "hand-off model: {m}"),
-            ModelError::Child(m) => write!(f, "hand-off model: {m}"),
-        }
-    }
-}
-
-impl std::error::Error for ModelError {}
 
 /// One cache line per counter, so a stage's writes do not slow another's reads.
 #[repr(C, align(64))]
