@@ -102,6 +102,15 @@ pub trait Node {
         None
     }
 
+    /// A reactive node whose wake-ups leave it slack (a recorder the run planned for: the
+    /// sources ask it to drain once per batch of frames and run on until it is a batch behind)
+    /// returns true: its waits block in the kernel at once instead of polling first, so the
+    /// cores stay with the pipeline between its drains. The default (false): the run's polling
+    /// waits. A run's explicit spin setting ([`Settings::spin_us`]) applies to every node.
+    fn blocks_at_once(&self) -> bool {
+        false
+    }
+
     /// A reactive node fed from outside its ports (a bridge's network link) keeps a clone of
     /// the runtime's `waker` and returns true; the runtime then also steps it whenever the waker
     /// is woken. Called once, before [`Node::start`]. The default (false): fed by its ports

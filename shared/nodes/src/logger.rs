@@ -277,6 +277,13 @@ impl Node for LoggerNode {
         &self.ports
     }
 
+    /// A recorder the run planned for is woken by the sources' drain requests, a batch of
+    /// frames before they would wait for it: it blocks between drains. One attached to a
+    /// running run is woken by every frame and polls as the pipeline does.
+    fn blocks_at_once(&self) -> bool {
+        !self.options.attach
+    }
+
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
         self.out = match (&self.options.out, &settings.run_dir) {
             (Some(p), _) => p.clone(),
@@ -375,5 +382,14 @@ mod tests {
         assert_eq!(missing_before(None, 1, true), Some((0, 1)));
         // Attached to a running run: the first sample seen is where the recording starts.
         assert_eq!(missing_before(None, 1000, false), None);
+    }
+
+    #[test]
+    fn a_planned_recorder_blocks_between_drains_and_an_attached_one_polls() {
+        use rivals_node::Node as _;
+        let planned = super::LoggerNode::new(super::LoggerOptions::default()).unwrap();
+        assert!(planned.blocks_at_once());
+        let attached = super::LoggerNode::new(super::LoggerOptions { attach: true, ..Default::default() }).unwrap();
+        assert!(!attached.blocks_at_once());
     }
 }
