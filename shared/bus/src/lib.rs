@@ -14,6 +14,7 @@
 //! * [`runner`]: a node in its own process (ports, settings, pacing, statistics).
 
 mod cadence;
+mod doorbell;
 mod error;
 mod flow;
 pub mod health;

@@ -16,6 +16,7 @@ use rivals_contract::topics::DRAINED_BUFFER;
 use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, monotonic_ns};
 use rivals_node::Settings;
 
+use crate::doorbell::{Doorbell, Doorbells};
 use crate::error::BusError;
 use crate::run::RunContext;
 
@@ -47,6 +48,8 @@ unsafe impl<T: Sample> ZeroCopySend for Wire<T> {
 pub struct Bus {
     node: Node<ipc::Service>,
     ctx: RunContext,
+    /// The run's doorbell page (`None` if it could not be mapped: then every poll receives).
+    doorbells: Option<std::sync::Arc<Doorbells>>,
     expected_subscribers: std::collections::BTreeMap<String, usize>,
 }
 
@@ -57,8 +60,9 @@ impl Bus {
         let config = ctx.iceoryx_config();
         let node_name = NodeName::new(name).map_err(|e| BusError::new(name, format!("invalid node name: {e:?}")))?;
         let node = NodeBuilder::new().name(&node_name).config(&config).create::<ipc::Service>().map_err(|e| BusError::new(name, format!("cannot create node: {e:?}")))?;
+        let doorbells = Doorbells::open(ctx).map_err(|e| tracing::warn!("{}: cannot map the run's doorbells ({e}): polls receive every time", Doorbells::path(ctx).display())).ok();
         ctx.make_private();
-        Ok(Bus { node, ctx: ctx.clone(), expected_subscribers: Default::default() })
+        Ok(Bus { node, ctx: ctx.clone(), doorbells, expected_subscribers: Default::default() })
     }
 
     /// Sets the subscriber counts lockstep publishers wait for ([`Settings::subscribers`]).
@@ -137,7 +141,7 @@ impl Bus {
             other => BusError::new(topic.name, format!("cannot create publisher: {other:?}")),
         })?;
         let notifier = self.open_event(topic.name)?.notifier_builder().create().map_err(|e| BusError::new(topic.name, format!("cannot create notifier: {e:?}")))?;
-        Ok(Publisher { topic: topic.name, service, publisher, notifier, seq: Cell::new(0) })
+        Ok(Publisher { topic: topic.name, service, publisher, notifier, bell: self.bell(topic.name), seq: Cell::new(0) })
     }
 
     /// A subscriber on `topic` that can block until data arrives (see [`crate::Waiter`]).
@@ -158,6 +162,10 @@ impl Bus {
         self.open_subscriber(topic, None, topic.qos.subscriber_buffer.max(DRAINED_BUFFER))
     }
 
+    fn bell(&self, topic: &str) -> Option<Doorbell> {
+        self.doorbells.as_ref().and_then(|d| d.bell(topic))
+    }
+
     fn open_subscriber<T: Sample>(&self, topic: &Topic<T>, listener: Option<Listener<ipc::Service>>, buffer: usize) -> Result<Subscriber<T>, BusError> {
         let service = self.open_pubsub(topic)?;
         let subscriber = service.subscriber_builder().buffer_size(buffer).create().map_err(|e| BusError::new(topic.name, format!("cannot create subscriber: {e:?}")))?;
@@ -165,6 +173,8 @@ impl Bus {
             topic: topic.name,
             subscriber,
             listener,
+            bell: self.bell(topic.name),
+            empty_at: Cell::new(None),
             next: RefCell::new(None),
             last_seq: RefCell::new(Vec::new()),
             gaps: Cell::new(0),
@@ -208,6 +218,7 @@ pub struct Publisher<T: Sample> {
     service: PubSubFactory<ipc::Service, Wire<T>, Wire<Header>>,
     publisher: IoxPublisher<ipc::Service, Wire<T>, Wire<Header>>,
     notifier: Notifier<ipc::Service>,
+    bell: Option<Doorbell>,
     seq: Cell<u64>,
 }
 
@@ -261,6 +272,9 @@ impl<T: Sample> Publisher<T> {
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|e| BusError::new(self.topic, format!("cannot send: {e:?}")))?;
         self.seq.set(seq + 1);
+        if let Some(b) = &self.bell {
+            b.ring();
+        }
         self.notifier.notify().map_err(|e| BusError::new(self.topic, format!("cannot notify: {e:?}")))?;
         Ok(header)
     }
@@ -303,6 +317,11 @@ pub struct Subscriber<T: Sample> {
     /// [`Subscriber::try_recv`]: a poll that finds data has then received it, and the receive
     /// after it is free (iceoryx2's `has_samples` costs as much as a `receive`).
     next: RefCell<Option<IoxSample<T>>>,
+    /// The service's doorbell ([`crate::doorbell`]), and the count it showed before the last
+    /// receive that found the queue empty, with when that was: while it shows that count,
+    /// nothing was sent since.
+    bell: Option<Doorbell>,
+    empty_at: Cell<Option<(u64, u64)>>,
     /// The last sequence number seen of each publisher (a restarted or second publisher counts
     /// from 0 on its own).
     last_seq: RefCell<Vec<(iceoryx2::identifiers::UniquePublisherId, u64)>>,
@@ -317,11 +336,29 @@ impl<T: Sample> Subscriber<T> {
         self.topic
     }
 
+    /// iceoryx2's `receive`, skipped while the doorbell says nothing was sent since the queue
+    /// was last found empty. At least every [`crate::doorbell::TRUST_NS`] it receives anyway,
+    /// so a publisher that does not ring (one that could not map the page, or a build from
+    /// before doorbells, whose samples are then refused by their layout version) is still heard.
+    fn receive(&self) -> Result<Option<IoxSample<T>>, iceoryx2::port::ReceiveError> {
+        let rung = self.bell.as_ref().map(|b| (b.count(), crate::doorbell::coarse_ns()));
+        if let (Some((count, now)), Some((quiet, since))) = (rung, self.empty_at.get()) {
+            if count == quiet && now.saturating_sub(since) < crate::doorbell::TRUST_NS {
+                return Ok(None);
+            }
+        }
+        let sample = self.subscriber.receive()?;
+        if sample.is_none() {
+            self.empty_at.set(rung);
+        }
+        Ok(sample)
+    }
+
     /// Takes the oldest queued sample, if any. Never blocks.
     pub fn try_recv(&self) -> Result<Option<Received<T>>, BusError> {
         let sample = match self.next.borrow_mut().take() {
             Some(s) => Some(s),
-            None => self.subscriber.receive().map_err(|e| BusError::new(self.topic, format!("cannot receive: {e:?}")))?,
+            None => self.receive().map_err(|e| BusError::new(self.topic, format!("cannot receive: {e:?}")))?,
         };
         if let Some(s) = &sample {
             let seq = s.user_header().0.seq;
@@ -347,7 +384,7 @@ impl<T: Sample> Subscriber<T> {
         if self.next.borrow().is_some() {
             return true;
         }
-        match self.subscriber.receive() {
+        match self.receive() {
             Ok(Some(sample)) => {
                 *self.next.borrow_mut() = Some(sample);
                 return true;
@@ -421,5 +458,57 @@ impl<T: Sample> Waitable for Subscriber<T> {
     }
     fn ready(&self) -> bool {
         self.has_data()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rivals_contract::Command;
+    use rivals_contract::topics::COMMAND_PASSER;
+
+    use super::Bus;
+    use crate::run::{RunContext, RunGuard};
+
+    fn command() -> Command {
+        Command::default()
+    }
+
+    #[test]
+    fn a_quiet_doorbell_skips_the_receive_and_a_ring_ends_the_quiet() {
+        let run = RunGuard(RunContext::unique("bell"));
+        let bus = Bus::join(&run.0, "t").unwrap();
+        let other = Bus::join(&run.0, "u").unwrap();
+        let sub = bus.subscriber(&COMMAND_PASSER).unwrap();
+        let publ = other.publisher(&COMMAND_PASSER).unwrap();
+        assert!(sub.bell.is_some() && publ.bell.is_some(), "a contract service has a doorbell");
+        assert!(sub.try_recv().unwrap().is_none());
+        let quiet = sub.empty_at.get().expect("an empty receive remembers the count").0;
+        publ.send(0, None, command()).unwrap();
+        publ.send(1, None, command()).unwrap();
+        assert_eq!(sub.bell.as_ref().unwrap().count(), quiet + 2, "each send rings once, seen through the other mapping");
+        assert!(sub.has_data());
+        assert_eq!(sub.try_recv().unwrap().unwrap().user_header().frame, 0);
+        // Both sends rang before the queue was last looked at: the second sample is not hidden.
+        assert_eq!(sub.try_recv().unwrap().unwrap().user_header().frame, 1);
+        assert!(sub.try_recv().unwrap().is_none());
+        assert!(!sub.has_data());
+    }
+
+    #[test]
+    fn a_publisher_that_does_not_ring_is_heard_once_the_quiet_is_no_longer_trusted() {
+        let run = RunGuard(RunContext::unique("bellvalve"));
+        let bus = Bus::join(&run.0, "t").unwrap();
+        let sub = bus.subscriber(&COMMAND_PASSER).unwrap();
+        let mut publ = bus.publisher(&COMMAND_PASSER).unwrap();
+        publ.bell = None;
+        assert!(sub.try_recv().unwrap().is_none());
+        let (count, _) = sub.empty_at.get().unwrap();
+        publ.send(0, None, command()).unwrap();
+        // Found empty just now (a time after the coarse clock's reading): the quiet is trusted.
+        sub.empty_at.set(Some((count, u64::MAX)));
+        assert!(sub.try_recv().unwrap().is_none(), "the doorbell did not move, so the queue is not looked at");
+        // Found empty longer ago than the trust lasts: the queue is looked at again.
+        sub.empty_at.set(Some((count, 0)));
+        assert_eq!(sub.try_recv().unwrap().unwrap().user_header().frame, 0);
     }
 }
