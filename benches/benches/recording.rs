@@ -121,8 +121,8 @@ fn main() {
         ("every service, lz4 (default)", vec![trials_set.clone()]),
         ("every service, zstd", vec![trials_set.clone(), logger_args("\"--compression\", \"zstd\"")]),
         ("every service, uncompressed", vec![trials_set.clone(), logger_args("\"--compression\", \"none\"")]),
-        ("all but camera frames, lz4", vec![trials_set.clone(), logger_args(small)]),
-        ("all but camera frames, zstd", vec![trials_set.clone(), logger_args(&format!("{small}, \"--compression\", \"zstd\""))]),
+        ("all but camera frames, uncompressed (default)", vec![trials_set.clone(), logger_args(small)]),
+        ("all but camera frames, lz4", vec![trials_set.clone(), logger_args(&format!("{small}, \"--compression\", \"lz4\""))]),
     ];
     // Rounds alternate the plain run and every case; medians are compared (the machine's
     // run-to-run noise is about +-10 %).
@@ -160,7 +160,7 @@ fn main() {
         let cpu = median(runs.iter().map(|r| r.4).collect());
         let disk = median(runs.iter().map(|r| r.5).collect());
         println!(
-            "  recording {label:<29} {fps:.0} frames/s ({:+.0} %; rounds {:.0?}), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs; {disk:.1} MB on disk; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
+            "  recording {label:<45} {fps:.0} frames/s ({:+.0} %; rounds {:.0?}), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs; {disk:.1} MB on disk; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
             100.0 * (fps / base_fps - 1.0),
             runs.iter().map(|r| r.0).collect::<Vec<_>>(),
             1e3 / cpu.max(1e-9)
