@@ -6,8 +6,10 @@
 //!
 //! The page is `/dev/shm/<run prefix>doorbells`, so a run's clean-up removes it with the
 //! iceoryx2 segments. A count only ever grows and survives the restart of any process; a
-//! process that cannot map the page (or a service the contract does not know) simply polls
-//! iceoryx2 every time.
+//! process that cannot map the page simply polls iceoryx2 every time. Each service of the
+//! contract has a slot of its own; other services (test fixtures, benchmarks) share the spare
+//! slots by a hash of their name. Sharing is safe: a ring of either service makes the other's
+//! subscribers look at their queue once more, and no ring is ever missed.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -64,11 +66,19 @@ impl Doorbells {
         Ok(Arc::new(Doorbells { map }))
     }
 
-    /// The doorbell of service `topic`, if the contract knows it.
-    pub fn bell(self: &Arc<Self>, topic: &str) -> Option<Doorbell> {
-        let slot = ALL_TOPICS.iter().position(|t| t.name == topic).filter(|&i| i < SLOTS)?;
-        Some(Doorbell { page: Arc::clone(self), offset: slot * STRIDE })
+    /// The doorbell of service `topic`.
+    pub fn bell(self: &Arc<Self>, topic: &str) -> Doorbell {
+        Doorbell { page: Arc::clone(self), offset: slot(topic) * STRIDE }
     }
+}
+
+/// The slot of service `topic`: its place in the contract, else a spare slot by its name's
+/// FNV-1a hash.
+fn slot(topic: &str) -> usize {
+    ALL_TOPICS.iter().position(|t| t.name == topic).unwrap_or_else(|| {
+        let hash = topic.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3));
+        ALL_TOPICS.len() + (hash % (SLOTS - ALL_TOPICS.len()) as u64) as usize
+    })
 }
 
 /// One service's doorbell.
@@ -105,24 +115,29 @@ mod tests {
         let ctx = RunContext::unique("doorbell");
         let a = Doorbells::open(&ctx).unwrap();
         let b = Doorbells::open(&ctx).unwrap();
-        let (pa, pb) = (a.bell("percept/passer").unwrap(), b.bell("percept/passer").unwrap());
-        let other = b.bell("command/passer").unwrap();
+        let (pa, pb) = (a.bell("percept/passer"), b.bell("percept/passer"));
+        let other = b.bell("command/passer");
         assert_eq!(pb.count(), 0);
         pa.ring();
         pa.ring();
         assert_eq!(pb.count(), 2);
         assert_eq!(other.count(), 0);
-        assert!(a.bell("no/such/service").is_none());
         // A process joining later maps the same counts: nothing is reset.
         let c = Doorbells::open(&ctx).unwrap();
-        assert_eq!(c.bell("percept/passer").unwrap().count(), 2);
+        assert_eq!(c.bell("percept/passer").count(), 2);
         assert!(ctx.shm_entries().contains(&Doorbells::path(&ctx)));
         ctx.remove_resources();
         assert!(!Doorbells::path(&ctx).exists());
     }
 
     #[test]
-    fn every_service_of_the_contract_has_a_slot() {
-        assert!(ALL_TOPICS.len() <= SLOTS, "{} services, {SLOTS} doorbell slots", ALL_TOPICS.len());
+    fn every_service_of_the_contract_has_a_slot_of_its_own_and_others_share_the_rest() {
+        assert!(ALL_TOPICS.len() + 8 <= SLOTS, "{} services, {SLOTS} doorbell slots", ALL_TOPICS.len());
+        let mut own: Vec<usize> = ALL_TOPICS.iter().map(|t| slot(t.name)).collect();
+        own.dedup();
+        assert_eq!(own, (0..ALL_TOPICS.len()).collect::<Vec<_>>());
+        for name in ["test/tick", "test/ack", "bench/ping", ""] {
+            assert!((ALL_TOPICS.len()..SLOTS).contains(&slot(name)), "{name}");
+        }
     }
 }

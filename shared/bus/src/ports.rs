@@ -163,7 +163,7 @@ impl Bus {
     }
 
     fn bell(&self, topic: &str) -> Option<Doorbell> {
-        self.doorbells.as_ref().and_then(|d| d.bell(topic))
+        self.doorbells.as_ref().map(|d| d.bell(topic))
     }
 
     fn open_subscriber<T: Sample>(&self, topic: &Topic<T>, listener: Option<Listener<ipc::Service>>, buffer: usize) -> Result<Subscriber<T>, BusError> {
@@ -341,15 +341,16 @@ impl<T: Sample> Subscriber<T> {
     /// so a publisher that does not ring (one that could not map the page, or a build from
     /// before doorbells, whose samples are then refused by their layout version) is still heard.
     fn receive(&self) -> Result<Option<IoxSample<T>>, iceoryx2::port::ReceiveError> {
-        let rung = self.bell.as_ref().map(|b| (b.count(), crate::doorbell::coarse_ns()));
-        if let (Some((count, now)), Some((quiet, since))) = (rung, self.empty_at.get()) {
-            if count == quiet && now.saturating_sub(since) < crate::doorbell::TRUST_NS {
-                return Ok(None);
-            }
+        let count = self.bell.as_ref().map(Doorbell::count);
+        if let (Some(count), Some((quiet, since))) = (count, self.empty_at.get())
+            && count == quiet
+            && crate::doorbell::coarse_ns().saturating_sub(since) < crate::doorbell::TRUST_NS
+        {
+            return Ok(None);
         }
         let sample = self.subscriber.receive()?;
         if sample.is_none() {
-            self.empty_at.set(rung);
+            self.empty_at.set(count.map(|c| (c, crate::doorbell::coarse_ns())));
         }
         Ok(sample)
     }
@@ -378,13 +379,19 @@ impl<T: Sample> Subscriber<T> {
         Ok(sample.map(Received))
     }
 
-    /// True if a sample is queued. A subscriber that cannot connect to every publisher of its
-    /// service sees no samples; that is said once in the log (it explains a stall).
+    /// True if a sample is queued (a quiet doorbell is trusted). A subscriber that cannot
+    /// connect to every publisher of its service sees no samples; that is said once in the log
+    /// (it explains a stall).
     pub fn has_data(&self) -> bool {
+        self.looks_queued(true)
+    }
+
+    fn looks_queued(&self, trust_bell: bool) -> bool {
         if self.next.borrow().is_some() {
             return true;
         }
-        match self.receive() {
+        let received = if trust_bell { self.receive() } else { self.subscriber.receive() };
+        match received {
             Ok(Some(sample)) => {
                 *self.next.borrow_mut() = Some(sample);
                 return true;
@@ -439,8 +446,14 @@ pub trait Waitable {
     /// Consumes the pending notifications (mandatory after a wake: an undrained attachment
     /// keeps the WaitSet awake).
     fn drain(&self);
-    /// True if data is queued.
+    /// True if data is queued (a subscriber trusts a quiet doorbell, [`crate::doorbell`]).
     fn ready(&self) -> bool;
+    /// True if data is queued, asking the queue itself: for a spinning poll, which holds its
+    /// core anyway, and to which reading the doorbell would only add a cache-line transfer
+    /// per sample (`cargo bench -p rivals-benches --bench bus_hop`).
+    fn ready_exact(&self) -> bool {
+        self.ready()
+    }
 }
 
 /// A file-descriptor based thing a WaitSet can block on.
@@ -458,6 +471,9 @@ impl<T: Sample> Waitable for Subscriber<T> {
     }
     fn ready(&self) -> bool {
         self.has_data()
+    }
+    fn ready_exact(&self) -> bool {
+        self.looks_queued(false)
     }
 }
 
@@ -480,7 +496,7 @@ mod tests {
         let other = Bus::join(&run.0, "u").unwrap();
         let sub = bus.subscriber(&COMMAND_PASSER).unwrap();
         let publ = other.publisher(&COMMAND_PASSER).unwrap();
-        assert!(sub.bell.is_some() && publ.bell.is_some(), "a contract service has a doorbell");
+        assert!(sub.bell.is_some() && publ.bell.is_some(), "both ends have the service's doorbell");
         assert!(sub.try_recv().unwrap().is_none());
         let quiet = sub.empty_at.get().expect("an empty receive remembers the count").0;
         publ.send(0, None, command()).unwrap();

@@ -202,8 +202,10 @@ impl<'a> Waiter<'a> {
         self
     }
 
+    /// True if a subscriber has data. A yielding waiter trusts quiet doorbells (its empty polls
+    /// are the CPU the other processes need); a spinning one asks the queues.
     fn any_ready(&self) -> bool {
-        let ready = self.subscribers.iter().any(|s| s.ready());
+        let ready = self.subscribers.iter().any(|s| if self.yielding { s.ready() } else { s.ready_exact() });
         if let (true, Some(c)) = (ready, &self.cadence) {
             c.data(rivals_contract::monotonic_ns());
         }
