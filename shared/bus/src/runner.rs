@@ -277,12 +277,12 @@ fn write_report(path: &std::path::Path, report: &NodeReport) {
 
 /// A waiter on `subscribers` with the run's spin setting.
 fn waiter_for<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable], settings: &Settings) -> Result<Waiter<'a>, BusError> {
-    waiter_spinning(ws, subscribers, settings, true)
+    waiter_blocking_if(ws, subscribers, settings, false)
 }
 
-/// A waiter on `subscribers`: with the run's spin setting if `polls`, else (unless the run sets
-/// a spin explicitly) one that blocks at once ([`Node::blocks_at_once`]).
-fn waiter_spinning<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable], settings: &Settings, polls: bool) -> Result<Waiter<'a>, BusError> {
+/// A waiter on `subscribers` with the run's spin setting, or, if `at_once` and the run sets no
+/// spin explicitly, one that blocks at once ([`Node::blocks_at_once`]).
+fn waiter_blocking_if<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Waitable], settings: &Settings, at_once: bool) -> Result<Waiter<'a>, BusError> {
     // Lockstep waits yield while they poll (measured: a recorder of the small services cost
     // the pipeline 19 % with spinning polls, 1 % with yielding ones). Realtime waits spin:
     // with yielding polls the emulated robot's servo watchdog tripped (tests/operator.rs).
@@ -290,7 +290,7 @@ fn waiter_spinning<'a>(ws: &'a WaitSet<ipc::Service>, subscribers: &[&'a dyn Wai
     let lockstep = settings.mode.is_lockstep();
     let spin = match settings.spin_us {
         Some(us) => Duration::from_micros(us),
-        None if !polls => Duration::ZERO,
+        None if at_once => Duration::ZERO,
         None if lockstep => crate::wait::LOCKSTEP_SPIN,
         None => crate::wait::DEFAULT_SPIN,
     };
@@ -317,7 +317,7 @@ fn run_reactive<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: 
     let mut refs: Vec<&dyn Waitable> = waking.iter().map(|w| w.as_ref()).collect();
     refs.extend(wakeup.map(|w| w as &dyn Waitable));
     let ws = waitset()?;
-    let waiter = waiter_spinning(&ws, &refs, settings, !node.blocks_at_once())?;
+    let waiter = waiter_blocking_if(&ws, &refs, settings, node.blocks_at_once())?;
     let timeout = node.poll_interval().unwrap_or(Duration::from_secs(3600));
     let mut stats = LoopStats::default();
     loop {

@@ -436,7 +436,10 @@ mod tests {
         assert_eq!(waiter.wait(Duration::from_millis(200)).unwrap(), Wake::Timeout);
         let idle = thread_cpu() - cpu;
         assert!(asleep < Duration::from_millis(20), "a waiter without data polled: {asleep:?} of CPU in 200 ms");
-        assert!(idle > Duration::from_millis(2), "a live stream's next window was not polled: {idle:?} of CPU");
+        // A window slept through costs tens of microseconds. A polled one costs 5-10 ms on an idle
+        // machine, but its polls yield: with the other tests of the binary running on both
+        // cores it got 1.4 ms once (CI), so the bound only tells polling from sleeping.
+        assert!(idle > Duration::from_micros(300), "a live stream's next window was not polled: {idle:?} of CPU");
         assert!(idle < Duration::from_millis(40), "an idle stream kept polling: {idle:?} of CPU in 200 ms (10 windows would be 100 ms)");
         // Data while asleep still wakes it.
         let waker = wakeup.waker();
