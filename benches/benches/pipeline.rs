@@ -16,7 +16,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rivals_benches::{handoff, helper};
+use rivals_benches::{Steal, handoff, helper};
 use rivals_contract::Agent;
 use rivals_node::local::StepTime;
 use rivals_nodes::Pipeline;
@@ -218,12 +218,16 @@ fn main() {
     let (mut last_breakdown, mut last_floor) = (Vec::new(), Vec::new());
     let mut last_floor_times = (Vec::new(), 0);
     for round in 1..=rounds {
+        let floor_steal = Steal::start();
         let (floor_frames, floor_s, floor_times) = floor(trials, 1);
+        let floor_steal = floor_steal.label();
         let floor_fps = floor_frames as f64 / floor_s;
+        let mp_steal = Steal::start();
         let (line, wall, breakdown) = launch(&runs, &[&format!("run.trials={trials}")]);
+        let mp_steal = mp_steal.label();
         let (mp_frames, mp_fps) = sim_fps(&line);
         assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
-        println!("  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s; {mp_frames} frames");
+        println!("  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s, {floor_steal}); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s ({mp_steal}); {mp_frames} frames");
         floors.push(floor_fps);
         multis.push(mp_fps);
         last_line = line;

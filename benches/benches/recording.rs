@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use rivals_benches::helper;
+use rivals_benches::{Steal, helper};
 
 /// What one launch reported: the sim's and the logger's summary lines, the logger's CPU
 /// seconds, the run directory.
@@ -133,7 +133,9 @@ fn main() {
     type Round = (f64, f64, f64, f64, f64, f64);
     let mut per_case: Vec<Vec<Round>> = vec![Vec::new(); cases.len()];
     let mut frames = Vec::new();
+    let mut steals = Vec::new();
     for _ in 0..rounds {
+        let steal = Steal::start();
         let plain = launch(&runs, &format!("{dir}sim.toml"), std::slice::from_ref(&trials_set));
         base.push(field(&plain.sim, "(", " frames/s)"));
         for (i, (_, sets)) in cases.iter().enumerate() {
@@ -149,9 +151,10 @@ fn main() {
             let _ = std::fs::remove_dir_all(&run.dir);
         }
         let _ = std::fs::remove_dir_all(&plain.dir);
+        steals.push(steal.label());
     }
     let base_fps = median(base.clone());
-    println!("  without the recorder:        {base_fps:.0} frames/s (median of {rounds}: {base:.0?})");
+    println!("  without the recorder:        {base_fps:.0} frames/s (median of {rounds}: {base:.0?}); rounds: {}", steals.join(", "));
     for ((label, _), runs) in cases.iter().zip(per_case) {
         let fps = median(runs.iter().map(|r| r.0).collect());
         let mbs = median(runs.iter().map(|r| r.1).collect());

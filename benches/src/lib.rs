@@ -83,6 +83,41 @@ pub(crate) fn pin_to(cpu: usize) {
     }
 }
 
+/// The machine's CPU time so far, from the `cpu` line of `/proc/stat`: (stolen, all), in
+/// clock ticks. Steal is the time the hypervisor ran something else while this VM's CPUs
+/// wanted to run; on this machine kind it swings from 0 to a third within an hour.
+pub fn cpu_ticks() -> Option<(u64, u64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+    let ticks: Vec<u64> = line.split_whitespace().skip(1).map(|v| v.parse().ok()).collect::<Option<_>>()?;
+    // user nice system idle iowait irq softirq steal (guest time is counted in user already).
+    let all = ticks.iter().take(8).sum();
+    Some((*ticks.get(7)?, all))
+}
+
+/// Measures the host's steal over a stretch of a benchmark.
+#[derive(Debug, Clone, Copy)]
+pub struct Steal(Option<(u64, u64)>);
+
+impl Steal {
+    /// Starts measuring.
+    pub fn start() -> Steal {
+        Steal(cpu_ticks())
+    }
+
+    /// The share of the machine's CPU time stolen since [`Steal::start`], in percent (`None`
+    /// where `/proc/stat` cannot be read or no tick passed).
+    pub fn percent(self) -> Option<f64> {
+        let ((s0, a0), (s1, a1)) = (self.0?, cpu_ticks()?);
+        (a1 > a0).then(|| 100.0 * (s1.saturating_sub(s0)) as f64 / (a1 - a0) as f64)
+    }
+
+    /// `host steal N %` for a figure's line (`host steal unknown` without `/proc/stat`).
+    pub fn label(self) -> String {
+        self.percent().map_or("host steal unknown".to_string(), |p| format!("host steal {p:.0} %"))
+    }
+}
+
 /// User + system CPU time of a process, from `/proc/<pid>/stat`.
 pub fn cpu_time(pid: u32) -> Option<Duration> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
@@ -135,5 +170,24 @@ pub mod raw {
     /// The event service `name`.
     pub fn event(node: &Node<ipc::Service>, name: &str) -> event::PortFactory<ipc::Service> {
         node.service_builder(&ServiceName::new(name).expect("service name")).event().open_or_create().expect("raw event service")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Steal, cpu_ticks};
+
+    #[test]
+    fn steal_is_a_share_of_the_cpu_time_that_passed() {
+        let steal = Steal::start();
+        let (stolen, all) = cpu_ticks().expect("/proc/stat has a cpu line");
+        assert!(stolen <= all);
+        // Wait (working) until the machine's CPU time has moved on by a tick.
+        while cpu_ticks().unwrap().1 == all {
+            std::hint::black_box(all);
+        }
+        let p = steal.percent().expect("a tick passed");
+        assert!((0.0..=100.0).contains(&p), "{p}");
+        assert!(steal.label().starts_with("host steal "), "{}", steal.label());
     }
 }
