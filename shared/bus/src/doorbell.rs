@@ -11,7 +11,7 @@
 //! slots by a hash of their name. Sharing is safe: a ring of either service makes the other's
 //! subscribers look at their queue once more, and no ring is ever missed.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -48,7 +48,7 @@ pub struct Doorbells {
 impl Doorbells {
     /// The page's file for run `ctx`.
     pub fn path(ctx: &RunContext) -> PathBuf {
-        PathBuf::from(format!("/dev/shm/{}doorbells", ctx.prefix()))
+        Path::new(crate::run::SHM_DIR).join(format!("{}doorbells", ctx.prefix()))
     }
 
     /// Opens (creating it if it is the first) the doorbell page of run `ctx`.

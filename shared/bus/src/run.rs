@@ -14,6 +14,8 @@ pub const ENV_IPC_BASE: &str = "RIVALS_IPC_BASE";
 pub const DEFAULT_IPC_BASE: &str = "/tmp/rivals";
 /// Name of the file, in a run's root path, holding the pid of the process that owns the run.
 pub const OWNER_FILE: &str = "owner.pid";
+/// Where POSIX shared memory lives: the run's iceoryx2 segments and its doorbell page.
+pub(crate) const SHM_DIR: &str = "/dev/shm";
 /// File in a run's root path holding its run directory (for `rivals ps`).
 pub const RUN_DIR_FILE: &str = "run_dir";
 
@@ -234,7 +236,7 @@ impl RunContext {
 }
 
 fn shm_entries_with_prefix(prefix: &str) -> Vec<PathBuf> {
-    let Ok(dir) = fs::read_dir("/dev/shm") else {
+    let Ok(dir) = fs::read_dir(SHM_DIR) else {
         return Vec::new();
     };
     dir.filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).map(|e| e.path()).collect()
