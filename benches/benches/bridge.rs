@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use bytemuck::Zeroable;
 use rivals_benches::{Percentiles, helper};
 use rivals_bus::{Bus, Publisher, RunContext, RunGuard, Settings, Subscriber, Waiter, Wake, waitset};
-use rivals_contract::{Agent, CameraFrame, CameraKind, Command as Cmd, monotonic_ns, topics};
+use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Command as Cmd, monotonic_ns, topics};
 use rivals_tests::free_port;
 
 fn env_or(name: &str, default: u64) -> u64 {
@@ -109,14 +109,8 @@ fn send(p: &Path, payload: Payload, frame: u64) {
             p.frame
                 .0
                 .send_in_place(frame, None, |f: &mut CameraFrame| {
-                    f.agent = Agent::Passer as u8;
-                    f.camera = CameraKind::Front as u8;
-                    f.width = w;
-                    f.height = h;
-                    f.reserved = 0;
-                    f.capture_ns = monotonic_ns();
-                    let n = w as usize * h as usize * 3;
-                    for (i, b) in f.pixels.0[..n].iter_mut().enumerate() {
+                    let meta = CameraFrameMeta { agent: Agent::Passer, camera: CameraKind::Front, width: w, height: h, capture_ns: monotonic_ns() };
+                    for (i, b) in f.set_meta(meta).expect("the bench's sizes fit").iter_mut().enumerate() {
                         *b = (i as u64 ^ frame) as u8;
                     }
                     Ok::<(), rivals_bus::BusError>(())

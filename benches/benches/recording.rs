@@ -103,9 +103,26 @@ fn floors(frames: &[Vec<u8>]) {
         rivals_recording::delta::encode(&mut base, f, &mut out);
         std::hint::black_box(&out);
     });
+    // What the recorder does with a frame that states where it changed since the one before
+    // (the simulated cameras' frames): compare only there. The payload follows the header.
+    let header = size_of::<rivals_contract::Header>();
+    let (mut base, mut out, mut ranges, mut stated, mut coded) = (Vec::new(), Vec::new(), Vec::new(), 0usize, 0usize);
+    let from_changes = throughput(frames, |f| {
+        out.clear();
+        coded += 1;
+        let payload = &f[header..];
+        if rivals_recording::delta::frame_changes(&base, payload, &mut ranges) {
+            stated += 1;
+            rivals_recording::delta::encode_within(&mut base, payload, &ranges, &mut out);
+        } else {
+            rivals_recording::delta::encode(&mut base, payload, &mut out);
+        }
+        std::hint::black_box(&out);
+    });
     println!(
-        "  floors on this machine, one core, over {} recorded 128x128 camera frames: memcpy {memcpy:.0} MB/s, lz4 {lz4:.0} MB/s, zstd level 1 {zstd1:.0} MB/s, the recorder's delta coder {delta:.0} MB/s",
-        frames.len()
+        "  floors on this machine, one core, over {} recorded 128x128 camera frames: memcpy {memcpy:.0} MB/s, lz4 {lz4:.0} MB/s, zstd level 1 {zstd1:.0} MB/s, the delta coder comparing whole frames {delta:.0} MB/s, and from the frames' stated changes {from_changes:.0} MB/s of frame bytes ({:.0} % of them coded that way)",
+        frames.len(),
+        100.0 * stated as f64 / coded.max(1) as f64
     );
 }
 

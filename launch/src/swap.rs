@@ -207,8 +207,8 @@ mod tests {
         assert_eq!(
             d,
             [
-                "process \"sim\": camera/passer/front is rivals/CameraFrame/v1 in robot.toml and rivals/CameraFrame/v2 in sim.toml",
-                "process \"perception\" reads camera/passer/front, but in robot.toml \"sim\" publishes it as rivals/CameraFrame/v1, not rivals/CameraFrame/v2"
+                "process \"sim\": camera/passer/front is rivals/CameraFrame/v1 in robot.toml and rivals/CameraFrame/v3 in sim.toml",
+                "process \"perception\" reads camera/passer/front, but in robot.toml \"sim\" publishes it as rivals/CameraFrame/v1, not rivals/CameraFrame/v3"
             ],
             "{d:#?}"
         );

@@ -64,6 +64,10 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
         assert_eq!(count(&info, cam), frames, "{cam}");
     }
     assert_eq!(count(&info, "world/ground_truth"), frames);
+    // The simulated cameras state where each frame changed since the one before, so the
+    // recorder read every frame but each camera's first only there.
+    let from_changes = number_after(&out, "camera frames read only where they changed", "delta coding; ");
+    assert_eq!(from_changes, 4 * frames - 4, "{out}");
     assert_eq!(count(&info, "percept/passer") + count(&info, "percept/interceptor"), percepts);
     for agent in ["passer", "interceptor"] {
         let line = out.lines().find(|l| l.starts_with(&format!("[{agent}] ")) && l.contains("percepts lost")).unwrap_or_else(|| panic!("no final line of {agent} in {out}"));

@@ -24,7 +24,7 @@ pub use topics::{Qos, Topic, TopicInfo, TopicVisitor};
 
 /// Version of the sample layout. Bump it, and the `/vN` suffix of every changed type name,
 /// whenever a field of a sample type changes.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// A wire value that does not decode.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

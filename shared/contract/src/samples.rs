@@ -179,10 +179,32 @@ pub const MAX_IMAGE_BYTES: usize = MAX_IMAGE_WIDTH * MAX_IMAGE_HEIGHT * 3;
 #[repr(transparent)]
 pub struct Image(pub [u8; MAX_IMAGE_BYTES]);
 
+/// Most boxes a camera frame can name as where it changed ([`CameraFrame::changed`]).
+pub const MAX_CHANGED_BOXES: usize = 16;
+
+wire! {
+    /// A box of pixels, columns `x0..x1` by rows `y0..y1` (empty when `x0 == x1` or `y0 == y1`).
+    pub struct PixelBox {
+        /// First column.
+        pub x0: u16,
+        /// One past the last column.
+        pub x1: u16,
+        /// First row.
+        pub y0: u16,
+        /// One past the last row.
+        pub y1: u16,
+    }
+}
+
 wire! {
     /// One RGB image of one camera. A sensor sample: it knows nothing of trials (those are in
     /// the trial events and the ground truth). Large: always written in place in a loaned sample,
     /// never built on the stack.
+    ///
+    /// A publisher that knows where its image changed since its previous one (the simulator's
+    /// renderer: only where discs were and are) says so ([`CameraFrame::set_changed`]), so a
+    /// recorder reads and compares only those pixels. A frame that says nothing
+    /// (`changed_since_ns` = 0, what [`CameraFrame::set_meta`] leaves) may differ anywhere.
     pub struct CameraFrame {
         /// [`Agent`] as u8.
         pub agent: u8,
@@ -192,11 +214,16 @@ wire! {
         pub width: u16,
         /// Image height in pixels (<= [`MAX_IMAGE_HEIGHT`]).
         pub height: u16,
-        /// Reserved, zero.
-        pub reserved: u16,
+        /// Boxes used in `changed` (<= [`MAX_CHANGED_BOXES`]).
+        pub changed_boxes: u16,
         /// Capture time of the image on the run's clock (`CLOCK_MONOTONIC` ns): the driver's
         /// timestamp for a real camera, the render time for the simulator.
         pub capture_ns: u64,
+        /// `capture_ns` of the frame of this camera that `changed` is relative to: outside those
+        /// boxes this image's pixels are that frame's. 0: unknown, the image may differ anywhere.
+        pub changed_since_ns: u64,
+        /// Where the image may differ from the frame `changed_since_ns` names.
+        pub changed: [PixelBox; MAX_CHANGED_BOXES],
         /// RGB8 pixels, `width * height * 3` bytes used, packed rows.
         pub pixels: Image,
     }
@@ -228,9 +255,39 @@ impl CameraFrame {
         self.camera = meta.camera.into();
         self.width = meta.width;
         self.height = meta.height;
-        self.reserved = 0;
         self.capture_ns = meta.capture_ns;
+        self.changed_since_ns = 0;
+        self.changed_boxes = 0;
         Ok(self.image_mut())
+    }
+
+    /// States that outside `boxes` this image is the one captured at `since_ns` (this camera's
+    /// previous frame). More boxes than [`MAX_CHANGED_BOXES`] are stated as the one box around
+    /// them all; boxes are clipped to the image. Call it after [`CameraFrame::set_meta`].
+    pub fn set_changed(&mut self, since_ns: u64, boxes: &[PixelBox]) {
+        let clip = |b: &PixelBox| {
+            let (x1, y1) = (b.x1.min(self.width), b.y1.min(self.height));
+            PixelBox { x0: b.x0.min(x1), x1, y0: b.y0.min(y1), y1 }
+        };
+        let n = if boxes.len() <= MAX_CHANGED_BOXES {
+            for (slot, b) in self.changed.iter_mut().zip(boxes) {
+                *slot = clip(b);
+            }
+            boxes.len()
+        } else {
+            let around = boxes.iter().fold(PixelBox { x0: u16::MAX, x1: 0, y0: u16::MAX, y1: 0 }, |a, b| PixelBox { x0: a.x0.min(b.x0), x1: a.x1.max(b.x1), y0: a.y0.min(b.y0), y1: a.y1.max(b.y1) });
+            self.changed[0] = clip(&around);
+            1
+        };
+        self.changed_boxes = n as u16;
+        self.changed_since_ns = since_ns;
+    }
+
+    /// Where this image may differ from the frame captured at the returned time, if its
+    /// publisher said ([`CameraFrame::set_changed`]); `None`: it may differ anywhere.
+    pub fn changes(&self) -> Option<(u64, &[PixelBox])> {
+        let n = self.changed_boxes as usize;
+        (self.changed_since_ns != 0 && n <= MAX_CHANGED_BOXES).then(|| (self.changed_since_ns, &self.changed[..n]))
     }
 
     /// Metadata of this frame; an error if the agent or camera byte is unknown.
@@ -650,7 +707,7 @@ impl Sample for GroundTruth {
 }
 
 impl Sample for CameraFrame {
-    const TYPE_NAME: &'static str = "rivals/CameraFrame/v2";
+    const TYPE_NAME: &'static str = "rivals/CameraFrame/v3";
     fn used_bytes(&self) -> usize {
         CameraFrame::used_bytes(self)
     }
@@ -658,6 +715,13 @@ impl Sample for CameraFrame {
         self.meta()?;
         if self.width as usize > MAX_IMAGE_WIDTH || self.height as usize > MAX_IMAGE_HEIGHT {
             return Err(WireError::ImageTooLarge { width: self.width, height: self.height });
+        }
+        if self.changed_boxes as usize > MAX_CHANGED_BOXES {
+            return Err(WireError::BadField { field: "changed_boxes", why: format!("{} is more than {MAX_CHANGED_BOXES}", self.changed_boxes) });
+        }
+        let inside = |b: &PixelBox| b.x0 <= b.x1 && b.x1 <= self.width && b.y0 <= b.y1 && b.y1 <= self.height;
+        if let Some(b) = self.changed[..self.changed_boxes as usize].iter().find(|b| !inside(b)) {
+            return Err(WireError::BadField { field: "changed", why: format!("box {}..{} x {}..{} is not inside the {}x{} image", b.x0, b.x1, b.y0, b.y1, self.width, self.height) });
         }
         Ok(())
     }
@@ -735,7 +799,8 @@ macro_rules! assert_layout {
 }
 
 assert_layout!(Header, 40, 8);
-assert_layout!(CameraFrame, 16 + MAX_IMAGE_BYTES, 8);
+assert_layout!(PixelBox, 8, 2);
+assert_layout!(CameraFrame, 24 + 8 * MAX_CHANGED_BOXES + MAX_IMAGE_BYTES, 8);
 assert_layout!(PerceptFeatures, 48, 4);
 assert_layout!(Percept, 20 + 48, 4);
 assert_layout!(Command, 20 + 4 * MAX_MODULES, 4);

@@ -262,6 +262,26 @@ mod tests {
     }
 
     #[test]
+    fn a_frame_states_where_it_changed_and_a_bad_statement_is_refused() {
+        let mut frame: Box<CameraFrame> = bytemuck::zeroed_box();
+        let meta = CameraFrameMeta { agent: Agent::Passer, camera: CameraKind::Front, width: 8, height: 4, capture_ns: 5 };
+        frame.set_meta(meta).unwrap();
+        assert_eq!(frame.changes(), None, "a new image states nothing");
+        let b = PixelBox { x0: 1, x1: 3, y0: 0, y1: 2 };
+        frame.set_changed(4, &[b, PixelBox { x0: 6, x1: 20, y0: 3, y1: 9 }]);
+        assert_eq!(frame.changes(), Some((4, &[b, PixelBox { x0: 6, x1: 8, y0: 3, y1: 4 }][..])), "clipped to the image");
+        assert!(frame.check().is_ok());
+        frame.set_changed(4, &[b; MAX_CHANGED_BOXES + 1]);
+        assert_eq!(frame.changes(), Some((4, &[b][..])), "too many boxes: the one around them all");
+        frame.set_meta(meta).unwrap();
+        assert_eq!(frame.changes(), None, "the next image in the slot states nothing until told");
+        (frame.changed_since_ns, frame.changed_boxes, frame.changed[0]) = (4, 1, PixelBox { x0: 0, x1: 9, y0: 0, y1: 1 });
+        assert!(matches!(frame.check(), Err(crate::WireError::BadField { field: "changed", .. })), "a box past the image");
+        frame.changed_boxes = MAX_CHANGED_BOXES as u16 + 1;
+        assert!(matches!(frame.check(), Err(crate::WireError::BadField { field: "changed_boxes", .. })));
+    }
+
+    #[test]
     fn camera_frame_metadata_is_written_in_place() {
         let mut frame: Box<CameraFrame> = bytemuck::zeroed_box();
         frame.pixels.0[8 * 4 * 3] = 9;

@@ -354,10 +354,11 @@ impl Node for LoggerNode {
             eprintln!("recovery: {}", b.report());
         }
         Ok(format!(
-            "logger: {} samples ({:.1} MB before compression, {:.1} MB stored after delta coding) in {}, {missing} lost{}",
+            "logger: {} samples ({:.1} MB before compression, {:.1} MB stored after delta coding{}) in {}, {missing} lost{}",
             self.total,
             stats.bytes as f64 / 1e6,
             stats.stored as f64 / 1e6,
+            if stats.frames > 0 { format!("; {} of {} camera frames read only where they changed", stats.frames_from_changes, stats.frames) } else { String::new() },
             self.out.display(),
             if missing > 0 { " (gaps are recorded in the file)" } else { "" }
         ))

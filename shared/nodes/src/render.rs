@@ -9,7 +9,7 @@
 
 use std::collections::HashMap;
 
-use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, GroundTruth, TrialEvent, TrialEventKind, monotonic_ns, topics};
+use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, GroundTruth, PixelBox, TrialEvent, TrialEventKind, monotonic_ns, topics};
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Node, NodeError, Output, Ports};
 use rivals_vision::{Drawn, SceneConfig, render_front_over, render_omni_over, robot, scene_at};
 use rivals_world::{Pose, Position, World};
@@ -35,6 +35,19 @@ fn world_of(truth: &GroundTruth) -> ([Pose; 4], Position) {
 pub(crate) struct Cameras {
     outputs: Vec<(Agent, CameraKind, Output<CameraFrame>)>,
     drawn: HashMap<(usize, usize), Drawn>,
+    /// Each output's last frame: its capture time and what it drew. A frame differs from the
+    /// one before only where either drew, which it states for recorders
+    /// ([`CameraFrame::set_changed`]).
+    last: Vec<Option<(u64, Drawn)>>,
+}
+
+/// The boxes where a frame that drew `now` may differ from one that drew `before`.
+fn changed_boxes(before: &Drawn, now: &Drawn) -> Vec<PixelBox> {
+    let to_wire = |&(x0, x1, y0, y1): &(usize, usize, usize, usize)| {
+        let c = |v: usize| u16::try_from(v).unwrap_or(u16::MAX);
+        PixelBox { x0: c(x0), x1: c(x1), y0: c(y0), y1: c(y1) }
+    };
+    before.boxes().iter().chain(now.boxes()).map(to_wire).collect()
 }
 
 impl Cameras {
@@ -46,7 +59,8 @@ impl Cameras {
                 outputs.push((*a, *c, ports.output(&topics::camera(*a, *c))));
             }
         }
-        Cameras { outputs, drawn: HashMap::new() }
+        let last = vec![None; outputs.len()];
+        Cameras { outputs, drawn: HashMap::new(), last }
     }
 
     /// Draws and publishes every declared camera's frame `frame` of the world `truth` states.
@@ -54,7 +68,7 @@ impl Cameras {
     /// source).
     pub(crate) fn publish<I: Io>(&mut self, io: &mut I, cfg: &SceneConfig, frame: u64, origin_ns: Option<u64>, truth: &GroundTruth) -> Result<(), NodeError> {
         let (poses, ball) = world_of(truth);
-        let drawn = &mut self.drawn;
+        let (drawn, last) = (&mut self.drawn, &mut self.last);
         for (index, (agent, kind, out)) in self.outputs.iter().enumerate() {
             let seen = scene_at(&poses, ball, &cfg.world, robot(*agent));
             let (cams, agent, kind) = (&cfg.cameras, *agent, *kind);
@@ -64,12 +78,17 @@ impl Cameras {
             };
             io.send_with(*out, frame, origin_ns, |slot| {
                 let key = (index, std::ptr::from_ref(&*slot) as usize);
-                let image = slot.set_meta(CameraFrameMeta { agent, camera: kind, width, height, capture_ns: monotonic_ns() }).map_err(NodeError::logic)?;
+                let capture_ns = monotonic_ns();
+                let image = slot.set_meta(CameraFrameMeta { agent, camera: kind, width, height, capture_ns }).map_err(NodeError::logic)?;
                 let previous = drawn.get(&key);
                 let now = match kind {
                     CameraKind::Front => render_front_over(&cams.front, &seen, image, previous),
                     CameraKind::Omni => render_omni_over(&cams.omni, &seen, image, previous),
                 };
+                if let Some((since_ns, before)) = &last[index] {
+                    slot.set_changed(*since_ns, &changed_boxes(before, &now));
+                }
+                last[index] = Some((capture_ns, now.clone()));
                 drawn.insert(key, now);
                 Ok(())
             })?;
@@ -135,7 +154,7 @@ impl Node for RenderNode {
 mod tests {
     use super::RenderNode;
     use crate::sim::{SimNode, SimOptions};
-    use rivals_contract::{Agent, CameraFrame, CameraKind, Command, GroundTruth, topics};
+    use rivals_contract::{Agent, CameraFrame, CameraKind, Command, GroundTruth, PixelBox, topics};
     use rivals_node::local::Local;
     use rivals_node::{Delivered, Ended, Flow, Input, Io, Node, NodeError, Output, Ports, Settings};
     use rivals_vision::SceneConfig;
@@ -171,11 +190,23 @@ mod tests {
         }
     }
 
-    /// Keeps every frame of the passer's two cameras: (frame, camera, meta, image bytes).
+    /// One received camera frame.
+    #[derive(Clone)]
+    struct Got {
+        frame: u64,
+        camera: usize,
+        width: u16,
+        height: u16,
+        image: Vec<u8>,
+        capture_ns: u64,
+        changes: Option<(u64, Vec<PixelBox>)>,
+    }
+
+    /// Keeps every frame of the passer's two cameras.
     struct Collector {
         ports: Ports,
         cameras: [Input<CameraFrame>; 2],
-        frames: Vec<(u64, usize, u16, u16, Vec<u8>)>,
+        frames: Vec<Got>,
     }
 
     impl Node for Collector {
@@ -189,7 +220,8 @@ mod tests {
             for (k, input) in self.cameras.iter().enumerate() {
                 while let Some(f) = io.recv(*input)? {
                     let p = f.payload();
-                    self.frames.push((f.header().frame, k, p.width, p.height, p.image().to_vec()));
+                    let changes = p.changes().map(|(since, boxes)| (since, boxes.to_vec()));
+                    self.frames.push(Got { frame: f.header().frame, camera: k, width: p.width, height: p.height, image: p.image().to_vec(), capture_ns: p.capture_ns, changes });
                 }
             }
             Ok(Flow::Continue)
@@ -201,7 +233,7 @@ mod tests {
 
     /// Runs a sim (drawing `sim_draws`), a renderer of the passer's cameras if the sim does not
     /// draw them, the driver and the collector for `frames` frames; returns the passer's frames.
-    fn passer_frames(sim_draws: &[Agent], frames: u64) -> Vec<(u64, usize, u16, u16, Vec<u8>)> {
+    fn passer_frames(sim_draws: &[Agent], frames: u64) -> Vec<Got> {
         let cfg = SceneConfig::default();
         let mut g = Local::new(Settings { seed: 7, trials: 1000, ..Settings::default() });
         g.add(SimNode::new(cfg.clone(), SimOptions { frames, render: sim_draws.to_vec(), ..SimOptions::default() })).unwrap();
@@ -225,11 +257,37 @@ mod tests {
         let by_renderer = passer_frames(&[Agent::Interceptor], 60);
         assert_eq!(by_sim.len(), 120, "60 frames of two cameras");
         // The robots moved: the frames are not all the same picture.
-        assert!(by_sim.windows(4).any(|w| w[0].4 != w[2].4), "the scene should change over the frames");
+        assert!(by_sim.windows(4).any(|w| w[0].image != w[2].image), "the scene should change over the frames");
         assert_eq!(by_sim.len(), by_renderer.len());
         for (a, b) in by_sim.iter().zip(&by_renderer) {
-            assert_eq!((a.0, a.1, a.2, a.3), (b.0, b.1, b.2, b.3));
-            assert!(a.4 == b.4, "frame {} camera {} differs", a.0, a.1);
+            assert_eq!((a.frame, a.camera, a.width, a.height), (b.frame, b.camera, b.width, b.height));
+            assert!(a.image == b.image, "frame {} camera {} differs", a.frame, a.camera);
+        }
+    }
+
+    /// Every frame after a camera's first states where it may differ from the one before
+    /// (named by its capture time), and it differs nowhere else.
+    #[test]
+    fn a_frame_states_where_it_changed_since_the_one_before() {
+        for sim_draws in [Agent::ALL, &[Agent::Interceptor]] {
+            let frames = passer_frames(sim_draws, 60);
+            for camera in 0..2 {
+                let mine: Vec<&Got> = frames.iter().filter(|g| g.camera == camera).collect();
+                assert!(mine[0].changes.is_none(), "a camera's first frame has nothing before it");
+                let mut changed = 0;
+                for w in mine.windows(2) {
+                    let (since, boxes) = w[1].changes.as_ref().unwrap_or_else(|| panic!("frame {} states nothing", w[1].frame));
+                    assert_eq!(*since, w[0].capture_ns, "frame {} is stated against the frame before it", w[1].frame);
+                    let width = w[1].width as usize;
+                    for (px, (a, b)) in w[0].image.chunks(3).zip(w[1].image.chunks(3)).enumerate() {
+                        let (x, y) = ((px % width) as u16, (px / width) as u16);
+                        let inside = boxes.iter().any(|b| (b.x0..b.x1).contains(&x) && (b.y0..b.y1).contains(&y));
+                        assert!(inside || a == b, "frame {}: pixel ({x}, {y}) changed outside the stated boxes", w[1].frame);
+                        changed += usize::from(a != b);
+                    }
+                }
+                assert!(changed > 0, "the discs moved");
+            }
         }
     }
 

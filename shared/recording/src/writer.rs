@@ -176,6 +176,11 @@ pub struct WriterStats {
     pub bytes: u64,
     /// Message bytes stored: after delta coding, before compression.
     pub stored: u64,
+    /// Camera frames written (delta-coded messages).
+    pub frames: u64,
+    /// Of those, the frames coded from where they stated they changed: only those bytes were
+    /// read ([`crate::delta::frame_changes`]); the others were compared whole.
+    pub frames_from_changes: u64,
 }
 
 /// A recording being written.
@@ -188,6 +193,10 @@ pub struct Writer {
     bases: Vec<(u16, Vec<u8>)>,
     /// Sample bytes handed to [`Writer::write`].
     recorded: u64,
+    /// Camera frames handed to [`Writer::write`], and those coded from their stated changes.
+    frames: (u64, u64),
+    /// The byte ranges a camera frame stated (reused).
+    ranges: Vec<std::ops::Range<usize>>,
     thread: Option<JoinHandle<Result<WriterStats, RecordingError>>>,
     path: PathBuf,
 }
@@ -287,18 +296,27 @@ impl Writer {
                 Ok(stats)
             })
             .map_err(|e| stopped(path, &format!("could not start: {e}")))?;
-        Ok((Writer { tx, recycled, batch: Batch::default(), bases, recorded: 0, thread: Some(thread), path: path.to_path_buf() }, ids))
+        Ok((Writer { tx, recycled, batch: Batch::default(), bases, recorded: 0, frames: (0, 0), ranges: Vec::new(), thread: Some(thread), path: path.to_path_buf() }, ids))
     }
 
     /// Queues a sample (its header's bytes, then its payload's); never blocks. A delta-coded
-    /// channel's payload is coded here, against the channel's previous one. It reaches the
-    /// writer thread with its batch (see [`Writer::flush`]).
+    /// channel's payload is coded here, against the channel's previous one: a camera frame that
+    /// states where it changed since that one is read only there. It reaches the writer thread
+    /// with its batch (see [`Writer::flush`]).
     pub fn write(&mut self, stamp: Stamp, header: &[u8], payload: &[u8]) -> Result<(), RecordingError> {
         self.batch.note_time(stamp.recv_ns);
         self.recorded += (header.len() + payload.len()) as u64;
         self.batch.bytes.extend_from_slice(header);
         match self.bases.iter_mut().find(|(id, _)| *id == stamp.channel) {
-            Some((_, base)) => crate::delta::encode(base, payload, &mut self.batch.bytes),
+            Some((_, base)) => {
+                self.frames.0 += 1;
+                if crate::delta::frame_changes(base, payload, &mut self.ranges) {
+                    self.frames.1 += 1;
+                    crate::delta::encode_within(base, payload, &self.ranges, &mut self.batch.bytes);
+                } else {
+                    crate::delta::encode(base, payload, &mut self.batch.bytes);
+                }
+            }
             None => self.batch.bytes.extend_from_slice(payload),
         }
         self.queued(Item::Sample { stamp, end: self.batch.bytes.len() }, stamp.recv_ns)
@@ -349,8 +367,8 @@ impl Writer {
         let flushed = self.flush();
         let _ = self.tx.send(Msg::Finish(summary));
         flushed?;
-        let recorded = self.recorded;
-        self.join().map(|stats| WriterStats { bytes: recorded, ..stats })
+        let (recorded, (frames, frames_from_changes)) = (self.recorded, self.frames);
+        self.join().map(|stats| WriterStats { bytes: recorded, frames, frames_from_changes, ..stats })
     }
 
     fn join(&mut self) -> Result<WriterStats, RecordingError> {

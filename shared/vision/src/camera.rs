@@ -222,6 +222,15 @@ type PixelBox = (usize, usize, usize, usize);
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Drawn(Vec<PixelBox>);
 
+impl Drawn {
+    /// The pixel boxes drawn, each `(x0, x1, y0, y1)`: columns `x0..x1` by rows `y0..y1`.
+    /// Outside them the image is the plain field, so two renders of a camera differ only
+    /// inside the boxes of either.
+    pub fn boxes(&self) -> &[(usize, usize, usize, usize)] {
+        &self.0
+    }
+}
+
 /// Draws an anti-aliased disc (coverage-weighted blend with what is below); returns the box of
 /// pixels it may have changed.
 fn disc(image: &mut [u8], width: usize, height: usize, p: Projection, colour: [u8; 3]) -> PixelBox {
@@ -349,6 +358,37 @@ mod tests {
             render_omni(&omni, &seen, &mut full_omni);
             assert!(slot.0 == full_front && slot.2 == full_omni, "scene {t}: the render over an earlier one differs");
         }
+    }
+
+    /// Two renders of a camera differ only inside the boxes either drew (what the simulator
+    /// states in each frame for a recorder, [`Drawn::boxes`]): every pixel outside them is the
+    /// same in both.
+    #[test]
+    fn renders_differ_only_where_either_drew() {
+        let (front, omni) = (FrontCamera::default(), OmniCamera::default());
+        let classes = [Class::Ball, Class::Passer, Class::Interceptor, Class::ReceiverLeft];
+        let scene_at = |t: usize| -> Vec<Seen> {
+            (0..4).map(|k| Seen { class: classes[k], local: Vec2::new(0.1 + 0.013 * (t * (k + 1)) as f64 % 3.0, 1.5 - 0.021 * (t * (k + 2)) as f64 % 3.0), size: 0.03 + 0.02 * k as f64 }).take(1 + t % 4).collect()
+        };
+        let check = |w: usize, h: usize, render: &dyn Fn(&[Seen], &mut [u8]) -> Drawn| {
+            let (mut before, mut now) = (vec![0u8; w * h * 3], vec![0u8; w * h * 3]);
+            let mut drawn_before = render(&scene_at(0), &mut before);
+            for t in 1..120 {
+                let drawn = render(&scene_at(t), &mut now);
+                let inside = |x: usize, y: usize| drawn.boxes().iter().chain(drawn_before.boxes()).any(|&(x0, x1, y0, y1)| (x0..x1).contains(&x) && (y0..y1).contains(&y));
+                for y in 0..h {
+                    for x in 0..w {
+                        let i = (y * w + x) * 3;
+                        assert!(inside(x, y) || before[i..i + 3] == now[i..i + 3], "scene {t}: pixel ({x}, {y}) changed outside the boxes drawn");
+                    }
+                }
+                std::mem::swap(&mut before, &mut now);
+                drawn_before = drawn;
+            }
+        };
+        check(front.width as usize, front.height as usize, &|seen, image| render_front_over(&front, seen, image, None));
+        let s = omni.size as usize;
+        check(s, s, &|seen, image| render_omni_over(&omni, seen, image, None));
     }
 
     /// The disc as first written: the exact distance of every pixel in the box.
