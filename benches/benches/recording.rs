@@ -2,8 +2,8 @@
 //! without `rivals-logger` recording every service, in one benchmark run, and the throughput it
 //! sustained with no loss (MB/s and samples/s), with all topics and without the camera frames;
 //! then the recorder's CPU per recorded MB next to this machine's floors for the same bytes
-//! (the camera frames of the recording): `memcpy`, the two chunk compressions (lz4, the
-//! default, and zstd level 1) and the recorder's delta coder.
+//! (the camera frames of the recording): `memcpy`, the two chunk compressions (lz4 and zstd
+//! level 1; recordings are uncompressed by default) and the recorder's delta coder.
 //!
 //! `cargo build --release && cargo bench -p rivals-benches --bench recording`
 //! Environment: `RECORDING_TRIALS` (default 100), `RECORDING_ROUNDS` (default 3).
@@ -135,12 +135,13 @@ fn main() {
     let logger_args = |args: &str| format!("process.logger.args=[{args}]");
     let small = "\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"";
     let cases = [
-        ("every service, lz4 (default)", vec![trials_set.clone()]),
+        ("every service, uncompressed (default)", vec![trials_set.clone()]),
+        ("every service, lz4", vec![trials_set.clone(), logger_args("\"--compression\", \"lz4\"")]),
         ("every service, zstd", vec![trials_set.clone(), logger_args("\"--compression\", \"zstd\"")]),
-        ("every service, uncompressed", vec![trials_set.clone(), logger_args("\"--compression\", \"none\"")]),
         ("all but camera frames, uncompressed (default)", vec![trials_set.clone(), logger_args(small)]),
         ("all but camera frames, lz4", vec![trials_set.clone(), logger_args(&format!("{small}, \"--compression\", \"lz4\""))]),
     ];
+
     // Rounds alternate the plain run and every case; medians are compared (the machine's
     // run-to-run noise is about +-10 %).
     let rounds: usize = std::env::var("RECORDING_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3).max(1);

@@ -18,8 +18,8 @@ struct Args {
     /// Record only these services (comma-separated names; default: every run service).
     #[arg(long, value_delimiter = ',')]
     topics: Vec<String>,
-    /// Chunk compression: lz4, zstd (level 1: the smallest files) or none (the least CPU).
-    /// Default: lz4 if camera frames are recorded, else none.
+    /// Chunk compression: lz4, zstd (level 1: the smallest files) or none (the least CPU, the
+    /// default).
     #[arg(long)]
     compression: Option<Compression>,
     /// Write uncompressed chunks (the same as `--compression none`).
@@ -35,6 +35,6 @@ struct Args {
 fn main() -> ExitCode {
     rivals_bus::init_logging();
     let args = Args::parse();
-    let options = LoggerOptions { out: args.out, topics: args.topics, compression: if args.no_compression { Some(Compression::None) } else { args.compression }, attach: args.attach };
+    let options = LoggerOptions { out: args.out, topics: args.topics, compression: if args.no_compression { Compression::None } else { args.compression.unwrap_or_default() }, attach: args.attach };
     rivals_bus::runner::main(LoggerNode::new(options), &args.runner)
 }

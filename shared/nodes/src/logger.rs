@@ -45,9 +45,8 @@ pub struct LoggerOptions {
     pub out: Option<PathBuf>,
     /// Services to record (default: every run service).
     pub topics: Vec<String>,
-    /// How the chunks are compressed (`None`: as suits the selected services,
-    /// [`Compression::suited_to`]).
-    pub compression: Option<Compression>,
+    /// How the chunks are compressed (default: uncompressed, the least CPU).
+    pub compression: Compression,
     /// Attached to a run that did not plan for a recorder: no flow control.
     pub attach: bool,
 }
@@ -297,7 +296,7 @@ impl Node for LoggerNode {
             let stem = self.out.file_stem().map_or("recording".into(), |s| s.to_string_lossy().to_string());
             self.out = self.out.with_file_name(format!("{stem}.after-trial-{k:06}.mcap"));
         }
-        let (writer, channels) = Writer::create(&self.out, &self.selected, self.options.compression.unwrap_or_else(|| Compression::suited_to(&self.selected))).map_err(NodeError::logic)?;
+        let (writer, channels) = Writer::create(&self.out, &self.selected, self.options.compression).map_err(NodeError::logic)?;
         for (tap, ch) in self.taps.iter_mut().zip(channels) {
             tap.channel = ch;
         }

@@ -21,28 +21,30 @@ use crate::{BOUNDARY_NAME, DELTA_ENCODING, GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_E
 /// Foxglove, the `mcap` CLI and its Python reader inflate).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Compression {
-    /// LZ4 frames: the recorder's choice when it records camera frames
-    /// ([`Compression::suited_to`]). On the recorded main job it cost the run less than zstd
-    /// (without camera frames -12 % against -20 %, faster in 7 of 7 rounds; every service about
-    /// the same) for files 30-40 % larger (`cargo bench -p rivals-benches --bench recording`).
+    /// LZ4 frames: files less than half the size for camera frames (65 against 29 MB per 100
+    /// trials of the main job), 1.9 times smaller without them. On the recorded main job it cost
+    /// the run less than zstd (without camera frames -12 % against -20 %, faster in 7 of 7
+    /// rounds) for files 30-40 % larger.
     Lz4,
     /// zstd level 1: the smallest files, the most CPU.
     Zstd,
-    /// Uncompressed chunks: the recorder's choice without camera frames.
+    /// Uncompressed chunks, the default: the least CPU.
     None,
 }
 
-impl Compression {
-    /// The compression for a recording of `topics`: LZ4 if it holds camera frames (their delta
-    /// coding leaves runs of image bytes that LZ4 shrinks about 4 times), none otherwise. Small
-    /// samples shrink only 1.9 times, and the `mcap` crate hands LZ4 each message in seven
-    /// writes, each a call into the compressor: without camera frames, uncompressed chunks cut
-    /// the recorder's CPU by a quarter (main job, 8 alternating rounds: 0.28 against 0.38 s)
-    /// for files 1.9 times larger.
-    pub fn suited_to(topics: &[&TopicInfo]) -> Compression {
-        if topics.iter().any(|t| crate::delta_coded(t.type_name)) { Compression::Lz4 } else { Compression::None }
+impl Default for Compression {
+    /// Uncompressed: the recorder's CPU is the recorded run's loss (on two cores every core is
+    /// on the pipeline's path). Since camera frames are read only where they changed, LZ4 on
+    /// the deltas is most of what is left, and the `mcap` crate hands LZ4 each message in
+    /// seven writes. Main job, every service, 4 alternating rounds of 300 trials: 11.2-11.6k
+    /// against LZ4's 9.2-10.0k frames/s, recorder CPU 1.35-1.41 against 1.83-2.09 s; without
+    /// camera frames 0.28 against 0.38 s (8 rounds). `--compression` trades it for size.
+    fn default() -> Compression {
+        Compression::None
     }
+}
 
+impl Compression {
     /// Every choice, by the name [`Compression::from_str`] reads.
     pub const ALL: [(&'static str, Compression); 3] = [
         (Compression::Lz4.name(), Compression::Lz4),
@@ -384,20 +386,5 @@ impl Drop for Writer {
     /// what it queued: the thread then writes it and flushes the file.
     fn drop(&mut self) {
         let _ = self.flush();
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use rivals_contract::topics;
-
-    use super::Compression;
-
-    #[test]
-    fn camera_frames_are_compressed_and_small_samples_are_not() {
-        let small = [topics::find("percept/passer").unwrap(), topics::find("command/passer").unwrap()];
-        assert_eq!(Compression::suited_to(&small), Compression::None);
-        let with_frames = [small[0], topics::find("camera/passer/omni").unwrap()];
-        assert_eq!(Compression::suited_to(&with_frames), Compression::Lz4);
     }
 }
