@@ -110,13 +110,7 @@ fn floors(frames: &[Vec<u8>]) {
     let from_changes = throughput(frames, |f| {
         out.clear();
         coded += 1;
-        let payload = &f[header..];
-        if rivals_recording::delta::frame_changes(&base, payload, &mut ranges) {
-            stated += 1;
-            rivals_recording::delta::encode_within(&mut base, payload, &ranges, &mut out);
-        } else {
-            rivals_recording::delta::encode(&mut base, payload, &mut out);
-        }
+        stated += usize::from(rivals_recording::delta::encode_frame(&mut base, &f[header..], &mut ranges, &mut out));
         std::hint::black_box(&out);
     });
     println!(

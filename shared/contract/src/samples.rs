@@ -196,6 +196,14 @@ wire! {
     }
 }
 
+impl PixelBox {
+    /// True if the box is well formed (`x0 <= x1`, `y0 <= y1`) and inside a `width` x `height`
+    /// image.
+    pub fn fits(&self, width: u16, height: u16) -> bool {
+        self.x0 <= self.x1 && self.x1 <= width && self.y0 <= self.y1 && self.y1 <= height
+    }
+}
+
 wire! {
     /// One RGB image of one camera. A sensor sample: it knows nothing of trials (those are in
     /// the trial events and the ground truth). Large: always written in place in a loaned sample,
@@ -719,8 +727,7 @@ impl Sample for CameraFrame {
         if self.changed_boxes as usize > MAX_CHANGED_BOXES {
             return Err(WireError::BadField { field: "changed_boxes", why: format!("{} is more than {MAX_CHANGED_BOXES}", self.changed_boxes) });
         }
-        let inside = |b: &PixelBox| b.x0 <= b.x1 && b.x1 <= self.width && b.y0 <= b.y1 && b.y1 <= self.height;
-        if let Some(b) = self.changed[..self.changed_boxes as usize].iter().find(|b| !inside(b)) {
+        if let Some(b) = self.changed[..self.changed_boxes as usize].iter().find(|b| !b.fits(self.width, self.height)) {
             return Err(WireError::BadField { field: "changed", why: format!("box {}..{} x {}..{} is not inside the {}x{} image", b.x0, b.x1, b.y0, b.y1, self.width, self.height) });
         }
         Ok(())

@@ -35,10 +35,11 @@ fn world_of(truth: &GroundTruth) -> ([Pose; 4], Position) {
 pub(crate) struct Cameras {
     outputs: Vec<(Agent, CameraKind, Output<CameraFrame>)>,
     drawn: HashMap<(usize, usize), Drawn>,
-    /// Each output's last frame: its capture time and what it drew. A frame differs from the
-    /// one before only where either drew, which it states for recorders
-    /// ([`CameraFrame::set_changed`]).
-    last: Vec<Option<(u64, Drawn)>>,
+    /// Each output's last frame: its capture time and its slot's key in `drawn` (what it drew
+    /// stays there until that slot is drawn again, which is after the next frame at the
+    /// earliest). A frame differs from the one before only where either drew, which it states
+    /// for recorders ([`CameraFrame::set_changed`]).
+    last: Vec<Option<(u64, (usize, usize))>>,
 }
 
 /// The boxes where a frame that drew `now` may differ from one that drew `before`.
@@ -85,10 +86,10 @@ impl Cameras {
                     CameraKind::Front => render_front_over(&cams.front, &seen, image, previous),
                     CameraKind::Omni => render_omni_over(&cams.omni, &seen, image, previous),
                 };
-                if let Some((since_ns, before)) = &last[index] {
-                    slot.set_changed(*since_ns, &changed_boxes(before, &now));
+                if let Some((since_ns, before)) = last[index].and_then(|(since_ns, at)| Some((since_ns, drawn.get(&at)?))) {
+                    slot.set_changed(since_ns, &changed_boxes(before, &now));
                 }
-                last[index] = Some((capture_ns, now.clone()));
+                last[index] = Some((capture_ns, key));
                 drawn.insert(key, now);
                 Ok(())
             })?;

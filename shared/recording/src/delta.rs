@@ -95,6 +95,19 @@ fn code_range(base: &mut [u8], payload: &[u8], range: Range<usize>, kept_to: &mu
     }
 }
 
+/// Codes a camera frame's payload against `base` as a recorder does: from where the frame
+/// states it changed when that statement is about `base` ([`frame_changes`], with `ranges` as
+/// scratch), else comparing it whole ([`encode`]). True if it was coded from the statement.
+pub fn encode_frame(base: &mut Vec<u8>, payload: &[u8], ranges: &mut Vec<Range<usize>>, out: &mut Vec<u8>) -> bool {
+    let stated = frame_changes(base, payload, ranges);
+    if stated {
+        encode_within(base, payload, ranges, out);
+    } else {
+        encode(base, payload, out);
+    }
+    stated
+}
+
 /// Where a camera frame's payload (the [`CameraFrame`] bytes up to its used image) may differ
 /// from `base`, the channel's previous payload, as byte ranges in `out` (sorted, disjoint): its
 /// metadata and the rows of the boxes its publisher stated ([`CameraFrame::changes`]). False
@@ -120,11 +133,10 @@ pub fn frame_changes(base: &[u8], payload: &[u8], out: &mut Vec<Range<usize>>) -
     let mut stated = [(0usize, 0usize, 0usize, 0usize); MAX_CHANGED_BOXES];
     for (k, slot) in stated.iter_mut().enumerate().take(boxes) {
         let b: PixelBox = bytemuck::pod_read_unaligned(&meta[first + k * size_of::<PixelBox>()..][..size_of::<PixelBox>()]);
-        let (x0, x1, y0, y1) = (b.x0 as usize, b.x1 as usize, b.y0 as usize, b.y1 as usize);
-        if x0 > x1 || x1 > width || y0 > y1 || y1 > height {
+        if !b.fits(width as u16, height as u16) {
             return false;
         }
-        *slot = (x0, x1, y0, y1);
+        *slot = (b.x0 as usize, b.x1 as usize, b.y0 as usize, b.y1 as usize);
     }
     let stated = &mut stated[..boxes];
     stated.sort_unstable();
@@ -271,11 +283,10 @@ mod tests {
         bytemuck::bytes_of(&*f)[..f.used_bytes()].to_vec()
     }
 
-    /// Codes `payload` as the writer does: from its stated changes when they are about `base`.
+    /// Codes `payload` as the writer does ([`encode_frame`]).
     fn code(base: &mut Vec<u8>, payload: &[u8]) -> (bool, Vec<u8>) {
         let (mut ranges, mut coded) = (Vec::new(), Vec::new());
-        let stated = frame_changes(base, payload, &mut ranges);
-        if stated { encode_within(base, payload, &ranges, &mut coded) } else { encode(base, payload, &mut coded) }
+        let stated = encode_frame(base, payload, &mut ranges, &mut coded);
         (stated, coded)
     }
 

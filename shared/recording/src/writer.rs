@@ -312,11 +312,8 @@ impl Writer {
         match self.bases.iter_mut().find(|(id, _)| *id == stamp.channel) {
             Some((_, base)) => {
                 self.frames.0 += 1;
-                if crate::delta::frame_changes(base, payload, &mut self.ranges) {
+                if crate::delta::encode_frame(base, payload, &mut self.ranges, &mut self.batch.bytes) {
                     self.frames.1 += 1;
-                    crate::delta::encode_within(base, payload, &self.ranges, &mut self.batch.bytes);
-                } else {
-                    crate::delta::encode(base, payload, &mut self.batch.bytes);
                 }
             }
             None => self.batch.bytes.extend_from_slice(payload),
