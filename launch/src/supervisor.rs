@@ -7,7 +7,7 @@ use std::io::{BufRead, BufReader, Write};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, RecvTimeoutError};
@@ -67,7 +67,15 @@ struct Slot {
     heartbeat_moved: Instant,
     /// Set when the health check killed the process: why.
     hung: Option<String>,
+    /// The threads copying the running process's stdout and stderr into its log: each says
+    /// when it reached the end of its stream, and how many there are.
+    pumps: Option<(mpsc::Receiver<()>, usize)>,
 }
+
+/// How long the launcher waits, after a process exited, for its last output to reach its log
+/// (the copying threads see the end of the pipes at once unless a process the child started
+/// still holds them).
+const OUTPUT_DRAIN: Duration = Duration::from_secs(1);
 
 /// How long the launcher waits for the removal of one dead process's iceoryx2 resources.
 const DEAD_NODE_CLEANUP: Duration = Duration::from_secs(5);
@@ -135,6 +143,7 @@ pub fn run(
             heartbeat: None,
             heartbeat_moved: Instant::now(),
             hung: None,
+            pumps: None,
         });
     }
     // A recorder in the graph publishes `log/ack`: lockstep sources then wait for it.
@@ -435,11 +444,15 @@ fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io:
         let mut log = slot.log.lock().expect("log lock");
         let _ = writeln!(log, "--- [rivals] start {name} (pid {}, restart {})", child.id(), slot.restarts);
     }
-    for stream in [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>)].into_iter().flatten() {
-        let log = Arc::clone(&slot.log);
-        let name = name.clone();
-        let quiet = env.quiet;
-        std::thread::spawn(move || forward_lines(stream, &name, &log, quiet));
+    let streams: Vec<Box<dyn std::io::Read + Send>> = [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>)].into_iter().flatten().collect();
+    let (done, pumped) = mpsc::channel();
+    slot.pumps = Some((pumped, streams.len()));
+    for stream in streams {
+        let (log, name, quiet, done) = (Arc::clone(&slot.log), name.clone(), env.quiet, done.clone());
+        std::thread::spawn(move || {
+            forward_lines(stream, &name, &log, quiet);
+            let _ = done.send(());
+        });
     }
     slot.child = Some(child);
     slot.state = State::Running;
@@ -469,6 +482,7 @@ fn reap(slot: &mut Slot, finishing: &mut Option<Instant>, stop_timeout: Duration
     slot.child = None;
     let name = slot.proc.spec.name.get_ref().clone();
     let how = slot.hung.take().unwrap_or_else(|| describe(status));
+    drain_output(slot);
     {
         let mut log = slot.log.lock().expect("log lock");
         let _ = writeln!(log, "--- [rivals] {name} {how}");
@@ -530,6 +544,18 @@ fn teardown(slots: &mut [Slot], rx: &Receiver<i32>, timeout: Duration) -> Option
     interrupted
 }
 
+/// Waits (up to [`OUTPUT_DRAIN`]) until an exited process's last output is in its log, so its
+/// exit line follows that output and a launcher that ends with the process loses none of it.
+fn drain_output(slot: &mut Slot) {
+    let Some((pumped, streams)) = slot.pumps.take() else { return };
+    let until = Instant::now() + OUTPUT_DRAIN;
+    for _ in 0..streams {
+        if pumped.recv_timeout(until.saturating_duration_since(Instant::now())).is_err() {
+            return;
+        }
+    }
+}
+
 /// Stops one running child: SIGTERM, wait up to `timeout`, SIGKILL.
 fn stop(slot: &mut Slot, rx: &Receiver<i32>, timeout: Duration, interrupted: &mut Option<i32>) {
     let Some(child) = slot.child.as_mut() else { return };
@@ -562,6 +588,7 @@ fn stop(slot: &mut Slot, rx: &Receiver<i32>, timeout: Duration, interrupted: &mu
             }
         }
     };
+    drain_output(slot);
     let how = format!("{} (stopped by the launcher)", describe(status));
     if let Ok(mut log) = slot.log.lock() {
         let _ = writeln!(log, "--- [rivals] {} {how}", slot.proc.spec.name.get_ref());

@@ -346,6 +346,27 @@ fn a_restart_group_restarts_its_members_together_and_no_one_else() {
     assert_nothing_left(&id, &logged_pids(&run_dir));
 }
 
+/// A process's last output reaches its log before its exit line, also when the run ends with
+/// it (the launcher once wrote the exit line, and could end, before copying the last lines).
+#[test]
+fn a_process_output_is_in_its_log_before_its_exit_line() {
+    let s = Scratch::new("output");
+    let text = "[run]\nmode = \"realtime\"\n\n[[process]]\nname = \"talker\"\nexe = \"/bin/sh\"\nargs = [\"-c\", \"seq 1 20000; echo done >&2\"]\nends_run = true\npublishes = []\nsubscribes = []\n";
+    let file = s.write("talker.toml", text);
+    let id = unique_run_id("talker");
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let run_dir = s.path.join("runs").join(&id);
+    let log = std::fs::read_to_string(run_dir.join("logs/talker.log")).unwrap();
+    let lines: Vec<&str> = log.lines().collect();
+    let exit = lines.iter().position(|l| l.starts_with("--- [rivals] talker exited")).unwrap_or_else(|| panic!("no exit line in the log's {} lines", lines.len()));
+    let numbers: Vec<&str> = lines[..exit].iter().copied().filter(|l| l.chars().all(|c| c.is_ascii_digit())).collect();
+    assert_eq!(numbers.len(), 20000, "every line before the exit line");
+    assert_eq!(numbers.last(), Some(&"20000"));
+    assert!(lines[..exit].contains(&"done"), "stderr's last line too");
+    assert_nothing_left(&id, &logged_pids(&run_dir));
+}
+
 /// A process starts with what its launch-file entry and the `[run]` table ask for: its
 /// niceness (`nice`, set between fork and exec) and the realtime poll lead (`[run] lead_us`,
 /// passed as `RIVALS_LEAD_US`); without them it gets neither.
