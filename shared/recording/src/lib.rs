@@ -25,6 +25,7 @@ pub mod decode;
 pub mod delta;
 pub mod error;
 pub mod foxglove;
+pub mod mcap_file;
 pub mod reader;
 pub mod writer;
 

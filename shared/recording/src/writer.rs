@@ -2,19 +2,20 @@
 //! receive path only copies bytes. Samples are handed over in batches (one contiguous buffer,
 //! reused), so the writer thread wakes once per batch rather than once per sample: on two
 //! cores a wake-up per sample cost the recorded run more than the copies and the compression.
+//! A batch holds its samples as finished MCAP Message records, which the writer thread appends
+//! to the current chunk as they are ([`crate::mcap_file`]).
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
 use crossbeam_channel::{Receiver, Sender, bounded, unbounded};
-use mcap::records::{MessageHeader, Metadata};
 use rivals_contract::TopicInfo;
 use rivals_contract::layout::schema_json;
 
 use crate::RecordingError;
+use crate::mcap_file::{ChunkCompression, MESSAGE_PREFIX, McapFile, begin_message, end_message};
 use crate::{BOUNDARY_NAME, DELTA_ENCODING, GAP_TOPIC, MESSAGE_ENCODING, SCHEMA_ENCODING, SUMMARY_NAME};
 
 /// How a recording's chunks are compressed (both are MCAP's standard compressions, which
@@ -61,11 +62,11 @@ impl Compression {
         }
     }
 
-    fn mcap(self) -> Option<mcap::Compression> {
+    fn chunks(self) -> ChunkCompression {
         match self {
-            Compression::Lz4 => Some(mcap::Compression::Lz4),
-            Compression::Zstd => Some(mcap::Compression::Zstd),
-            Compression::None => None,
+            Compression::Lz4 => ChunkCompression::Lz4,
+            Compression::Zstd => ChunkCompression::Zstd,
+            Compression::None => ChunkCompression::None,
         }
     }
 }
@@ -99,6 +100,10 @@ pub struct Stamp {
     pub seq: u64,
 }
 
+/// A chunk is finished once its records pass this many bytes: a killed recorder loses at most
+/// one chunk.
+const CHUNK_BYTES: usize = 1 << 20;
+
 /// A batch is handed to the writer thread once it holds this many bytes...
 const BATCH_BYTES: usize = 256 * 1024;
 /// ...or this many messages...
@@ -107,21 +112,18 @@ const BATCH_MESSAGES: usize = 1024;
 /// reach the file within this bound).
 const BATCH_SPAN_NS: u64 = 50_000_000;
 
-/// One message of a batch: its stamp and where its bytes end in the batch's buffer.
+/// One message of a batch: its channel, log time, and where its Message record ends in the
+/// batch's buffer.
 #[derive(Debug, Clone, Copy)]
-enum Item {
-    Sample {
-        stamp: Stamp,
-        end: usize,
-    },
-    /// A gap report (JSON bytes) at a receive time.
-    Gap {
-        at_ns: u64,
-        end: usize,
-    },
+struct Item {
+    channel: u16,
+    log_ns: u64,
+    end: usize,
+    /// A recorded sample (not a gap report).
+    sample: bool,
 }
 
-/// Messages in receive order with their bytes in one buffer.
+/// Messages in receive order, as MCAP Message records in one buffer.
 #[derive(Debug, Default)]
 struct Batch {
     bytes: Vec<u8>,
@@ -153,11 +155,8 @@ impl Batch {
     fn messages(&self) -> impl Iterator<Item = (Item, &[u8])> {
         let mut start = 0;
         self.items.iter().map(move |item| {
-            let end = match *item {
-                Item::Sample { end, .. } | Item::Gap { end, .. } => end,
-            };
-            let bytes = &self.bytes[start..end];
-            start = end;
+            let bytes = &self.bytes[start..item.end];
+            start = item.end;
             (*item, bytes)
         })
     }
@@ -199,12 +198,15 @@ pub struct Writer {
     frames: (u64, u64),
     /// The byte ranges a camera frame stated (reused).
     ranges: Vec<std::ops::Range<usize>>,
+    /// The gap reports' channel, and the reports queued so far.
+    gap_channel: u16,
+    gaps: u32,
     thread: Option<JoinHandle<Result<WriterStats, RecordingError>>>,
     path: PathBuf,
 }
 
-fn mcap_err(path: &Path, source: mcap::McapError) -> RecordingError {
-    RecordingError::Mcap { path: path.to_path_buf(), source }
+fn io_err(path: &Path, source: std::io::Error) -> RecordingError {
+    RecordingError::Io { path: path.to_path_buf(), source }
 }
 
 fn stopped(path: &Path, what: &str) -> RecordingError {
@@ -219,37 +221,30 @@ impl Writer {
             std::fs::create_dir_all(dir).map_err(|source| RecordingError::Io { path: dir.to_path_buf(), source })?;
         }
         let file = File::create(path).map_err(|source| RecordingError::Io { path: path.to_path_buf(), source })?;
-        // Small chunks: a killed recorder loses at most one chunk.
-        let options = mcap::WriteOptions::new()
-            .compression(compression.mcap())
-            .compression_threads(0)
-            .chunk_size(Some(1 << 20))
-            .compression_level(1)
-            .profile("rivals")
-            .library(concat!("rivals-recording ", env!("CARGO_PKG_VERSION")));
-        let mut w = options.create(BufWriter::new(file)).map_err(|e| mcap_err(path, e))?;
+        let library = concat!("rivals-recording ", env!("CARGO_PKG_VERSION"));
+        let mut w = McapFile::create(file, "rivals", library, compression.chunks(), CHUNK_BYTES).map_err(|e| io_err(path, e))?;
         let mut ids = Vec::new();
         for t in topics {
             let schema = schema_json(t.type_name, t.size).ok_or_else(|| RecordingError::NoLayout { topic: t.name.to_string(), type_name: t.type_name.to_string() })?;
-            let sid = w.add_schema(t.type_name, SCHEMA_ENCODING, schema.as_bytes()).map_err(|e| mcap_err(path, e))?;
+            let sid = w.add_schema(t.type_name, SCHEMA_ENCODING, schema.as_bytes()).map_err(|e| io_err(path, e))?;
             let mut meta = BTreeMap::new();
             meta.insert("type_name".to_string(), t.type_name.to_string());
             meta.insert("payload_size".to_string(), t.size.to_string());
             meta.insert("layout_version".to_string(), rivals_contract::LAYOUT_VERSION.to_string());
             let encoding = if crate::delta_coded(t.type_name) { DELTA_ENCODING } else { MESSAGE_ENCODING };
-            ids.push(w.add_channel(sid, t.name, encoding, &meta).map_err(|e| mcap_err(path, e))?);
+            ids.push(w.add_channel(sid, t.name, encoding, &meta).map_err(|e| io_err(path, e))?);
         }
         // The channel ids that are delta-coded, each with its previous payload.
         let bases = topics.iter().zip(&ids).filter(|(t, _)| crate::delta_coded(t.type_name)).map(|(_, &id)| (id, Vec::new())).collect();
         let gap_schema = w
             .add_schema("rivals/Gap", "jsonschema", br#"{"type":"object","properties":{"topic":{"type":"string"},"first_missing_seq":{"type":"integer"},"missing":{"type":"integer"}}}"#)
-            .map_err(|e| mcap_err(path, e))?;
-        let gap_channel = w.add_channel(gap_schema, GAP_TOPIC, "json", &BTreeMap::new()).map_err(|e| mcap_err(path, e))?;
+            .map_err(|e| io_err(path, e))?;
+        let gap_channel = w.add_channel(gap_schema, GAP_TOPIC, "json", &BTreeMap::new()).map_err(|e| io_err(path, e))?;
         // The two clocks together: log times are monotonic, this dates them.
         let realtime_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
         let monotonic_ns = rivals_contract::monotonic_ns();
         let clock = BTreeMap::from([("realtime_ns".to_string(), realtime_ns.to_string()), ("monotonic_ns".to_string(), monotonic_ns.to_string())]);
-        w.write_metadata(&Metadata { name: crate::CLOCK_NAME.into(), metadata: clock }).map_err(|e| mcap_err(path, e))?;
+        w.metadata(crate::CLOCK_NAME, &clock).map_err(|e| io_err(path, e))?;
         let (tx, rx) = unbounded::<Msg>();
         let (recycle, recycled) = bounded::<Batch>(2);
         let out = path.to_path_buf();
@@ -257,22 +252,14 @@ impl Writer {
             .name("mcap-writer".into())
             .spawn(move || {
                 let mut stats = WriterStats::default();
-                let mut gaps = 0u32;
                 for msg in rx {
                     match msg {
                         Msg::Batch(mut batch) => {
-                            for (item, bytes) in batch.messages() {
-                                let header = match item {
-                                    Item::Sample { stamp: s, .. } => {
-                                        stats.stored += bytes.len() as u64;
-                                        MessageHeader { channel_id: s.channel, sequence: s.seq as u32, log_time: s.recv_ns, publish_time: s.publish_ns }
-                                    }
-                                    Item::Gap { at_ns, .. } => {
-                                        gaps += 1;
-                                        MessageHeader { channel_id: gap_channel, sequence: gaps - 1, log_time: at_ns, publish_time: at_ns }
-                                    }
-                                };
-                                w.write_to_known_channel(&header, bytes).map_err(|e| mcap_err(&out, e))?;
+                            for (item, record) in batch.messages() {
+                                if item.sample {
+                                    stats.stored += (record.len() - MESSAGE_PREFIX) as u64;
+                                }
+                                w.message(item.channel, item.log_ns, record).map_err(|e| io_err(&out, e))?;
                                 stats.messages += 1;
                             }
                             batch.clear();
@@ -282,23 +269,23 @@ impl Writer {
                             let mut metadata = BTreeMap::new();
                             metadata.insert("trial".to_string(), trial.to_string());
                             metadata.insert("frame".to_string(), frame.to_string());
-                            let written = w.write_metadata(&Metadata { name: BOUNDARY_NAME.into(), metadata }).and_then(|_| w.flush());
+                            let written = w.metadata(BOUNDARY_NAME, &metadata).and_then(|_| w.flush());
                             let _ = done.send(written.map_err(|e| e.to_string()));
                         }
                         Msg::Finish(summary) => {
-                            w.write_metadata(&Metadata { name: SUMMARY_NAME.into(), metadata: summary }).map_err(|e| mcap_err(&out, e))?;
-                            w.finish().map_err(|e| mcap_err(&out, e))?;
+                            w.metadata(SUMMARY_NAME, &summary).map_err(|e| io_err(&out, e))?;
+                            w.finish().map_err(|e| io_err(&out, e))?;
                             return Ok(stats);
                         }
                     }
                 }
                 // The sender went away without finishing (the recorder is dying): keep what
                 // the completed chunks hold, flush the current one.
-                w.flush().map_err(|e| mcap_err(&out, e))?;
+                w.flush().map_err(|e| io_err(&out, e))?;
                 Ok(stats)
             })
             .map_err(|e| stopped(path, &format!("could not start: {e}")))?;
-        Ok((Writer { tx, recycled, batch: Batch::default(), bases, recorded: 0, frames: (0, 0), ranges: Vec::new(), thread: Some(thread), path: path.to_path_buf() }, ids))
+        Ok((Writer { tx, recycled, batch: Batch::default(), bases, recorded: 0, frames: (0, 0), ranges: Vec::new(), gap_channel, gaps: 0, thread: Some(thread), path: path.to_path_buf() }, ids))
     }
 
     /// Queues a sample (its header's bytes, then its payload's); never blocks. A delta-coded
@@ -308,6 +295,7 @@ impl Writer {
     pub fn write(&mut self, stamp: Stamp, header: &[u8], payload: &[u8]) -> Result<(), RecordingError> {
         self.batch.note_time(stamp.recv_ns);
         self.recorded += (header.len() + payload.len()) as u64;
+        let start = begin_message(&mut self.batch.bytes, stamp.channel, stamp.seq as u32, stamp.recv_ns, stamp.publish_ns);
         self.batch.bytes.extend_from_slice(header);
         match self.bases.iter_mut().find(|(id, _)| *id == stamp.channel) {
             Some((_, base)) => {
@@ -318,15 +306,19 @@ impl Writer {
             }
             None => self.batch.bytes.extend_from_slice(payload),
         }
-        self.queued(Item::Sample { stamp, end: self.batch.bytes.len() }, stamp.recv_ns)
+        end_message(&mut self.batch.bytes, start);
+        self.queued(Item { channel: stamp.channel, log_ns: stamp.recv_ns, end: self.batch.bytes.len(), sample: true }, stamp.recv_ns)
     }
 
     /// Records a sequence gap on `topic`, in order with the samples.
     pub fn gap(&mut self, at_ns: u64, topic: &str, first_missing_seq: u64, missing: u64) -> Result<(), RecordingError> {
         use std::io::Write as _;
         self.batch.note_time(at_ns);
+        let start = begin_message(&mut self.batch.bytes, self.gap_channel, self.gaps, at_ns, at_ns);
+        self.gaps += 1;
         let _ = write!(self.batch.bytes, "{{\"topic\":\"{topic}\",\"first_missing_seq\":{first_missing_seq},\"missing\":{missing}}}");
-        self.queued(Item::Gap { at_ns, end: self.batch.bytes.len() }, at_ns)
+        end_message(&mut self.batch.bytes, start);
+        self.queued(Item { channel: self.gap_channel, log_ns: at_ns, end: self.batch.bytes.len(), sample: false }, at_ns)
     }
 
     /// Adds `item` (its bytes are in the batch already) and hands the batch over if it is full.
