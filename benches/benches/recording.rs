@@ -3,7 +3,9 @@
 //! sustained with no loss (MB/s and samples/s), with all topics and without the camera frames;
 //! then the recorder's CPU per recorded MB next to this machine's floors for the same bytes
 //! (the camera frames of the recording): `memcpy`, the two chunk compressions (lz4 and zstd
-//! level 1; recordings are uncompressed by default) and the recorder's delta coder.
+//! level 1; recordings are uncompressed by default) and the recorder's delta coder; and the
+//! writer's CPU per message for the small services' samples of the recording, against the
+//! `mcap` crate's writer on the same messages (alternating rounds).
 //!
 //! `cargo build --release && cargo bench -p rivals-benches --bench recording`
 //! Environment: `RECORDING_TRIALS` (default 100), `RECORDING_ROUNDS` (default 3).
@@ -61,6 +63,89 @@ fn camera_frames(recording: &Path, n: usize) -> Vec<Vec<u8>> {
         }
     });
     frames
+}
+
+/// The small services' samples of a recording (not camera frames): topic, log time, publish
+/// time, header + payload bytes; up to `n`.
+type Small = (String, u64, u64, Vec<u8>);
+fn small_samples(recording: &Path, n: usize) -> Vec<Small> {
+    let mut r = rivals_recording::Recording::open(recording).expect("open the recording");
+    let mut out = Vec::new();
+    r.scan(|m| {
+        if !m.channel.topic.starts_with("camera/") && rivals_contract::topics::find(&m.channel.topic).is_some() && out.len() < n {
+            out.push((m.channel.topic.clone(), m.log_time, m.publish_time, m.data.to_vec()));
+        }
+    });
+    out
+}
+
+/// This process's CPU seconds (all threads).
+fn cpu_s() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+/// CPU ns per message of the recorder's writer (`rivals_recording::Writer`: the batch on the
+/// receive path and the writer thread, to the finished file) and of the `mcap` crate's writer
+/// (as the recorder used it before, uncompressed 1 MiB chunks) on the same messages, repeated
+/// to about 300 000; medians of 5 alternating rounds.
+fn writer_floor(samples: &[Small], dir: &Path) {
+    if samples.is_empty() {
+        println!("  (no small samples in the recording: writer floor not measured)");
+        return;
+    }
+    let topics: Vec<&'static rivals_contract::TopicInfo> = rivals_contract::topics::ALL_TOPICS.iter().filter(|t| samples.iter().any(|s| s.0 == t.name)).collect();
+    let header = size_of::<rivals_contract::Header>();
+    let repeat = 300_000usize.div_ceil(samples.len());
+    let n = (samples.len() * repeat) as f64;
+    let path = dir.join("writer-floor.mcap");
+    let ours = || {
+        let (mut w, ids) = rivals_recording::Writer::create(&path, &topics, rivals_recording::Compression::None).expect("create");
+        let chan: Vec<u16> = samples.iter().map(|s| ids[topics.iter().position(|t| t.name == s.0).expect("topic")]).collect();
+        let cpu = cpu_s();
+        for k in 0..repeat {
+            for (i, (_, log, publish, data)) in samples.iter().enumerate() {
+                let stamp = rivals_recording::Stamp { channel: chan[i], recv_ns: log + k as u64, publish_ns: *publish, seq: (k * samples.len() + i) as u64 };
+                w.write(stamp, &data[..header], &data[header..]).expect("write");
+            }
+        }
+        w.finish(Default::default()).expect("finish");
+        (cpu_s() - cpu) * 1e9 / n
+    };
+    let crate_writer = || {
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).expect("create"));
+        let mut w = mcap::WriteOptions::new().compression(None).chunk_size(Some(1 << 20)).create(file).expect("create");
+        let sid = w.add_schema("s", "rivals-layout+json", b"{}").expect("schema");
+        let ids: Vec<u16> = topics.iter().map(|t| w.add_channel(sid, t.name, "rivals-raw", &Default::default()).expect("channel")).collect();
+        let chan: Vec<u16> = samples.iter().map(|s| ids[topics.iter().position(|t| t.name == s.0).expect("topic")]).collect();
+        let cpu = cpu_s();
+        for k in 0..repeat {
+            for (i, (_, log, publish, data)) in samples.iter().enumerate() {
+                let h = mcap::records::MessageHeader { channel_id: chan[i], sequence: (k * samples.len() + i) as u32, log_time: log + k as u64, publish_time: *publish };
+                w.write_to_known_channel(&h, data).expect("write");
+            }
+        }
+        w.finish().expect("finish");
+        (cpu_s() - cpu) * 1e9 / n
+    };
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for _ in 0..5 {
+        a.push(ours());
+        b.push(crate_writer());
+    }
+    let _ = std::fs::remove_file(&path);
+    println!(
+        "  writer CPU per message, {:.0} small-service samples of the recording ({} bytes on average): ours {:.0} ns (rounds {:.0?}), the mcap crate's writer {:.0} ns (rounds {:.0?})",
+        n,
+        samples.iter().map(|s| s.3.len()).sum::<usize>() / samples.len(),
+        median(a.clone()),
+        a,
+        median(b.clone()),
+        b
+    );
 }
 
 /// MB/s of `f` over `frames` (repeated for about half a second).
@@ -145,6 +230,7 @@ fn main() {
     type Round = (f64, f64, f64, f64, f64, f64);
     let mut per_case: Vec<Vec<Round>> = vec![Vec::new(); cases.len()];
     let mut frames = Vec::new();
+    let mut small_messages = Vec::new();
     let mut steals = Vec::new();
     for _ in 0..rounds {
         let steal = Steal::start();
@@ -156,6 +242,7 @@ fn main() {
             let mb = field(&run.logger, "(", " MB before");
             if frames.is_empty() && i == 0 {
                 frames = camera_frames(&run.dir.join("recording.mcap"), 300);
+                small_messages = small_samples(&run.dir.join("recording.mcap"), 50_000);
             }
             let per_mb = 1e3 * run.logger_cpu_s / mb.max(1e-9);
             let on_disk = std::fs::metadata(run.dir.join("recording.mcap")).map_or(0.0, |m| m.len() as f64 / 1e6);
@@ -183,5 +270,6 @@ fn main() {
     }
     println!("  goals: without camera frames at most 5 % slower, every service at most 20 % slower, 0 lost");
     floors(&frames);
+    writer_floor(&small_messages, &runs);
     let _ = std::fs::remove_dir_all(&runs);
 }
