@@ -13,14 +13,6 @@ pub enum RecordingError {
         /// The cause.
         source: std::io::Error,
     },
-    /// The MCAP library refused to write a record.
-    #[error("{}: {source}", path.display())]
-    Mcap {
-        /// The file.
-        path: PathBuf,
-        /// The cause.
-        source: mcap::McapError,
-    },
     /// The file does not start with the MCAP magic.
     #[error("{}: not an MCAP file (no MCAP magic at the start)", .0.display())]
     NotMcap(PathBuf),

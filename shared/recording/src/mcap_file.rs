@@ -175,10 +175,16 @@ impl McapFile {
         Ok(())
     }
 
-    /// Adds a schema; returns its id (from 1: 0 means "no schema").
+    /// Adds a schema, or finds the same one added before; returns its id (from 1: 0 means "no
+    /// schema").
     pub fn add_schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> io::Result<u16> {
+        let body = |id: u16| Body::default().u16(id).str(name).str(encoding).bytes(data).record(op::SCHEMA);
+        // A schema record is its id (2 bytes after the opcode and length), then the rest.
+        if let Some(i) = self.schemas.iter().position(|r| r[11..] == body(0)[11..]) {
+            return Ok(i as u16 + 1);
+        }
         let id = self.schemas.len() as u16 + 1;
-        let record = Body::default().u16(id).str(name).str(encoding).bytes(data).record(op::SCHEMA);
+        let record = body(id);
         self.put(&record)?;
         self.schemas.push(record);
         Ok(id)
@@ -375,6 +381,8 @@ mod tests {
     fn write(path: &std::path::Path, compression: ChunkCompression, n: u32, finish: bool) -> Vec<(u16, u32, u64, Vec<u8>)> {
         let mut f = McapFile::create(File::create(path).unwrap(), "rivals", "test", compression, 4096).unwrap();
         let s = f.add_schema("rivals/A", "jsonschema", b"{}").unwrap();
+        assert_eq!(f.add_schema("rivals/A", "jsonschema", b"{}").unwrap(), s, "the same schema twice is one");
+        assert_ne!(f.add_schema("rivals/A", "jsonschema", b"{ }").unwrap(), s);
         let meta = BTreeMap::from([("k".to_string(), "v".to_string())]);
         let a = f.add_channel(s, "a", "raw", &meta).unwrap();
         let b = f.add_channel(s, "b", "raw", &BTreeMap::new()).unwrap();
@@ -417,6 +425,7 @@ mod tests {
             assert_eq!(stats.chunk_count as usize, summary.chunk_indexes.len());
             assert_eq!(summary.channels[&0].metadata["k"], "v");
             assert_eq!(summary.metadata_indexes.len(), 1);
+            assert_eq!((summary.schemas.len(), stats.schema_count), (2, 2));
             // The indexes point at the chunks and their messages.
             let mut indexed = 0;
             for ci in &summary.chunk_indexes {
