@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 
 use rivals_contract::{Agent, CameraFrame, CameraKind, Percept, TrialEvent, TrialEventKind, topics};
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Node, NodeError, Output, Ports};
-use rivals_vision::{Features, SceneConfig, robot, to_percept};
+use rivals_vision::{Perceiver, SceneConfig, robot, to_percept};
 
 /// One agent's camera inputs and percept output.
 #[derive(Clone, Copy)]
@@ -51,6 +51,8 @@ pub struct PerceptionNode {
     ports: Ports,
     cfg: SceneConfig,
     pipes: Vec<Pipe>,
+    /// Each pipe's segmenters (a frame that states where it changed is scanned only there).
+    perceivers: Vec<Perceiver>,
     events: Input<TrialEvent>,
     pending_events: VecDeque<(u64, TrialEvent)>,
     clock: TrialClock,
@@ -77,7 +79,8 @@ impl PerceptionNode {
             pipes.push(Pipe { agent: *agent, front, omni, out });
         }
         let events = ports.input(&topics::TRIAL_EVENTS);
-        PerceptionNode { ports, cfg, pipes, events, pending_events: VecDeque::new(), clock: TrialClock::default(), published: 0, run_over: false }
+        let perceivers = vec![Perceiver::default(); pipes.len()];
+        PerceptionNode { ports, cfg, pipes, perceivers, events, pending_events: VecDeque::new(), clock: TrialClock::default(), published: 0, run_over: false }
     }
 }
 
@@ -130,7 +133,7 @@ impl PerceptionNode {
             let cams = &self.cfg.cameras;
             check_size(f.payload(), cams.front.width, cams.front.height, "front camera")?;
             check_size(o.payload(), cams.omni.size, cams.omni.size, "omni camera")?;
-            let features = Features::from_images(robot(agent), cams, f.payload().image(), o.payload().image());
+            let features = self.perceivers[i].features(robot(agent), cams, f.payload(), o.payload());
             let frame = hf.frame;
             drop((f, o));
             // The frame's trial events were published before its camera frames, so they are
@@ -164,7 +167,8 @@ impl Node for PerceptionNode {
 
     fn stop<I: Io>(&mut self, io: &mut I, _ended: Ended) -> Result<String, NodeError> {
         let lost: u64 = self.pipes.iter().map(|p| io.gaps(p.front.any()) + io.gaps(p.omni.any())).sum();
-        Ok(format!("perception: {} percepts published, {lost} camera frames lost", self.published))
+        let (whole, changed) = self.perceivers.iter().map(Perceiver::counts).fold((0, 0), |a, c| (a.0 + c.0, a.1 + c.1));
+        Ok(format!("perception: {} percepts published, {lost} camera frames lost; {changed} of {} images scanned only where they changed", self.published, whole + changed))
     }
 }
 

@@ -292,6 +292,23 @@ mod tests {
         }
     }
 
+    /// Perception segments the renderer's frames only where they changed (and where the frame
+    /// before had discs), and finds exactly what segmenting each whole image finds.
+    #[test]
+    fn frames_segmented_where_they_changed_give_what_whole_images_give() {
+        let frames = passer_frames(&[Agent::Interceptor], 200);
+        for camera in 0..2 {
+            let mut seg = rivals_vision::segment::Segmenter::default();
+            for g in frames.iter().filter(|g| g.camera == camera) {
+                let changes = g.changes.as_ref().map(|(since, boxes)| (*since, boxes.as_slice()));
+                let got = seg.segment(&g.image, g.width as usize, g.capture_ns, changes);
+                let whole = rivals_vision::segment::segment(&g.image, g.width as usize);
+                assert_eq!(format!("{got:?}"), format!("{whole:?}"), "frame {} camera {camera}", g.frame);
+            }
+            assert_eq!(seg.counts(), (1, 199), "camera {camera}: all but the first frame from their statements");
+        }
+    }
+
     #[test]
     fn a_renderer_of_no_agent_is_refused() {
         assert!(RenderNode::new(SceneConfig::default(), &[]).is_err());

@@ -4,7 +4,7 @@
 use rivals_world::{Robot, World, wrap_angle};
 
 use crate::camera::{Class, FrontCamera, OmniCamera, scene};
-use crate::segment::segment;
+use crate::segment::{Blob, Segmenter, segment};
 
 /// Camera models of an agent.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
@@ -48,9 +48,12 @@ fn normalise(u: f64, v: f64, w: u16, h: u16) -> (f64, f64) {
 impl Features {
     /// Perception: segments the two images of `agent` and computes its features.
     pub fn from_images(agent: Robot, cams: &Cameras, front: &[u8], omni: &[u8]) -> Features {
+        Features::from_blobs(agent, cams, segment(front, cams.front.width as usize), segment(omni, cams.omni.size as usize))
+    }
+
+    /// The features of the two images' blobs.
+    fn from_blobs(agent: Robot, cams: &Cameras, fb: [Option<Blob>; 5], ob: [Option<Blob>; 5]) -> Features {
         let opp = Class::of_robot(opponent(agent));
-        let fb = segment(front, cams.front.width as usize);
-        let ob = segment(omni, cams.omni.size as usize);
         let front_of = |c: Class| fb[c as usize].map(|b| normalise(b.u, b.v, cams.front.width, cams.front.height));
         let bearing = |c: Class| ob[c as usize].map(|b| cams.omni.bearing(b.u, b.v));
         Features {
@@ -94,5 +97,29 @@ impl Features {
             (Some((b, _)), Some(o)) => wrap_angle(o - b),
             _ => 0.0,
         }
+    }
+}
+
+/// Perception of one agent's two cameras frame after frame: what [`Features::from_images`]
+/// computes, with each camera's [`Segmenter`], so a frame that states where it changed since
+/// the camera's previous one is scanned only where anything but plain field can be.
+#[derive(Debug, Clone, Default)]
+pub struct Perceiver {
+    front: Segmenter,
+    omni: Segmenter,
+}
+
+impl Perceiver {
+    /// The features of one frame's front and omni images (the sizes of `cams`).
+    pub fn features(&mut self, agent: Robot, cams: &Cameras, front: &rivals_contract::CameraFrame, omni: &rivals_contract::CameraFrame) -> Features {
+        let fb = self.front.segment(front.image(), cams.front.width as usize, front.capture_ns, front.changes());
+        let ob = self.omni.segment(omni.image(), cams.omni.size as usize, omni.capture_ns, omni.changes());
+        Features::from_blobs(agent, cams, fb, ob)
+    }
+
+    /// Images segmented so far: (whole, only where they changed).
+    pub fn counts(&self) -> (u64, u64) {
+        let (f, o) = (self.front.counts(), self.omni.counts());
+        (f.0 + o.0, f.1 + o.1)
     }
 }

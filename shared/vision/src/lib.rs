@@ -12,7 +12,7 @@ pub mod states;
 
 pub use camera::{Class, Drawn, FrontCamera, OmniCamera, render_front, render_front_over, render_omni, render_omni_over, scene, scene_at};
 pub use config::{SceneConfig, SceneError};
-pub use features::{Cameras, Features, opponent};
+pub use features::{Cameras, Features, Perceiver, opponent};
 pub use percept::to_percept;
 pub use states::{INTERCEPTOR_MACRO, PASSER_MACRO, PRIMITIVE, StateSpace, interceptor_macro, passer_macro, passer_primitive};
 

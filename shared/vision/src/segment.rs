@@ -5,6 +5,8 @@
 //! chosen and `alpha` (the pixel's coverage) weights its contribution to that class's centroid,
 //! which makes centroids sub-pixel accurate on anti-aliased discs.
 
+use rivals_contract::PixelBox;
+
 use crate::camera::{Class, FIELD};
 
 /// A detected blob.
@@ -71,6 +73,19 @@ struct Shortcuts {
 
 /// [`segment`] with or without its shortcuts.
 fn segment_with(image: &[u8], width: usize, shortcuts: Shortcuts) -> [Option<Blob>; 5] {
+    segment_blocks(image, width, shortcuts, None, &mut Vec::new())
+}
+
+/// Whole blocks of an image of `len` bytes (a last partial block is scanned apart).
+fn whole_blocks(len: usize) -> usize {
+    len / (BLOCK * 3)
+}
+
+/// Segments the blocks `only` marks (a bitmap over block indices; all if `None`) in order, and
+/// marks in `occupied` (cleared first) every block that is not plain field. Every block it
+/// leaves out must be plain field: then the sums are the same, term by term and in the same
+/// order, as those of the whole image.
+fn segment_blocks(image: &[u8], width: usize, shortcuts: Shortcuts, only: Option<&[u64]>, occupied: &mut Vec<u64>) -> [Option<Blob>; 5] {
     let g = FIELD.map(|c| c as f64);
     let classes: Vec<([f64; 3], f64)> = Class::ALL
         .iter()
@@ -113,23 +128,183 @@ fn segment_with(image: &[u8], width: usize, shortcuts: Shortcuts) -> [Option<Blo
     // block: a third of the segmentation's time).
     let field_block: [u8; BLOCK * 3] = core::array::from_fn(|i| FIELD[i % 3]);
     let field_words: [u64; BLOCK_WORDS] = core::array::from_fn(|k| word(&field_block[8 * k..]));
-    let mut blocks = image.chunks_exact(BLOCK * 3);
-    let mut b = 0;
-    for block in blocks.by_ref() {
+    let blocks = whole_blocks(image.len());
+    occupied.clear();
+    occupied.resize(blocks.div_ceil(64), 0);
+    let mut visit = |b: usize| {
+        let block = &image[b * BLOCK * 3..(b + 1) * BLOCK * 3];
         let differs = block.chunks_exact(8).zip(&field_words).fold(0, |d, (w, f)| d | (word(w) ^ f));
+        if differs != 0 {
+            occupied[b / 64] |= 1 << (b % 64);
+        }
         if differs != 0 || !shortcuts.skip_field {
             scan(b, block);
         }
-        b += 1;
+    };
+    match only {
+        None => (0..blocks).for_each(&mut visit),
+        Some(bits) => {
+            for (w, &word) in bits.iter().enumerate() {
+                let mut left = word;
+                while left != 0 {
+                    let b = w * 64 + left.trailing_zeros() as usize;
+                    left &= left - 1;
+                    if b < blocks {
+                        visit(b);
+                    }
+                }
+            }
+        }
     }
-    scan(b, blocks.remainder());
+    scan(blocks, &image[blocks * BLOCK * 3..]);
     acc.map(|[sx, sy, m]| (m >= MIN_MASS).then(|| Blob { u: sx / m, v: sy / m, mass: m }))
+}
+
+/// Segments one camera's images frame after frame. A frame that states where it changed since
+/// the frame this segmenter saw last (its capture time, the same size) is scanned only there
+/// and where that frame was not plain field: outside both, it is plain field. Anything else
+/// (the first frame, a real camera's, one after a dropped frame) is scanned whole. Either way
+/// the result is [`segment`]'s on the whole image, bit for bit.
+#[derive(Debug, Default, Clone)]
+pub struct Segmenter {
+    /// The frame seen last: capture time, width, image bytes.
+    last: Option<(u64, usize, usize)>,
+    /// Its blocks that were not plain field (a bitmap over block indices).
+    occupied: Vec<u64>,
+    /// The blocks to scan (reused).
+    scan: Vec<u64>,
+    /// Frames scanned whole and only where they changed.
+    counts: (u64, u64),
+}
+
+impl Segmenter {
+    /// The blobs of `image` (`width` pixels a row), captured at `capture_ns`; `changes` is where
+    /// it may differ from the frame captured at its time (a [`rivals_contract::CameraFrame`]'s
+    /// [`changes`](rivals_contract::CameraFrame::changes)), if its publisher said.
+    pub fn segment(&mut self, image: &[u8], width: usize, capture_ns: u64, changes: Option<(u64, &[PixelBox])>) -> [Option<Blob>; 5] {
+        let shortcuts = Shortcuts { skip_field: true, reuse_class: true };
+        let height = if width == 0 { 0 } else { image.len() / 3 / width };
+        let last = self.last;
+        let blobs = match changes {
+            Some((since, boxes)) if last == Some((since, width, image.len())) && boxes.iter().all(|b| fits(b, width, height)) => {
+                self.scan.clone_from(&self.occupied);
+                for b in boxes {
+                    mark_box(&mut self.scan, b, width);
+                }
+                self.counts.1 += 1;
+                segment_blocks(image, width, shortcuts, Some(&self.scan), &mut self.occupied)
+            }
+            _ => {
+                self.counts.0 += 1;
+                segment_blocks(image, width, shortcuts, None, &mut self.occupied)
+            }
+        };
+        self.last = Some((capture_ns, width, image.len()));
+        blobs
+    }
+
+    /// Frames segmented so far: (scanned whole, scanned only where they changed).
+    pub fn counts(&self) -> (u64, u64) {
+        self.counts
+    }
+}
+
+/// True if `b` lies inside a `width` x `height` image.
+fn fits(b: &PixelBox, width: usize, height: usize) -> bool {
+    b.x0 <= b.x1 && usize::from(b.x1) <= width && b.y0 <= b.y1 && usize::from(b.y1) <= height
+}
+
+/// Marks in `bits` every block that holds a pixel of box `b` (beyond the bitmap: the last
+/// partial block, which is always scanned).
+fn mark_box(bits: &mut [u64], b: &PixelBox, width: usize) {
+    if b.x0 >= b.x1 || bits.is_empty() {
+        return;
+    }
+    for y in usize::from(b.y0)..usize::from(b.y1) {
+        let (first, last) = ((y * width + usize::from(b.x0)) / BLOCK, (y * width + usize::from(b.x1) - 1) / BLOCK);
+        for block in first..=last.min(bits.len() * 64 - 1) {
+            bits[block / 64] |= 1 << (block % 64);
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    /// Random patches on plain field, at widths that are and are not multiples of a block.
+    fn patch(image: &mut [u8], width: usize, height: usize, rng: &mut rand_chacha::ChaCha8Rng, inside: (usize, usize, usize, usize)) {
+        let (x0, x1, y0, y1) = inside;
+        let colour = match rng.random_range(0..3) {
+            0 => FIELD,
+            1 => Class::ALL[rng.random_range(0..Class::ALL.len())].colour(),
+            _ => [rng.random(), rng.random(), rng.random()],
+        };
+        let a: f64 = rng.random_range(0.0..=1.0);
+        for y in y0..y1.min(height) {
+            for x in x0..x1.min(width) {
+                if rng.random_bool(0.8) {
+                    let i = (y * width + x) * 3;
+                    for k in 0..3 {
+                        image[i + k] = (FIELD[k] as f64 + a * (colour[k] as f64 - FIELD[k] as f64)).round() as u8;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Frame after frame, each changed only inside the boxes it states (against the frame
+    /// before, by capture time): the segmenter finds what segmenting each whole image finds, bit
+    /// for bit, and scans whole only the frames whose statement it cannot use.
+    #[test]
+    fn a_segmenter_finds_what_the_whole_image_holds_scanning_only_where_frames_changed() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for case in 0..60 {
+            let (width, height) = (rng.random_range(1..90usize), rng.random_range(1..60usize));
+            let mut image: Vec<u8> = (0..width * height).flat_map(|_| FIELD).collect();
+            for _ in 0..rng.random_range(0..4) {
+                let (x, y) = (rng.random_range(0..width), rng.random_range(0..height));
+                patch(&mut image, width, height, &mut rng, (x, x + 6, y, y + 6));
+            }
+            let mut seg = Segmenter::default();
+            let (mut capture, mut unusable) = (1000u64, 1u64);
+            assert_eq!(format!("{:?}", seg.segment(&image, width, capture, None)), format!("{:?}", segment(&image, width)));
+            for frame in 0..40 {
+                let mut boxes = Vec::new();
+                for _ in 0..rng.random_range(0..5) {
+                    let (x0, y0) = (rng.random_range(0..width), rng.random_range(0..height));
+                    let (x1, y1) = (rng.random_range(x0..=width), rng.random_range(y0..=height));
+                    patch(&mut image, width, height, &mut rng, (x0, x1, y0, y1));
+                    boxes.push(PixelBox { x0: x0 as u16, x1: x1 as u16, y0: y0 as u16, y1: y1 as u16 });
+                }
+                // Now and then a statement that names another frame, or a box past the image.
+                let since = if rng.random_bool(0.1) { capture + 1 } else { capture };
+                if rng.random_bool(0.05) {
+                    boxes.push(PixelBox { x0: 0, x1: width as u16 + 1, y0: 0, y1: 1 });
+                }
+                unusable += u64::from(since != capture || boxes.iter().any(|b| usize::from(b.x1) > width));
+                capture += 33;
+                let got = seg.segment(&image, width, capture, Some((since, &boxes)));
+                assert_eq!(format!("{got:?}"), format!("{:?}", segment(&image, width)), "case {case} ({width}x{height}), frame {frame}");
+            }
+            assert_eq!(seg.counts(), (unusable, 41 - unusable), "case {case}");
+        }
+    }
+
+    /// A frame stated against a frame of another size is scanned whole.
+    #[test]
+    fn a_statement_about_a_frame_of_another_size_is_not_used() {
+        let mut seg = Segmenter::default();
+        let small: Vec<u8> = (0..16 * 4).flat_map(|_| FIELD).collect();
+        let mut large: Vec<u8> = (0..32 * 4).flat_map(|_| FIELD).collect();
+        large[3 * 40..3 * 41].copy_from_slice(&Class::Ball.colour());
+        seg.segment(&small, 16, 1, None);
+        let got = seg.segment(&large, 32, 2, Some((1, &[])));
+        assert_eq!(got, segment(&large, 32));
+        assert!(got[Class::Ball as usize].is_some());
+        assert_eq!(seg.counts(), (2, 0));
+    }
 
     /// The shortcuts (skipping plain-field blocks, reusing a colour's class) find what
     /// classifying every pixel finds: images of plain field with patches of random pixels and of
