@@ -57,6 +57,36 @@ fn classify(colour: [u8; 3], g: [f64; 3], classes: &[([f64; 3], f64)]) -> Classi
     best
 }
 
+/// The classes of colours classified before: a direct-mapped table ([`classify`] depends on
+/// the colour alone, so a hit is exactly what classifying again gives). A disc's anti-aliased
+/// edge is a few hundred blends of its colour with the field's, the same from frame to frame.
+#[derive(Debug, Clone)]
+struct ClassCache(Vec<(u32, Classified)>);
+
+impl ClassCache {
+    const SIZE: usize = 1024;
+
+    fn get(&mut self, colour: [u8; 3], classify: impl FnOnce() -> Classified) -> Classified {
+        let key = u32::from_le_bytes([colour[0], colour[1], colour[2], 0]);
+        let slot = (key.wrapping_mul(0x9E37_79B1) >> 22) as usize % Self::SIZE;
+        match self.0[slot] {
+            (k, best) if k == key => best,
+            _ => {
+                let best = classify();
+                self.0[slot] = (key, best);
+                best
+            }
+        }
+    }
+}
+
+impl Default for ClassCache {
+    /// Empty: no key has a fourth byte.
+    fn default() -> ClassCache {
+        ClassCache(vec![(u32::MAX, None); Self::SIZE])
+    }
+}
+
 /// Finds the centroid of every class in an RGB8 image.
 pub fn segment(image: &[u8], width: usize) -> [Option<Blob>; 5] {
     segment_with(image, width, Shortcuts { skip_field: true, reuse_class: true })
@@ -73,7 +103,7 @@ struct Shortcuts {
 
 /// [`segment`] with or without its shortcuts.
 fn segment_with(image: &[u8], width: usize, shortcuts: Shortcuts) -> [Option<Blob>; 5] {
-    segment_blocks(image, width, shortcuts, None, &mut Vec::new())
+    segment_blocks(image, width, shortcuts, None, &mut Vec::new(), None)
 }
 
 /// Whole blocks of an image of `len` bytes (a last partial block is scanned apart).
@@ -85,7 +115,7 @@ fn whole_blocks(len: usize) -> usize {
 /// marks in `occupied` (cleared first) every block that is not plain field. Every block it
 /// leaves out must be plain field: then the sums are the same, term by term and in the same
 /// order, as those of the whole image.
-fn segment_blocks(image: &[u8], width: usize, shortcuts: Shortcuts, only: Option<&[u64]>, occupied: &mut Vec<u64>) -> [Option<Blob>; 5] {
+fn segment_blocks(image: &[u8], width: usize, shortcuts: Shortcuts, only: Option<&[u64]>, occupied: &mut Vec<u64>, mut cache: Option<&mut ClassCache>) -> [Option<Blob>; 5] {
     let g = FIELD.map(|c| c as f64);
     let classes: Vec<([f64; 3], f64)> = Class::ALL
         .iter()
@@ -99,27 +129,37 @@ fn segment_blocks(image: &[u8], width: usize, shortcuts: Shortcuts, only: Option
     // last colour's class is reused for the next pixel of that colour.
     let mut last: Option<([u8; 3], Classified)> = None;
     let mut scan = |b: usize, block: &[u8]| {
-        for (j, px) in block.chunks_exact(3).enumerate() {
+        // The block's first pixel's column and row, then counted on (one division a block,
+        // not one a pixel).
+        let (mut x, mut y) = ((b * BLOCK) % width.max(1), (b * BLOCK) / width.max(1));
+        for px in block.chunks_exact(3) {
+            let (col, row) = (x, y);
+            x += 1;
+            if x == width {
+                (x, y) = (0, y + 1);
+            }
             if px[0] == FIELD[0] && px[1] == FIELD[1] && px[2] == FIELD[2] {
                 continue;
             }
-            let i = b * BLOCK + j;
             let colour = [px[0], px[1], px[2]];
             let best = match last {
                 Some((c, best)) if shortcuts.reuse_class && c == colour => best,
                 _ => {
-                    let best = classify(colour, g, &classes);
+                    let best = match cache.as_deref_mut() {
+                        Some(c) => c.get(colour, || classify(colour, g, &classes)),
+                        None => classify(colour, g, &classes),
+                    };
                     last = Some((colour, best));
                     best
                 }
             };
-            if let Some((k, alpha, residual)) = best {
-                if residual < 40.0 * 40.0 {
-                    let (x, y) = ((i % width) as f64 + 0.5, (i / width) as f64 + 0.5);
-                    acc[k][0] += alpha * x;
-                    acc[k][1] += alpha * y;
-                    acc[k][2] += alpha;
-                }
+            if let Some((k, alpha, residual)) = best
+                && residual < 40.0 * 40.0
+            {
+                let (x, y) = (col as f64 + 0.5, row as f64 + 0.5);
+                acc[k][0] += alpha * x;
+                acc[k][1] += alpha * y;
+                acc[k][2] += alpha;
             }
         }
     };
@@ -173,6 +213,8 @@ pub struct Segmenter {
     occupied: Vec<u64>,
     /// The blocks to scan (reused).
     scan: Vec<u64>,
+    /// The classes of the colours seen so far.
+    classes: ClassCache,
     /// Frames scanned whole and only where they changed.
     counts: (u64, u64),
 }
@@ -183,7 +225,7 @@ impl Segmenter {
     /// [`changes`](rivals_contract::CameraFrame::changes)), if its publisher said.
     pub fn segment(&mut self, image: &[u8], width: usize, capture_ns: u64, changes: Option<(u64, &[PixelBox])>) -> [Option<Blob>; 5] {
         let shortcuts = Shortcuts { skip_field: true, reuse_class: true };
-        let height = if width == 0 { 0 } else { image.len() / 3 / width };
+        let height = (image.len() / 3).checked_div(width).unwrap_or(0);
         let last = self.last;
         let blobs = match changes {
             Some((since, boxes)) if last == Some((since, width, image.len())) && boxes.iter().all(|b| fits(b, width, height)) => {
@@ -192,11 +234,11 @@ impl Segmenter {
                     mark_box(&mut self.scan, b, width);
                 }
                 self.counts.1 += 1;
-                segment_blocks(image, width, shortcuts, Some(&self.scan), &mut self.occupied)
+                segment_blocks(image, width, shortcuts, Some(&self.scan), &mut self.occupied, Some(&mut self.classes))
             }
             _ => {
                 self.counts.0 += 1;
-                segment_blocks(image, width, shortcuts, None, &mut self.occupied)
+                segment_blocks(image, width, shortcuts, None, &mut self.occupied, Some(&mut self.classes))
             }
         };
         self.last = Some((capture_ns, width, image.len()));
