@@ -129,15 +129,7 @@ fn segment_blocks(image: &[u8], width: usize, shortcuts: Shortcuts, only: Option
     // last colour's class is reused for the next pixel of that colour.
     let mut last: Option<([u8; 3], Classified)> = None;
     let mut scan = |b: usize, block: &[u8]| {
-        // The block's first pixel's column and row, then counted on (one division a block,
-        // not one a pixel).
-        let (mut x, mut y) = ((b * BLOCK) % width.max(1), (b * BLOCK) / width.max(1));
-        for px in block.chunks_exact(3) {
-            let (col, row) = (x, y);
-            x += 1;
-            if x == width {
-                (x, y) = (0, y + 1);
-            }
+        for (j, px) in block.chunks_exact(3).enumerate() {
             if px[0] == FIELD[0] && px[1] == FIELD[1] && px[2] == FIELD[2] {
                 continue;
             }
@@ -156,7 +148,8 @@ fn segment_blocks(image: &[u8], width: usize, shortcuts: Shortcuts, only: Option
             if let Some((k, alpha, residual)) = best
                 && residual < 40.0 * 40.0
             {
-                let (x, y) = (col as f64 + 0.5, row as f64 + 0.5);
+                let i = b * BLOCK + j;
+                let (x, y) = ((i % width) as f64 + 0.5, (i / width) as f64 + 0.5);
                 acc[k][0] += alpha * x;
                 acc[k][1] += alpha * y;
                 acc[k][2] += alpha;
