@@ -64,11 +64,13 @@ fn classify(colour: [u8; 3], g: [f64; 3], classes: &[([f64; 3], f64)]) -> Classi
 struct ClassCache(Vec<(u32, Classified)>);
 
 impl ClassCache {
-    const SIZE: usize = 1024;
+    /// Entries: a power of two, indexed by 10 bits.
+    const SIZE: usize = 1 << 10;
 
     fn get(&mut self, colour: [u8; 3], classify: impl FnOnce() -> Classified) -> Classified {
         let key = u32::from_le_bytes([colour[0], colour[1], colour[2], 0]);
-        let slot = (key.wrapping_mul(0x9E37_79B1) >> 22) as usize % Self::SIZE;
+        // The product's top 10 bits: an index below SIZE.
+        let slot = (key.wrapping_mul(0x9E37_79B1) >> 22) as usize;
         match self.0[slot] {
             (k, best) if k == key => best,
             _ => {
@@ -244,9 +246,9 @@ impl Segmenter {
     }
 }
 
-/// True if `b` lies inside a `width` x `height` image.
+/// True if `b` lies inside a `width` x `height` image (the contract's rule).
 fn fits(b: &PixelBox, width: usize, height: usize) -> bool {
-    b.x0 <= b.x1 && usize::from(b.x1) <= width && b.y0 <= b.y1 && usize::from(b.y1) <= height
+    matches!((u16::try_from(width), u16::try_from(height)), (Ok(w), Ok(h)) if b.fits(w, h))
 }
 
 /// Marks in `bits` every block that holds a pixel of box `b` (beyond the bitmap: the last
