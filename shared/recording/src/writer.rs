@@ -35,11 +35,12 @@ pub enum Compression {
 
 impl Default for Compression {
     /// Uncompressed: the recorder's CPU is the recorded run's loss (on two cores every core is
-    /// on the pipeline's path). Since camera frames are read only where they changed, LZ4 on
-    /// the deltas is most of what is left, and the `mcap` crate hands LZ4 each message in
-    /// seven writes. Main job, every service, 4 alternating rounds of 300 trials: 11.2-11.6k
-    /// against LZ4's 9.2-10.0k frames/s, recorder CPU 1.35-1.41 against 1.83-2.09 s; without
-    /// camera frames 0.28 against 0.38 s (8 rounds). `--compression` trades it for size.
+    /// on the pipeline's path). Measured when the `mcap` crate still wrote the chunks (it
+    /// handed LZ4 each message in seven writes; a chunk is now compressed in one call), main
+    /// job, every service, 4 alternating rounds of 300 trials: 11.2-11.6k against LZ4's
+    /// 9.2-10.0k frames/s, recorder CPU 1.35-1.41 against 1.83-2.09 s; without camera frames
+    /// 0.28 against 0.38 s (8 rounds). The recording bench of 2026-12-21: every service -35 %
+    /// against LZ4's -49 %. `--compression` trades it for size.
     fn default() -> Compression {
         Compression::None
     }
