@@ -79,14 +79,7 @@ fn small_samples(recording: &Path, n: usize) -> Vec<Small> {
     out
 }
 
-/// This process's CPU seconds (all threads).
-fn cpu_s() -> f64 {
-    // SAFETY: getrusage only writes the struct it is given.
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
-    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
-    t(u.ru_utime) + t(u.ru_stime)
-}
+use rivals_bus::runner::process_cpu_s as cpu_s;
 
 /// CPU ns per message of the recorder's writer (`rivals_recording::Writer`: the batch on the
 /// receive path and the writer thread, to the finished file) and of the `mcap` crate's writer

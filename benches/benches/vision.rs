@@ -62,23 +62,20 @@ fn trial_scenes(frames: usize) -> Vec<Vec<rivals_vision::camera::Seen>> {
 fn sequence(cams: &Cameras, frames: usize) {
     let scenes = trial_scenes(frames);
     let (fw, ow) = (cams.front.width as usize, cams.omni.size as usize);
-    let to_wire = |&(x0, x1, y0, y1): &(usize, usize, usize, usize)| PixelBox { x0: x0 as u16, x1: x1 as u16, y0: y0 as u16, y1: y1 as u16 };
     let run = |stated: bool| {
         // Per slot: the front image and what was drawn into it, the omni image and its.
         type Slot = (Vec<u8>, Option<Drawn>, Vec<u8>, Option<Drawn>);
         let mut slots: Vec<Slot> = (0..4).map(|_| (vec![0u8; fw * cams.front.height as usize * 3], None, vec![0u8; ow * ow * 3], None)).collect();
         let (mut sf, mut so) = (Segmenter::default(), Segmenter::default());
-        let mut before: Option<(Vec<PixelBox>, Vec<PixelBox>)> = None;
+        let mut before: Option<(Drawn, Drawn)> = None;
         let mut spent = std::time::Duration::ZERO;
         for (i, seen) in scenes.iter().enumerate() {
             let slot = &mut slots[i % 4];
             let fd = render_front_over(&cams.front, seen, &mut slot.0, slot.1.as_ref());
             let od = render_omni_over(&cams.omni, seen, &mut slot.2, slot.3.as_ref());
-            let (fb, ob): (Vec<PixelBox>, Vec<PixelBox>) = (fd.boxes().iter().map(to_wire).collect(), od.boxes().iter().map(to_wire).collect());
             let capture = 1_000 + i as u64;
-            let union = |a: &[PixelBox], b: &[PixelBox]| a.iter().chain(b).copied().collect::<Vec<_>>();
-            let (fs, os) = match &before {
-                Some((bf, bo)) => (Some(union(bf, &fb)), Some(union(bo, &ob))),
+            let (fs, os): (Option<Vec<PixelBox>>, Option<Vec<PixelBox>>) = match &before {
+                Some((bf, bo)) => (Some(fd.changed_since(bf)), Some(od.changed_since(bo))),
                 None => (None, None),
             };
             let t = Instant::now();
@@ -88,8 +85,8 @@ fn sequence(cams: &Cameras, frames: usize) {
                 std::hint::black_box((segment(&slot.0, fw), segment(&slot.2, ow)));
             }
             spent += t.elapsed();
+            before = Some((fd.clone(), od.clone()));
             (slot.1, slot.3) = (Some(fd), Some(od));
-            before = Some((fb, ob));
         }
         if stated {
             assert_eq!((sf.counts().1, so.counts().1), (scenes.len() as u64 - 1, scenes.len() as u64 - 1), "every frame after the first from its statement");

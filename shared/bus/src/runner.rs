@@ -253,8 +253,8 @@ fn report(io: &Wired<IoxTransport>, settings: &Settings, ended: Ended, wall: Dur
     }
 }
 
-/// CPU seconds this process used so far (all threads, user and system).
-fn process_cpu_s() -> f64 {
+/// CPU seconds this process used so far (all threads, user and system; 0 if unknown).
+pub fn process_cpu_s() -> f64 {
     // SAFETY: getrusage only writes the struct it is given.
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
     if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {

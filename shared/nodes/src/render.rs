@@ -9,7 +9,7 @@
 
 use std::collections::HashMap;
 
-use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, GroundTruth, PixelBox, TrialEvent, TrialEventKind, monotonic_ns, topics};
+use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, GroundTruth, TrialEvent, TrialEventKind, monotonic_ns, topics};
 use rivals_node::{Delivered, Ended, Flow, Input, Io, Node, NodeError, Output, Ports};
 use rivals_vision::{Drawn, SceneConfig, render_front_over, render_omni_over, robot, scene_at};
 use rivals_world::{Pose, Position, World};
@@ -42,14 +42,6 @@ pub(crate) struct Cameras {
     last: Vec<Option<(u64, (usize, usize))>>,
 }
 
-/// The boxes where a frame that drew `now` may differ from one that drew `before`.
-fn changed_boxes(before: &Drawn, now: &Drawn) -> Vec<PixelBox> {
-    let to_wire = |&(x0, x1, y0, y1): &(usize, usize, usize, usize)| {
-        let c = |v: usize| u16::try_from(v).unwrap_or(u16::MAX);
-        PixelBox { x0: c(x0), x1: c(x1), y0: c(y0), y1: c(y1) }
-    };
-    before.boxes().iter().chain(now.boxes()).map(to_wire).collect()
-}
 
 impl Cameras {
     /// Declares the front and omni camera outputs of `agents` (in [`Agent::ALL`] order).
@@ -87,7 +79,7 @@ impl Cameras {
                     CameraKind::Omni => render_omni_over(&cams.omni, &seen, image, previous),
                 };
                 if let Some((since_ns, before)) = last[index].and_then(|(since_ns, at)| Some((since_ns, drawn.get(&at)?))) {
-                    slot.set_changed(since_ns, &changed_boxes(before, &now));
+                    slot.set_changed(since_ns, &now.changed_since(before));
                 }
                 last[index] = Some((capture_ns, key));
                 drawn.insert(key, now);

@@ -229,6 +229,16 @@ impl Drawn {
     pub fn boxes(&self) -> &[(usize, usize, usize, usize)] {
         &self.0
     }
+
+    /// Where a frame that drew this may differ from one that drew `before`: both renders'
+    /// boxes, as a camera frame states them ([`rivals_contract::CameraFrame::set_changed`]).
+    pub fn changed_since(&self, before: &Drawn) -> Vec<rivals_contract::PixelBox> {
+        let to_wire = |&(x0, x1, y0, y1): &(usize, usize, usize, usize)| {
+            let c = |v: usize| u16::try_from(v).unwrap_or(u16::MAX);
+            rivals_contract::PixelBox { x0: c(x0), x1: c(x1), y0: c(y0), y1: c(y1) }
+        };
+        before.boxes().iter().chain(self.boxes()).map(to_wire).collect()
+    }
 }
 
 /// Draws an anti-aliased disc (coverage-weighted blend with what is below); returns the box of
