@@ -1,5 +1,6 @@
 //! The recorder's cost: the same lockstep run (the main job's pipeline, learning on) with and
-//! without `rivals-logger` recording every service, in one benchmark run, and the throughput it
+//! without `rivals-logger` recording every service, in one benchmark run (each recorded run
+//! paired with a run without the recorder just before it), and the throughput it
 //! sustained with no loss (MB/s and samples/s), with all topics and without the camera frames;
 //! then the recorder's CPU per recorded MB next to this machine's floors for the same bytes
 //! (the camera frames of the recording): `memcpy`, the two chunk compressions (lz4 and zstd
@@ -214,39 +215,43 @@ fn main() {
         ("all but camera frames, lz4", vec![trials_set.clone(), logger_args(&format!("{small}, \"--compression\", \"lz4\""))]),
     ];
 
-    // Rounds alternate the plain run and every case; medians are compared (the machine's
-    // run-to-run noise is about +-10 %).
+    // Each case runs right after a run without the recorder, and its cost is the pair's ratio:
+    // the host's speed drifts between runs by more than the goals (+-10 % and more), and a
+    // case far from its plain run in time would carry that drift. The cases' order turns by one
+    // each round; a case's figure is the median of its rounds' ratios.
     let rounds: usize = std::env::var("RECORDING_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3).max(1);
     let mut base = Vec::new();
     /// Per round of a case: frames/s, MB/s, samples/s, lost, recorder CPU ms per recorded MB,
-    /// MB on disk.
-    type Round = (f64, f64, f64, f64, f64, f64);
+    /// MB on disk, frames/s against the plain run just before it, host steal % over the pair.
+    type Round = (f64, f64, f64, f64, f64, f64, f64, Option<f64>);
     let mut per_case: Vec<Vec<Round>> = vec![Vec::new(); cases.len()];
     let mut frames = Vec::new();
     let mut small_messages = Vec::new();
-    let mut steals = Vec::new();
-    for _ in 0..rounds {
-        let steal = Steal::start();
-        let plain = launch(&runs, &format!("{dir}sim.toml"), std::slice::from_ref(&trials_set));
-        base.push(field(&plain.sim, "(", " frames/s)"));
-        for (i, (_, sets)) in cases.iter().enumerate() {
-            let run = launch(&runs, &format!("{dir}record.toml"), sets);
+    for round in 0..rounds {
+        for k in 0..cases.len() {
+            let i = (k + round) % cases.len();
+            let steal = Steal::start();
+            let plain = launch(&runs, &format!("{dir}sim.toml"), std::slice::from_ref(&trials_set));
+            let plain_fps = field(&plain.sim, "(", " frames/s)");
+            base.push(plain_fps);
+            let _ = std::fs::remove_dir_all(&plain.dir);
+            let run = launch(&runs, &format!("{dir}record.toml"), &cases[i].1);
             let secs = field(&run.sim, "frames in", " s (");
             let mb = field(&run.logger, "(", " MB before");
             if frames.is_empty() && i == 0 {
                 frames = camera_frames(&run.dir.join("recording.mcap"), 300);
                 small_messages = small_samples(&run.dir.join("recording.mcap"), 50_000);
             }
+            let fps = field(&run.sim, "(", " frames/s)");
             let per_mb = 1e3 * run.logger_cpu_s / mb.max(1e-9);
             let on_disk = std::fs::metadata(run.dir.join("recording.mcap")).map_or(0.0, |m| m.len() as f64 / 1e6);
-            per_case[i].push((field(&run.sim, "(", " frames/s)"), mb / secs.max(1e-9), field(&run.logger, "logger:", " samples") / secs.max(1e-9), field(&run.logger, ",", " lost"), per_mb, on_disk));
+            let against = fps / plain_fps.max(1e-9);
+            per_case[i].push((fps, mb / secs.max(1e-9), field(&run.logger, "logger:", " samples") / secs.max(1e-9), field(&run.logger, ",", " lost"), per_mb, on_disk, against, steal.percent()));
             let _ = std::fs::remove_dir_all(&run.dir);
         }
-        let _ = std::fs::remove_dir_all(&plain.dir);
-        steals.push(steal.label());
     }
     let base_fps = median(base.clone());
-    println!("  without the recorder:        {base_fps:.0} frames/s (median of {rounds}: {base:.0?}); rounds: {}", steals.join(", "));
+    println!("  without the recorder:        {base_fps:.0} frames/s (median of {} runs, one before each recorded run: {base:.0?})", base.len());
     for ((label, _), runs) in cases.iter().zip(per_case) {
         let fps = median(runs.iter().map(|r| r.0).collect());
         let mbs = median(runs.iter().map(|r| r.1).collect());
@@ -254,10 +259,13 @@ fn main() {
         let lost: f64 = runs.iter().map(|r| r.3).sum();
         let cpu = median(runs.iter().map(|r| r.4).collect());
         let disk = median(runs.iter().map(|r| r.5).collect());
+        let cost = 100.0 * (median(runs.iter().map(|r| r.6).collect()) - 1.0);
+        let per_round: Vec<String> = runs.iter().map(|r| format!("{:+.0}", 100.0 * (r.6 - 1.0))).collect();
+        let steals: Vec<String> = runs.iter().map(|r| r.7.map_or("?".to_string(), |s| format!("{s:.0}"))).collect();
         println!(
-            "  recording {label:<45} {fps:.0} frames/s ({:+.0} %; rounds {:.0?}), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs; {disk:.1} MB on disk; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
-            100.0 * (fps / base_fps - 1.0),
-            runs.iter().map(|r| r.0).collect::<Vec<_>>(),
+            "  recording {label:<45} {fps:.0} frames/s ({cost:+.0} % against the run just before it, median of rounds [{}] %, host steal [{}] %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs; {disk:.1} MB on disk; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
+            per_round.join(", "),
+            steals.join(", "),
             1e3 / cpu.max(1e-9)
         );
     }
