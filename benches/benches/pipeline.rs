@@ -283,8 +283,11 @@ fn main() {
             println!("  floor: an idle CPU {cpu} woken at 30 Hz boundaries ({floor_ticks} ticks) is late by {}", p.us());
         }
         let frames_arg = format!("args.frames={realtime_frames}");
+        // The host's steal over the run: a vCPU the hypervisor holds back wakes late whatever
+        // the run does, so the latency figures are read against it.
+        let steal = Steal::start();
         let (line, _, breakdown) = launch_file(&runs, "record.toml", &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg], Some("camera/passer/omni"));
-        println!("  [sim] {line}");
+        println!("  [sim] {line} ({})", steal.label());
         for l in &breakdown {
             println!("    {}", l.line);
         }
