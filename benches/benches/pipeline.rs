@@ -28,12 +28,12 @@ fn env_or(name: &str, default: u64) -> u64 {
 }
 
 /// In-process: (frames, seconds, each node's step time).
-fn floor(trials: u32, seed: u64) -> (u64, f64, Vec<(String, StepTime)>) {
+fn floor(trials: u32, seed: u64, command_delay: u32) -> (u64, f64, Vec<(String, StepTime)>) {
     let brain = |agent| {
         let s = agent_seed(seed, agent);
         Brain::new(agent, Policy::Learn, Some(fresh_learner(agent, ActionSet::Macro, 2, 60, s).expect("learner")), s).expect("brain")
     };
-    let mut p = Pipeline::with_trials(SceneConfig::default(), seed, trials, brain(Agent::Passer), brain(Agent::Interceptor)).expect("pipeline");
+    let mut p = Pipeline::with_command_delay(SceneConfig::default(), seed, trials, command_delay, brain(Agent::Passer), brain(Agent::Interceptor)).expect("pipeline");
     let start = Instant::now();
     for _ in 0..trials {
         p.run_trial().expect("trial");
@@ -116,18 +116,20 @@ fn main_job_cpus() -> Vec<(String, usize)> {
 /// renderer starts on it) and draws the interceptor's cameras (its perception starts on them).
 /// The sim's whole step is put after its ground truth, which favours the model: the world step
 /// really comes before it.
-fn handoff_model(cpus: &[(String, usize)], step_us: impl Fn(&str) -> f64) -> handoff::Model {
+fn handoff_model(cpus: &[(String, usize)], command_delay: u32, step_us: impl Fn(&str) -> f64) -> handoff::Model {
     let cpu = |name: &str| cpus.iter().find(|(n, _)| n == name).map(|&(_, c)| c);
-    let stage = |name: &str, inputs: Vec<(usize, bool)>, us: f64| handoff::Stage { name: name.to_string(), inputs, work: Duration::from_secs_f64(us.max(0.0) / 1e6) };
-    // Stage indices: 0-1 the sim, 2-4 the passer's lane, 5-6 the interceptor's.
+    let stage = |name: &str, inputs: Vec<(usize, u64)>, us: f64| handoff::Stage { name: name.to_string(), inputs, work: Duration::from_secs_f64(us.max(0.0) / 1e6) };
+    // Stage indices: 0-1 the sim, 2-4 the passer's lane, 5-6 the interceptor's. The sim's next
+    // frame waits for the commands of the frame it published last, or of older ones with a delay.
+    let lag = 1 + u64::from(command_delay);
     let stages = vec![
-        stage("sim: ground truth", vec![(4, true), (6, true)], 0.0),
+        stage("sim: ground truth", vec![(4, lag), (6, lag)], 0.0),
         stage("sim", vec![], step_us("sim")),
-        stage("render-passer", vec![(0, false)], step_us("render-passer")),
-        stage("perception-passer", vec![(2, false)], step_us("perception-passer")),
-        stage("passer", vec![(3, false)], step_us("passer")),
-        stage("perception-interceptor", vec![(1, false)], step_us("perception-interceptor")),
-        stage("interceptor", vec![(5, false)], step_us("interceptor")),
+        stage("render-passer", vec![(0, 0)], step_us("render-passer")),
+        stage("perception-passer", vec![(2, 0)], step_us("perception-passer")),
+        stage("passer", vec![(3, 0)], step_us("passer")),
+        stage("perception-interceptor", vec![(1, 0)], step_us("perception-interceptor")),
+        stage("interceptor", vec![(5, 0)], step_us("interceptor")),
     ];
     let processes = [("sim", vec![0, 1]), ("render-passer", vec![2]), ("perception-passer", vec![3]), ("passer", vec![4]), ("perception-interceptor", vec![5]), ("interceptor", vec![6])]
         .into_iter()
@@ -206,24 +208,22 @@ fn sim_fps(line: &str) -> (u64, f64) {
     (frames, fps)
 }
 
-fn main() {
-    let trials = env_or("PIPELINE_TRIALS", 1500) as u32;
-    let realtime_frames = env_or("REALTIME_FRAMES", 10_000);
-    let runs = std::env::temp_dir().join(format!("rivals-bench-pipeline-{}", std::process::id()));
-    println!("pipeline: sim + render + perception + two learning agents (macro, 2 modules), seed 1, {trials} trials");
-    let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
-    let model_frames = env_or("PIPELINE_MODEL_FRAMES", 100_000);
+/// Floor and multi-process rounds alternated at one command delay (`run.command_delay`), their
+/// medians and ratio, the hand-off model and the breakdowns.
+fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u32) {
     let (mut floors, mut multis) = (Vec::new(), Vec::new());
     let mut last_line = String::new();
     let (mut last_breakdown, mut last_floor) = (Vec::new(), Vec::new());
     let mut last_floor_times = (Vec::new(), 0);
+    let what = if delay == 0 { "commands act on the next frame".to_string() } else { format!("commands act {delay} frame(s) later, so the sim draws ahead of perception and the agents") };
+    println!("lockstep, run.command_delay = {delay} ({what}):");
     for round in 1..=rounds {
         let floor_steal = Steal::start();
-        let (floor_frames, floor_s, floor_times) = floor(trials, 1);
+        let (floor_frames, floor_s, floor_times) = floor(trials, 1, delay);
         let floor_steal = floor_steal.label();
         let floor_fps = floor_frames as f64 / floor_s;
         let mp_steal = Steal::start();
-        let (line, wall, breakdown) = launch(&runs, &[&format!("run.trials={trials}")]);
+        let (line, wall, breakdown) = launch(runs, &[&format!("run.trials={trials}"), &format!("run.command_delay={delay}")]);
         let mp_steal = mp_steal.label();
         let (mp_frames, mp_fps) = sim_fps(&line);
         assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
@@ -235,18 +235,14 @@ fn main() {
         last_floor = floor_breakdown(&floor_times, floor_frames, floor_s);
         last_floor_times = (floor_times, floor_frames);
     }
-    let median = |v: &mut [f64]| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     let (f, m) = (median(&mut floors), median(&mut multis));
     println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 1.0", m / f);
     if model_frames > 0 {
         // After the rounds, so its processes come and go apart from the runs it is set against.
         let (times, frames) = &last_floor_times;
         let cpus = main_job_cpus();
-        let floor_model = handoff_model(&cpus, |p| floor_step_us(times, *frames, p));
-        let run_model = handoff_model(&cpus, |p| last_breakdown.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame));
+        let floor_model = handoff_model(&cpus, delay, |p| floor_step_us(times, *frames, p));
+        let run_model = handoff_model(&cpus, delay, |p| last_breakdown.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame));
         let (mut with_floor, mut with_run) = (Vec::new(), Vec::new());
         for _ in 0..rounds {
             with_floor.push(floor_model.run(model_frames).expect("hand-off model"));
@@ -271,6 +267,25 @@ fn main() {
     println!("  where the time went (last multi-process round; wake-up: from the publish of the sample that made a process runnable to its step):");
     for l in &last_breakdown {
         println!("    {}", l.line);
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let trials = env_or("PIPELINE_TRIALS", 1500) as u32;
+    let realtime_frames = env_or("REALTIME_FRAMES", 10_000);
+    let runs = std::env::temp_dir().join(format!("rivals-bench-pipeline-{}", std::process::id()));
+    println!("pipeline: sim + render + perception + two learning agents (macro, 2 modules), seed 1, {trials} trials");
+    let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
+    let model_frames = env_or("PIPELINE_MODEL_FRAMES", 100_000);
+    let delays = std::env::var("PIPELINE_COMMAND_DELAYS").unwrap_or_else(|_| "0,1".into());
+    for d in delays.split(',').filter(|d| !d.trim().is_empty()) {
+        let delay: u32 = d.trim().parse().unwrap_or_else(|_| panic!("PIPELINE_COMMAND_DELAYS: {d:?} is not a number of frames"));
+        lockstep(&runs, trials, rounds, model_frames, delay);
     }
     if realtime_frames > 0 {
         println!(

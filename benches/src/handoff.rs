@@ -16,9 +16,10 @@ use std::time::{Duration, Instant};
 pub struct Stage {
     /// What it stands for (a node's name).
     pub name: String,
-    /// The stages (indices into the model's stage list) whose frame it waits for; `true` means
-    /// the previous frame (the sim waits for the commands of the frame it published last).
-    pub inputs: Vec<(usize, bool)>,
+    /// The stages (indices into the model's stage list) whose frame it waits for, each with a
+    /// lag in frames: 0 is the same frame, 1 the previous one (the sim waits for the commands of
+    /// the frame it published last), 2 the one before (commands applied a frame late).
+    pub inputs: Vec<(usize, u64)>,
     /// Its compute per frame.
     pub work: Duration,
 }
@@ -219,8 +220,8 @@ impl Model {
         for frame in 1..=frames {
             for &s in &process.stages {
                 let stage = &self.stages[s];
-                for &(input, previous) in &stage.inputs {
-                    let needed = if previous { frame - 1 } else { frame };
+                for &(input, lag) in &stage.inputs {
+                    let needed = frame.saturating_sub(lag);
                     while shared.at(input).load(Ordering::Acquire) < needed {
                         polls += 1;
                         // SAFETY: no preconditions.
@@ -259,7 +260,7 @@ fn reap(children: &[libc::pid_t]) -> usize {
 mod tests {
     use super::*;
 
-    fn stage(name: &str, inputs: Vec<(usize, bool)>, us: u64) -> Stage {
+    fn stage(name: &str, inputs: Vec<(usize, u64)>, us: u64) -> Stage {
         Stage { name: name.into(), inputs, work: Duration::from_micros(us) }
     }
 
@@ -268,7 +269,7 @@ mod tests {
     #[test]
     fn a_chain_completes_every_frame_and_takes_at_least_its_work() {
         let model = Model {
-            stages: vec![stage("a", vec![(2, true)], 20), stage("b", vec![(0, false)], 20), stage("c", vec![(1, false)], 20)],
+            stages: vec![stage("a", vec![(2, 1)], 20), stage("b", vec![(0, 0)], 20), stage("c", vec![(1, 0)], 20)],
             processes: (0..3).map(|s| Process { stages: vec![s], cpu: None }).collect(),
         };
         let m = model.run(200).unwrap();
@@ -280,7 +281,7 @@ mod tests {
     fn a_stage_in_no_process_or_an_unknown_input_is_refused() {
         let orphan = Model { stages: vec![stage("a", vec![], 1), stage("b", vec![], 1)], processes: vec![Process { stages: vec![0], cpu: None }] };
         assert!(matches!(orphan.run(1), Err(ModelError::Malformed(m)) if m.contains("stage 1 (b) is in no process")));
-        let unknown = Model { stages: vec![stage("a", vec![(5, false)], 1)], processes: vec![Process { stages: vec![0], cpu: None }] };
+        let unknown = Model { stages: vec![stage("a", vec![(5, 0)], 1)], processes: vec![Process { stages: vec![0], cpu: None }] };
         assert!(matches!(unknown.run(1), Err(ModelError::Malformed(m)) if m.contains("waits for stage 5")));
         let twice = Model { stages: vec![stage("a", vec![], 1)], processes: vec![Process { stages: vec![0], cpu: None }, Process { stages: vec![0], cpu: None }] };
         assert!(matches!(twice.run(1), Err(ModelError::Malformed(m)) if m.contains("in processes 0 and 1")));

@@ -9,6 +9,7 @@
 //! stop_timeout_ms = 2000 # SIGTERM -> SIGKILL grace per process
 //! recovery_every = 10    # stateful processes save a recovery state every N trials (0: off)
 //! lead_us = 0            # realtime: waits poll from this long before each frame (0: off)
+//! command_delay = 0      # lockstep: frames a robot's command comes late to the world (0-3)
 //! external = []          # topics published from outside this file (a replay, another host)
 //! host = "robot"         # with [[host]] groups: the one this launcher runs (`rivals launch --host`)
 //!
@@ -91,6 +92,12 @@ pub struct RunSettings {
     /// simulator), not for cameras with their own clock.
     #[serde(default, skip_serializing_if = "is_default")]
     pub lead_us: u64,
+    /// Lockstep: the frames a robot's command comes late to the world
+    /// ([`rivals_node::Settings::command_delay`]); 0: the command of frame k moves the world
+    /// from k to k+1. With 1 the sim draws the next frame while perception and the agents are
+    /// on this one.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub command_delay: u32,
     /// Topics that come from outside this file's processes (a replay, a bridge from another
     /// host): processes may subscribe to them, and `rivals replay --into` replays them when no
     /// `--topics` are given.
@@ -156,6 +163,7 @@ impl Default for RunSettings {
             stop_timeout_ms: default_stop_timeout(),
             recovery_every: default_recovery_every(),
             lead_us: 0,
+            command_delay: 0,
             external: Vec::new(),
             host: None,
         }
@@ -427,9 +435,16 @@ pub(crate) fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), 
 }
 
 fn validate(src: &Source, original: Option<&LaunchFile>, parsed: LaunchFile, overridden: bool) -> Result<Plan, LaunchError> {
-    if let Err(m) = rivals_bus::ClockMode::parse(&parsed.run.mode, parsed.run.rate_hz) {
-        let span = locate_key(src.text, "mode");
-        return Err(src.error_at(span, format!("run.mode / run.rate_hz: {m}")));
+    let mode = match rivals_bus::ClockMode::parse(&parsed.run.mode, parsed.run.rate_hz) {
+        Ok(mode) => mode,
+        Err(m) => {
+            let span = locate_key(src.text, "mode");
+            return Err(src.error_at(span, format!("run.mode / run.rate_hz: {m}")));
+        }
+    };
+    if let Err(m) = rivals_node::settings::check_command_delay(parsed.run.command_delay, &mode) {
+        let span = locate_key(src.text, "command_delay");
+        return Err(src.error_at(span, format!("run.command_delay: {m}")));
     }
     if parsed.process.is_empty() {
         return Err(src.error_at(None, "no [[process]] entries: nothing to launch"));

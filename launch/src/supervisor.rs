@@ -168,6 +168,7 @@ pub fn run(
         restarts: 0,
         // One epoch for the whole run, restarts included, so realtime frame numbers agree.
         epoch_ns: Some(rivals_contract::monotonic_ns()),
+        command_delay: plan.run.command_delay,
     };
     let mut env = ChildEnv { settings, quiet };
     let lockstep = env.settings.mode.is_lockstep();

@@ -65,6 +65,14 @@ fn bad_mode() {
 }
 
 #[test]
+fn a_command_delay_in_realtime_or_beyond_the_camera_queues() {
+    let realtime = "[run]\nmode = \"realtime\"\ncommand_delay = 1\n\n[[process]]\nname = \"clock\"\nexe = \"fixture-clock\"\n";
+    check(realtime, &["bad.toml:3:1", "run.command_delay: a command delay applies to lockstep runs only"]);
+    let deep = "[run]\nmode = \"lockstep\"\ncommand_delay = 4\n\n[[process]]\nname = \"clock\"\nexe = \"fixture-clock\"\n";
+    check(deep, &["bad.toml:3:1", "run.command_delay: at most 3 frames"]);
+}
+
+#[test]
 fn wrong_value_type() {
     check("[run]\nseed = \"seven\"\n", &["bad.toml:2:8", "invalid type"]);
 }

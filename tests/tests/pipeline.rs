@@ -63,7 +63,7 @@ fn the_main_job_runs_end_to_end_and_repeats() {
 }
 
 /// The same run in one process with no IPC (the pipeline the benchmarks use as the floor).
-fn in_process_digests(trials: u32, seed: u64) -> (Vec<u64>, [u32; 4]) {
+fn in_process_digests(trials: u32, seed: u64, command_delay: u32) -> (Vec<u64>, [u32; 4]) {
     use rivals_contract::Agent;
     use rivals_policy::{ActionSet, Brain, Policy, agent_seed, fresh_learner};
     let brain = |agent| {
@@ -71,7 +71,7 @@ fn in_process_digests(trials: u32, seed: u64) -> (Vec<u64>, [u32; 4]) {
         let learner = fresh_learner(agent, ActionSet::Macro, 2, 60, s).unwrap();
         Brain::new(agent, Policy::Learn, Some(learner), s).unwrap()
     };
-    let mut p = rivals_nodes::Pipeline::with_trials(rivals_vision::SceneConfig::default(), seed, trials, brain(Agent::Passer), brain(Agent::Interceptor)).unwrap();
+    let mut p = rivals_nodes::Pipeline::with_command_delay(rivals_vision::SceneConfig::default(), seed, trials, command_delay, brain(Agent::Passer), brain(Agent::Interceptor)).unwrap();
     let mut tally = [0u32; 4];
     for _ in 0..trials {
         tally[p.run_trial().unwrap().outcome as usize] += 1;
@@ -79,17 +79,33 @@ fn in_process_digests(trials: u32, seed: u64) -> (Vec<u64>, [u32; 4]) {
     (p.brains().iter().map(|b| b.digest()).collect(), tally)
 }
 
-#[test]
-fn the_multi_process_run_equals_the_in_process_pipeline() {
-    let s = Scratch::new("inproc");
-    let lines = digests(&s, &launch_file("sim.toml"), &["run.trials=12", "run.seed=3"]);
-    let (digests, tally) = in_process_digests(12, 3);
+/// The main job's multi-process run against the in-process pipeline at `command_delay`: the
+/// same trials and the same agent digests.
+fn multi_process_equals_in_process(name: &str, command_delay: u32) {
+    let s = Scratch::new(name);
+    let delay = format!("run.command_delay={command_delay}");
+    let lines = digests(&s, &launch_file("sim.toml"), &["run.trials=12", "run.seed=3", &delay]);
+    let (digests, tally) = in_process_digests(12, 3, command_delay);
     // Lines are sorted: interceptor first, then passer.
     let field = |l: &str| l.split("digest ").nth(1).and_then(|d| d.split(',').next()).map(str::to_string).unwrap();
     assert_eq!(field(&lines[0]), format!("{:016x}", digests[1]), "interceptor: {}", lines[0]);
     assert_eq!(field(&lines[1]), format!("{:016x}", digests[0]), "passer: {}", lines[1]);
     let outcomes = format!("passer {} interceptor {} draw {}", tally[1], tally[2], tally[3]);
     assert!(lines.iter().all(|l| l.contains(&outcomes)), "{outcomes} vs {lines:?}");
+}
+
+#[test]
+fn the_multi_process_run_equals_the_in_process_pipeline() {
+    multi_process_equals_in_process("inproc", 0);
+}
+
+/// With a command delay the sim draws frame k+1 while perception and the agents are on frame k,
+/// and waits for every command before a trial's end: still the in-process run, and not the run
+/// without a delay.
+#[test]
+fn with_a_command_delay_the_overlapping_run_still_equals_the_in_process_pipeline() {
+    multi_process_equals_in_process("inproc-delay", 1);
+    assert_ne!(in_process_digests(12, 3, 1).0, in_process_digests(12, 3, 0).0, "the delay changes what the agents learn");
 }
 
 /// `rivals check launch/*.toml` checks every launch file and skips the Cargo manifest there.

@@ -44,11 +44,13 @@ fn recording(dir: &Path) -> std::collections::BTreeMap<String, Vec<Vec<u8>>> {
     samples
 }
 
-/// The launcher's arguments for run `id` of the graph.
-fn launch_args(s: &Scratch, id: &str) -> Vec<String> {
+/// The launcher's arguments for run `id` of the graph, with the commands `command_delay` frames
+/// late.
+fn launch_args(s: &Scratch, id: &str, command_delay: u32) -> Vec<String> {
     let file = s.write("run.toml", &graph());
     let trials = format!("run.trials={TRIALS}");
-    vec!["launch".to_string(), file.display().to_string(), "--run-id".into(), id.to_string(), "--set".into(), trials, "--set".into(), "run.recovery_every=4".into()]
+    let delay = format!("run.command_delay={command_delay}");
+    vec!["launch".to_string(), file.display().to_string(), "--run-id".into(), id.to_string(), "--set".into(), trials, "--set".into(), "run.recovery_every=4".into(), "--set".into(), delay]
 }
 
 /// What the run in `dir` produced, with the agents' final summary lines from `stdout`.
@@ -83,9 +85,9 @@ fn cause(fault: Fault) -> &'static str {
 
 /// Runs the graph, with `kill` = (process, frame) made to SIGKILL (or SIGSTOP) itself once;
 /// returns the results and the launcher's stderr.
-fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault) -> (Results, String) {
+fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault, command_delay: u32) -> (Results, String) {
     let id = unique_run_id("ft");
-    let mut args = launch_args(s, &id);
+    let mut args = launch_args(s, &id, command_delay);
     if let Some((p, frame)) = kill {
         let var = match fault {
             Fault::Kill => "RIVALS_FAULT_KILL_AT_FRAME",
@@ -119,12 +121,18 @@ fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault) -> (Results, S
 
 /// [`run_with`] a `kill -9`.
 fn run(s: &Scratch, kill: Option<(&str, u64)>) -> (Results, String) {
-    run_with(s, kill, Fault::Kill)
+    run_with(s, kill, Fault::Kill, 0)
 }
 
 fn reference() -> &'static Results {
     static REFERENCE: OnceLock<Results> = OnceLock::new();
     REFERENCE.get_or_init(|| run(&Scratch::new("ft-ref"), None).0)
+}
+
+/// The uncrashed run with the commands a frame late.
+fn delayed_reference() -> &'static Results {
+    static REFERENCE: OnceLock<Results> = OnceLock::new();
+    REFERENCE.get_or_init(|| run_with(&Scratch::new("ft-ref-delay"), None, Fault::Kill, 1).0)
 }
 
 /// A frame in the middle part of the run for `process`, from a fixed seed (SplitMix64).
@@ -136,7 +144,10 @@ fn kill_frame(process: &str) -> u64 {
 }
 
 fn assert_same(results: &Results, what: &str) {
-    let reference = reference();
+    assert_same_as(results, reference(), what);
+}
+
+fn assert_same_as(results: &Results, reference: &Results, what: &str) {
     assert_eq!(results.digests, reference.digests, "{what}");
     for ((name, got), (_, want)) in results.files.iter().zip(&reference.files) {
         assert!(got == want, "{what}: {name} differs\n--- got\n{got}\n--- want\n{want}");
@@ -171,7 +182,7 @@ fn killed_run_equals_the_reference(process: &str) {
 #[test]
 fn freezing_the_passer_is_found_by_the_health_check_and_changes_no_result() {
     let frame = kill_frame("frozen passer");
-    let (results, stderr) = run_with(&Scratch::new("ft-frozen"), Some(("passer", frame)), Fault::Freeze);
+    let (results, stderr) = run_with(&Scratch::new("ft-frozen"), Some(("passer", frame)), Fault::Freeze, 0);
     assert!(stderr.contains("process \"passer\" hung: no progress (heartbeat) for 2 s, killed"), "{stderr}");
     assert!(stderr.contains("rewinding the run to the end of trial"), "{stderr}");
     assert_same(&results, &format!("froze the passer at frame {frame}"));
@@ -202,13 +213,28 @@ fn killing_the_recorder_changes_no_result() {
     killed_run_equals_the_reference("logger");
 }
 
+/// With the commands a frame late (`run.command_delay = 1`) the sim runs a frame ahead of the
+/// agents, and a restart rewinds it to a trial boundary, where no command is in flight: a
+/// killed sim or passer still changes no result.
+#[test]
+fn with_a_command_delay_killing_the_sim_or_the_passer_changes_no_result() {
+    let reference = delayed_reference();
+    assert_ne!(reference.digests, self::reference().digests, "the delay is in effect");
+    for process in ["sim", "passer"] {
+        let frame = kill_frame(process);
+        let (results, stderr) = run_with(&Scratch::new(&format!("ft-delay-{process}")), Some((process, frame)), Fault::Kill, 1);
+        assert!(stderr.contains(&format!("process \"{process}\" killed by signal 9")), "{stderr}");
+        assert_same_as(&results, reference, &format!("command delay 1, killed {process} at frame {frame}"));
+    }
+}
+
 /// `kill -9` of the launcher itself: its children die with it (nothing is left), and
 /// `rivals launch --resume RUN_DIR` continues the run to the same results.
 #[test]
 fn a_run_whose_launcher_was_killed_resumes_to_the_same_results() {
     let s = Scratch::new("ft-launcher");
     let id = unique_run_id("ftl");
-    let mut args = launch_args(&s, &id);
+    let mut args = launch_args(&s, &id, 0);
     args.push("--quiet".into());
     let mut launcher = Command::new(bin("rivals")).args(&args).current_dir(&s.path).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("start rivals");
     let dir = s.path.join("runs").join(&id);

@@ -369,6 +369,11 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
     let barriers = transport.waitables(&[Role::Barrier]);
     let refs: Vec<&dyn Waitable> = barriers.iter().map(|w| w.as_ref()).collect();
     let ws = waitset()?;
+    // A source whose barrier inputs act late (`Node::barrier_frame` older than the frame just
+    // published) may hold later samples on one input while it waits for another: a wait on all
+    // of them would return at once and spin. It waits on one missing input at a time instead.
+    let one_sets = refs.iter().map(|_| waitset()).collect::<Result<Vec<_>, _>>()?;
+    let one_waiters = refs.iter().zip(&one_sets).map(|(r, ws)| waiter_for(ws, &[*r], settings)).collect::<Result<Vec<_>, _>>()?;
     let waiter = match settings.mode.period() {
         None => waiter_for(&ws, &refs, settings)?,
         Some(p) => {
@@ -416,17 +421,24 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
         // frame), or at the tick if they are late.
         let mut drain_due = recorder.is_some() && !settings.mode.is_lockstep();
         if settings.mode.is_lockstep() {
+            // The frame the barrier inputs must have delivered: the one just published, or an
+            // older one for a source whose inputs act late (none: step again at once).
+            let Some(wanted) = node.barrier_frame(frame) else { continue };
             let deadline = Instant::now() + stall;
             loop {
-                let missing = barrier_missing(io, frame)?;
-                if missing.is_empty() {
-                    let newest = record_latencies(io, frame, &mut stats.latencies)?;
+                let missing = barrier_missing(io, wanted, frame)?;
+                let Some(&(first, _)) = missing.first() else {
+                    let newest = record_latencies(io, wanted, &mut stats.latencies)?;
                     stats.woken_by(newest);
                     break;
-                }
-                match stats.waiting(|| waiter.wait(deadline.saturating_duration_since(Instant::now())))? {
+                };
+                let w = if wanted == frame { &waiter } else { one_waiters.get(first).unwrap_or(&waiter) };
+                match stats.waiting(|| w.wait(deadline.saturating_duration_since(Instant::now())))? {
                     Wake::Stop => return Ok((Ended::Stopped, stats)),
-                    Wake::Timeout => return Err(NodeError::Stalled(format!("no sample of frame {frame} on {missing:?} within {stall:?}")).into()),
+                    Wake::Timeout => {
+                        let topics: Vec<&str> = missing.iter().map(|&(_, t)| t).collect();
+                        return Err(NodeError::Stalled(format!("no sample of frame {wanted} on {topics:?} within {stall:?}")).into());
+                    }
                     _ => {}
                 }
             }
@@ -436,7 +448,7 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
                 match stats.waiting(|| waiter.wait(Duration::from_secs(3600)))? {
                     Wake::Stop => return Ok((Ended::Stopped, stats)),
                     Wake::Tick => break,
-                    Wake::Data if drain_due && barrier_missing(io, frame)?.is_empty() => {
+                    Wake::Data if drain_due && barrier_missing(io, frame, frame)?.is_empty() => {
                         recorder.as_ref().expect("a due drain has a recorder").after_frame(frame)?;
                         drain_due = false;
                     }
@@ -447,7 +459,7 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
                 recorder.as_ref().expect("a due drain has a recorder").after_frame(frame)?;
             }
             stats.deadlines.skipped = waiter.ticks().map_or(0, |t| t.skipped());
-            judged = Some((frame, barrier_missing(io, frame)?.is_empty()));
+            judged = Some((frame, barrier_missing(io, frame, frame)?.is_empty()));
             record_latencies(io, frame, &mut stats.latencies)?;
         }
     };
@@ -495,21 +507,23 @@ fn format_stats(settings: &Settings, deadlines: &DeadlineStats, latencies: &mut 
     s
 }
 
-/// The barrier inputs that have not delivered `frame` yet (older samples are dropped; a sample
-/// of a frame not yet published cannot be an answer: it is refused and counted).
-fn barrier_missing(io: &mut Wired<IoxTransport>, frame: u64) -> Result<Vec<&'static str>, NodeError> {
+/// The barrier inputs that have not delivered frame `wanted` yet, as (index among the barrier
+/// inputs, which is their order in the transport's waitables too, topic) (older samples are dropped;
+/// one of a later frame up to `published` stays queued for the node; one of a frame not yet
+/// published cannot be an answer: it is refused and counted).
+fn barrier_missing(io: &mut Wired<IoxTransport>, wanted: u64, published: u64) -> Result<Vec<(usize, &'static str)>, NodeError> {
     let mut missing = Vec::new();
-    for port in io.inputs_mut().iter_mut().filter(|p| p.role() == Role::Barrier) {
+    for (i, port) in io.inputs_mut().iter_mut().filter(|p| p.role() == Role::Barrier).enumerate() {
         loop {
             match port.peek()? {
-                Some(h) if h.frame < frame => port.discard(),
-                Some(h) if h.frame > frame => {
+                Some(h) if h.frame < wanted => port.discard(),
+                Some(h) if h.frame > published => {
                     port.discard();
                     port.count_rejected();
                 }
                 Some(_) => break,
                 None => {
-                    missing.push(port.topic());
+                    missing.push((i, port.topic()));
                     break;
                 }
             }

@@ -119,6 +119,15 @@ pub trait Node {
         false
     }
 
+    /// A lockstep source: the frame every [`Role::Barrier`] input must have delivered before
+    /// its next step, given the frame it published last (`None`: step again at once). The
+    /// default is that frame itself. A source whose barrier inputs act a frame late (the sim
+    /// with a [`Settings::command_delay`]) names an older one, so its next frame overlaps its
+    /// consumers' work on this one.
+    fn barrier_frame(&self, published: u64) -> Option<u64> {
+        Some(published)
+    }
+
     /// A realtime source that learned where the run ends (a camera reading the referee's run
     /// end): the frame in flight then has no deadline, since its consumers may have stopped.
     fn run_end_frame(&self) -> Option<u64> {

@@ -148,6 +148,7 @@ impl Transport for MemTransport {
 /// The object-safe face of a node for the in-process runtime.
 trait LocalNode {
     fn kind(&self) -> Kind;
+    fn barrier_frame(&self, published: u64) -> Option<u64>;
     fn name(&self) -> &str;
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError>;
     fn step(&mut self, io: &mut Wired<MemTransport>) -> Result<Flow, NodeError>;
@@ -159,6 +160,9 @@ trait LocalNode {
 impl<N: Node + 'static> LocalNode for N {
     fn kind(&self) -> Kind {
         Node::kind(self)
+    }
+    fn barrier_frame(&self, published: u64) -> Option<u64> {
+        Node::barrier_frame(self, published)
     }
     fn name(&self) -> &str {
         Node::name(self)
@@ -306,7 +310,8 @@ impl Local {
         }
         let mut steps = 0;
         while !self.slots[source].finished && steps < max_steps {
-            if let Some(frame) = self.slots[source].io.last_sent() {
+            let slot = &self.slots[source];
+            if let Some(frame) = slot.io.last_sent().and_then(|published| slot.node.barrier_frame(published)) {
                 if let Err(topic) = Self::barrier_met(&mut self.slots[source].io, frame)? {
                     return Err(NodeError::Stalled(format!("no sample of frame {frame} on {topic} (the graph has nothing left to run)")));
                 }

@@ -148,7 +148,18 @@ pub struct Settings {
     /// How often this process was restarted before this start (0: its first start). Fault
     /// injection fires in the first start only.
     pub restarts: u32,
+    /// Lockstep: the frames a robot's command comes late to the world (0: the command of frame
+    /// k moves the world from frame k to k+1; 1: from k+1 to k+2, as a camera-to-motor latency
+    /// of one frame would). With a delay the sim steps on while perception and the agents work
+    /// on the frame before, so the run's processes overlap (see `rivals_nodes::SimNode`).
+    /// At most [`MAX_COMMAND_DELAY`]; realtime runs take 0.
+    pub command_delay: u32,
 }
+
+/// The largest [`Settings::command_delay`]: with a delay of `d` frames `d + 1` camera frames of
+/// each camera may be in flight, and a camera's subscriber queues hold 4
+/// (`rivals_contract::Qos::SENSOR`).
+pub const MAX_COMMAND_DELAY: u32 = 3;
 
 impl Default for Settings {
     fn default() -> Self {
@@ -169,8 +180,31 @@ impl Default for Settings {
             stop_at_frame: None,
             epoch_ns: None,
             restarts: 0,
+            command_delay: 0,
         }
     }
+}
+
+/// Why a [`Settings::command_delay`] cannot be a run's.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CommandDelayError {
+    /// Longer than [`MAX_COMMAND_DELAY`].
+    #[error("at most {MAX_COMMAND_DELAY} frames (a camera's queues hold 4 frames), got {0}")]
+    TooLong(u32),
+    /// A delay in a realtime run.
+    #[error("a command delay applies to lockstep runs only (realtime commands act when they come)")]
+    Realtime,
+}
+
+/// Checks that `delay` can be the command delay of a run in `mode`.
+pub fn check_command_delay(delay: u32, mode: &ClockMode) -> Result<(), CommandDelayError> {
+    if delay > MAX_COMMAND_DELAY {
+        return Err(CommandDelayError::TooLong(delay));
+    }
+    if delay > 0 && !mode.is_lockstep() {
+        return Err(CommandDelayError::Realtime);
+    }
+    Ok(())
 }
 
 /// The variables, in one list: (variable, what it carries).
@@ -192,6 +226,7 @@ pub const VARIABLES: &[(&str, &str)] = &[
     (Settings::STOP_AT_FRAME, "fault injection: SIGSTOP self after this frame"),
     (Settings::EPOCH_NS, "the run's epoch, CLOCK_MONOTONIC ns (realtime frame numbers)"),
     (Settings::RESTARTS, "restarts of this process before this start"),
+    (Settings::COMMAND_DELAY, "lockstep: frames a command comes late to the world (0-3)"),
 ];
 
 impl Settings {
@@ -229,6 +264,8 @@ impl Settings {
     pub const EPOCH_NS: &'static str = "RIVALS_EPOCH_NS";
     /// Variable of [`Settings::restarts`].
     pub const RESTARTS: &'static str = "RIVALS_RESTARTS";
+    /// Variable of [`Settings::command_delay`].
+    pub const COMMAND_DELAY: &'static str = "RIVALS_COMMAND_DELAY";
 
     /// Reads the settings from this process's environment.
     pub fn from_env() -> Result<Settings, SettingsError> {
@@ -263,7 +300,12 @@ impl Settings {
         if !process.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') || process.len() > 64 {
             return Err(SettingsError::Invalid { var: Self::PROCESS, value: process, reason: "use letters, digits, '-' and '_' (at most 64)".into() });
         }
+        let command_delay: u32 = parse(Self::COMMAND_DELAY, get(Self::COMMAND_DELAY), 0, "a number of frames")?;
+        if let Err(e) = check_command_delay(command_delay, &mode) {
+            return Err(SettingsError::Invalid { var: Self::COMMAND_DELAY, value: command_delay.to_string(), reason: e.to_string() });
+        }
         Ok(Settings {
+            command_delay,
             run_id,
             process,
             mode,
@@ -319,6 +361,9 @@ impl Settings {
         }
         if let Some(t) = self.epoch_ns {
             env.push((Self::EPOCH_NS, t.to_string()));
+        }
+        if self.command_delay > 0 {
+            env.push((Self::COMMAND_DELAY, self.command_delay.to_string()));
         }
         env
     }

@@ -44,11 +44,18 @@ impl Pipeline {
     /// A pipeline of a run of `trials` trials, as `rivals launch` with `run.trials = trials`:
     /// after the last one the sim ends the run instead of starting another trial.
     pub fn with_trials(cfg: SceneConfig, seed: u64, trials: u32, passer: Brain, interceptor: Brain) -> Result<Pipeline, NodeError> {
+        Pipeline::with_command_delay(cfg, seed, trials, 0, passer, interceptor)
+    }
+
+    /// As [`Pipeline::with_trials`], with the commands coming `command_delay` frames late to the
+    /// world (`run.command_delay`, see [`Settings::command_delay`]).
+    pub fn with_command_delay(cfg: SceneConfig, seed: u64, trials: u32, command_delay: u32, passer: Brain, interceptor: Brain) -> Result<Pipeline, NodeError> {
+        rivals_node::settings::check_command_delay(command_delay, &rivals_node::ClockMode::Lockstep).map_err(NodeError::logic)?;
         if passer.agent() != Agent::Passer || interceptor.agent() != Agent::Interceptor {
             return Err(NodeError::logic("the brains must be the passer's and the interceptor's, in that order"));
         }
         cfg.validate().map_err(NodeError::logic)?;
-        let settings = Settings { run_id: "in-process".into(), seed, trials, ..Settings::default() };
+        let settings = Settings { run_id: "in-process".into(), seed, trials, command_delay, ..Settings::default() };
         let mut graph = Local::new(settings);
         let sim = graph.add(SimNode::new(cfg.clone(), SimOptions { render: vec![Agent::Interceptor], ..SimOptions::default() }))?;
         graph.add(RenderNode::new(cfg.clone(), &[Agent::Passer])?)?;

@@ -3,6 +3,14 @@
 //! frame: the ground truth, and the front and omni camera frames (rendered straight into the
 //! loaned samples) of the agents it draws itself ([`SimOptions::render`]; the others' come from
 //! [`crate::RenderNode`]s).
+//!
+//! With a command delay of `d` frames ([`Settings::command_delay`], lockstep) the commands of
+//! frame k move the world from frame k+d to k+d+1: after publishing frame k the sim waits only
+//! for the commands of frame k-d, so it steps the world and draws frame k+1 while perception
+//! and the agents are still on frame k. The first `d` steps of a trial move with no command.
+//! Before a frame that ends a trial or the run, the sim waits for every command of the frames it
+//! published (a flush), so the trial events still come after everything of the trial before
+//! them, as with no delay, and a consumer never sees a trial end before that trial's last frame.
 
 use std::time::Instant;
 
@@ -74,6 +82,13 @@ pub struct SimNode {
     boundaries: Option<Boundaries>,
     /// The frame to publish first (a resumed run starts mid-way).
     first_frame: u64,
+    /// Frames the commands come late ([`Settings::command_delay`]).
+    delay: u64,
+    /// The frame the trial in progress started on.
+    trial_start: u64,
+    /// The world step that ended a trial or the run, held while the commands of every
+    /// published frame come in (the flush; with a delay only).
+    flushing: Option<Option<rivals_world::Outcome>>,
 }
 
 fn velocity(c: &Command) -> [f64; 3] {
@@ -115,6 +130,9 @@ impl SimNode {
             started: None,
             boundaries: None,
             first_frame: 0,
+            delay: 0,
+            trial_start: 0,
+            flushing: None,
         }
     }
 
@@ -157,6 +175,33 @@ impl SimNode {
         self.cameras.publish(io, &self.cfg, frame, None, &truth)
     }
 
+    /// The frame whose commands move the world on from frame `published` (`None`: that frame
+    /// belongs to the trial before, so the world moves with no command).
+    fn commands_of(&self, published: u64) -> Option<u64> {
+        published.checked_sub(self.delay).filter(|&f| f >= self.trial_start)
+    }
+
+    /// Takes the queued commands of frames before `keep_from` and applies those of frame
+    /// `applies`; later ones stay queued for the next step. One naming the other agent, or of a
+    /// frame after `published` (not published yet), is garbage: refused and counted.
+    fn take_commands<I: Io>(&mut self, io: &mut I, published: u64, keep_from: u64, applies: Option<u64>) -> Result<(), NodeError> {
+        for i in 0..2 {
+            while let Some(h) = io.peek(self.commands[i].any())? {
+                if h.frame >= keep_from && h.frame <= published {
+                    break;
+                }
+                let Some(c) = io.recv(self.commands[i])? else { break };
+                if c.payload().agent as usize != i || c.header().frame > published {
+                    drop(c);
+                    io.reject(self.commands[i].any());
+                } else if Some(c.header().frame) == applies {
+                    self.last_cmd[i] = velocity(c.payload());
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn end_run<I: Io>(&mut self, io: &mut I, frame: u64) -> Result<Flow, NodeError> {
         if !self.run_ended {
             self.event(io, frame, TrialEventKind::RunEnd, Outcome::None, 0, 255)?;
@@ -179,8 +224,13 @@ impl Node for SimNode {
         Kind::Source
     }
 
+    fn barrier_frame(&self, published: u64) -> Option<u64> {
+        if self.flushing.is_some() { Some(published) } else { self.commands_of(published) }
+    }
+
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
         self.trials = self.options.trials.unwrap_or(settings.trials);
+        self.delay = if settings.mode.is_lockstep() { u64::from(settings.command_delay) } else { 0 };
         let seed = self.options.seed.unwrap_or(settings.seed);
         let mut world = World::new(self.cfg.world.clone(), seed).map_err(NodeError::logic)?;
         self.boundaries = Boundaries::of(settings, self.name(), STATE_MAGIC, STATE_VERSION);
@@ -205,23 +255,30 @@ impl Node for SimNode {
     fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
         let mut frame = self.first_frame;
         if let Some(last) = self.published {
-            // The commands of the frame published last (a late one of an older frame is stale).
-            for i in 0..2 {
-                while let Some(c) = io.recv(self.commands[i])? {
-                    // A command naming the other agent is not this agent's (garbage): refused.
-                    if c.payload().agent as usize != i || c.header().frame > last {
-                        // Another agent's command, or one of a frame not published yet: garbage.
-                        drop(c);
-                        io.reject(self.commands[i].any());
-                    } else if c.header().frame == last {
-                        self.last_cmd[i] = velocity(c.payload());
-                    }
+            let outcome = match self.flushing.take() {
+                // The flush is over: every command of the frames published is in, and none of
+                // them moves the world any more.
+                Some(outcome) => {
+                    self.take_commands(io, last, last + 1, None)?;
+                    outcome
                 }
-            }
-            let [passer, interceptor] = self.last_cmd;
-            let result = self.world()?.step(passer, interceptor);
+                None => {
+                    let applies = self.commands_of(last);
+                    self.take_commands(io, last, applies.map_or(self.trial_start, |f| f + 1), applies)?;
+                    let [passer, interceptor] = if applies.is_some() { self.last_cmd } else { [[0.0; 3]; 2] };
+                    let outcome = self.world()?.step(passer, interceptor).outcome;
+                    let cut = self.options.frames > 0 && last + 1 >= self.options.frames;
+                    if self.delay > 0 && (outcome.is_some() || cut) {
+                        // Commands of the frames in flight are still coming: wait for them
+                        // (`barrier_frame`) before the events that end the trial or the run.
+                        self.flushing = Some(outcome);
+                        return Ok(Flow::Continue);
+                    }
+                    outcome
+                }
+            };
             frame = last + 1;
-            if let Some(o) = result.outcome {
+            if let Some(o) = outcome {
                 let (outcome, receiver) = wire_outcome(o);
                 self.tally[outcome as usize] += 1;
                 let frames = self.world()?.frame();
@@ -246,6 +303,7 @@ impl Node for SimNode {
             self.world()?.start_trial();
             self.event(io, frame, TrialEventKind::Start, Outcome::None, 0, 255)?;
             self.in_trial = true;
+            self.trial_start = frame;
         }
         self.publish_frame(io, frame)?;
         self.published = Some(frame);
