@@ -8,7 +8,9 @@
 //! floor and multi-process alternate, medians are compared; this machine's run-to-run noise is
 //! about +-10 %), `PIPELINE_MODEL_FRAMES` (default 100000; 0 skips the hand-off model, the
 //! operating system's floor for the graph, run after the rounds: [`rivals_benches::handoff`]),
-//! `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30
+//! `PIPELINE_COMMAND_DELAYS` (default `0,1`: the rounds are run at each `run.command_delay`,
+//! the main job's 0 and 1, where the sim draws the next frame while perception and the agents
+//! are on this one), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30
 //! seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed before
 //! it, 10 s).
 
