@@ -8,9 +8,9 @@
 //! floor and multi-process alternate, medians are compared; this machine's run-to-run noise is
 //! about +-10 %), `PIPELINE_MODEL_FRAMES` (default 100000; 0 skips the hand-off model, the
 //! operating system's floor for the graph, run after the rounds: [`rivals_benches::handoff`]),
-//! `PIPELINE_COMMAND_DELAYS` (default `0,1`: the rounds are run at each `run.command_delay`,
-//! the main job's 0 and 1, where the sim draws the next frame while perception and the agents
-//! are on this one), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30
+//! `PIPELINE_COMMAND_DELAYS` (default `0,1,2`: the rounds are run at each `run.command_delay`,
+//! the main job's 0, then 1 and 2, where the sim draws ahead while perception and the agents are
+//! on the frames before), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30
 //! seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed before
 //! it, 10 s).
 
@@ -284,7 +284,7 @@ fn main() {
     println!("pipeline: sim + render + perception + two learning agents (macro, 2 modules), seed 1, {trials} trials");
     let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
     let model_frames = env_or("PIPELINE_MODEL_FRAMES", 100_000);
-    let delays = std::env::var("PIPELINE_COMMAND_DELAYS").unwrap_or_else(|_| "0,1".into());
+    let delays = std::env::var("PIPELINE_COMMAND_DELAYS").unwrap_or_else(|_| "0,1,2".into());
     for d in delays.split(',').filter(|d| !d.trim().is_empty()) {
         let delay: u32 = d.trim().parse().unwrap_or_else(|_| panic!("PIPELINE_COMMAND_DELAYS: {d:?} is not a number of frames"));
         lockstep(&runs, trials, rounds, model_frames, delay);
