@@ -60,14 +60,25 @@ fn digests(out: &Output) -> Vec<String> {
 
 #[test]
 fn the_main_job_split_over_two_hosts_in_lockstep_equals_the_one_host_run_byte_for_byte() {
-    let s = Scratch::new("split");
-    let sets = ["run.trials=8".to_string(), "run.seed=3".to_string()];
-    let split = run_split(&s, "split", &sets, &[]);
+    split_equals_one_host("split", 0);
+}
+
+/// With a command delay the bridges carry frames of consecutive steps at once (the sim a frame
+/// ahead of the learners on the other host): still the one-host run with that delay.
+#[test]
+fn with_a_command_delay_the_split_run_still_equals_the_one_host_run() {
+    split_equals_one_host("split-delay", 1);
+}
+
+fn split_equals_one_host(tag: &str, command_delay: u32) {
+    let s = Scratch::new(tag);
+    let sets = ["run.trials=8".to_string(), "run.seed=3".to_string(), format!("run.command_delay={command_delay}")];
+    let split = run_split(&s, tag, &sets, &[]);
     let (robot, ws) = (&split.robot, &split.workstation);
     assert!(robot.1.status.success() && ws.1.status.success(), "robot:\n{}\nworkstation:\n{}", text(&robot.1), text(&ws.1));
 
     let one_id = unique_run_id("one");
-    let one = Command::new(bin("rivals")).args(["launch", &launch_file("sim.toml"), "--run-id", &one_id, "--set", &sets[0], "--set", &sets[1]]).current_dir(&s.path).output().unwrap();
+    let one = Command::new(bin("rivals")).args(["launch", &launch_file("sim.toml"), "--run-id", &one_id, "--set", &sets[0], "--set", &sets[1], "--set", &sets[2]]).current_dir(&s.path).output().unwrap();
     assert!(one.status.success(), "{}", text(&one));
 
     let learners = digests(&ws.1);
