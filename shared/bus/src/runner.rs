@@ -370,9 +370,12 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
     let refs: Vec<&dyn Waitable> = barriers.iter().map(|w| w.as_ref()).collect();
     let ws = waitset()?;
     // A source whose barrier inputs act late (`Node::barrier_frame` older than the frame just
-    // published) may hold later samples on one input while it waits for another: a wait on all
-    // of them would return at once and spin. It waits on one missing input at a time instead.
-    let one_sets = refs.iter().map(|_| waitset()).collect::<Result<Vec<_>, _>>()?;
+    // published: the sim of a run with a command delay) may hold later samples on one input
+    // while it waits for another: a wait on all of them would return at once and spin. It waits
+    // on one missing input at a time instead. Runs without a delay keep one wait on all (a
+    // source that names older frames without a delay still works, polling without a pause).
+    let lagging = settings.mode.is_lockstep() && settings.command_delay > 0;
+    let one_sets = refs.iter().filter(|_| lagging).map(|_| waitset()).collect::<Result<Vec<_>, _>>()?;
     let one_waiters = refs.iter().zip(&one_sets).map(|(r, ws)| waiter_for(ws, &[*r], settings)).collect::<Result<Vec<_>, _>>()?;
     let waiter = match settings.mode.period() {
         None => waiter_for(&ws, &refs, settings)?,
