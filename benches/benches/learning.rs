@@ -21,7 +21,7 @@ fn synthetic_model(n_states: u32, n_actions: u32, succ: u32, rng: &mut ChaCha8Rn
         for a in 0..n_actions {
             for _ in 0..succ {
                 let next = (s + rng.random_range(0..64)) % n_states;
-                let reward = if next % 997 == 0 { 1.0 } else { 0.0 };
+                let reward = if next.is_multiple_of(997) { 1.0 } else { 0.0 };
                 m.learn(&Experience { state: s, action: a, reward, next: Some(next), tau: 1 }, GAMMA);
             }
         }
@@ -74,7 +74,7 @@ fn per_step(name: &str, n_states: u32, n_actions: u32, steps: usize, warmup: usi
         let d = sys.act(s).unwrap();
         let next = (s + d.action * 7 + rng.random_range(0..5)) % n_states;
         let end = i % 300 == 299;
-        let reward = if next % 101 == 0 { 1.0 } else { -0.01 };
+        let reward = if next.is_multiple_of(101) { 1.0 } else { -0.01 };
         sys.observe(Experience { state: s, action: d.action, reward, next: if end { None } else { Some(next) }, tau: 1 }).unwrap();
         if end {
             sys.end_trial();

@@ -638,13 +638,13 @@ pub fn resolve_exe(base: &Path, exe: &str) -> Option<PathBuf> {
         return is_exec(&p).then(|| p.canonicalize().unwrap_or(p));
     }
     let mut dirs: Vec<PathBuf> = Vec::new();
-    if let Ok(me) = std::env::current_exe() {
-        if let Some(d) = me.parent() {
-            dirs.push(d.to_path_buf());
-            // `cargo test` binaries live in target/<profile>/deps: also look one level up.
-            if d.ends_with("deps") {
-                dirs.extend(d.parent().map(Path::to_path_buf));
-            }
+    if let Ok(me) = std::env::current_exe()
+        && let Some(d) = me.parent()
+    {
+        dirs.push(d.to_path_buf());
+        // `cargo test` binaries live in target/<profile>/deps: also look one level up.
+        if d.ends_with("deps") {
+            dirs.extend(d.parent().map(Path::to_path_buf));
         }
     }
     if let Some(path) = std::env::var_os("PATH") {

@@ -221,7 +221,7 @@ fn watch(
                 append_journal(&journal, &log)?;
                 bar.set_position(log.trials.len() as u64);
                 bar.set_message(rates_message(&log));
-                if show && !terminal && (log.trials.len() as u32) % (total / 10).max(1) == 0 {
+                if show && !terminal && (log.trials.len() as u32).is_multiple_of((total / 10).max(1)) {
                     crate::console::eline(&format!("[rivals] {}/{} trials, {}", log.trials.len(), total, rates_message(&log)));
                 }
             } else if kind == TrialEventKind::RunEnd {

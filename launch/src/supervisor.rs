@@ -233,10 +233,10 @@ pub fn run(
             ctx.remove_dead_nodes(DEAD_NODE_CLEANUP);
         }
         for slot in slots.iter_mut() {
-            if matches!(slot.state, State::Backoff(at) if now >= at) {
-                if let Err(e) = spawn(slot, &env, &dir.path) {
-                    slot.state = State::Failed(format!("cannot restart process {:?}: {e}", slot.proc.spec.name.get_ref()));
-                }
+            if matches!(slot.state, State::Backoff(at) if now >= at)
+                && let Err(e) = spawn(slot, &env, &dir.path)
+            {
+                slot.state = State::Failed(format!("cannot restart process {:?}: {e}", slot.proc.spec.name.get_ref()));
             }
         }
         let watched = check_health(&mut slots, &dir.path);
@@ -262,10 +262,8 @@ pub fn run(
         }
     }
     let mut outcome = outcome.expect("loop ends with an outcome");
-    if !quiet {
-        if let RunOutcome::Interrupted(_) = outcome {
-            crate::console::eline("[rivals] stop requested: tearing down");
-        }
+    if !quiet && let RunOutcome::Interrupted(_) = outcome {
+        crate::console::eline("[rivals] stop requested: tearing down");
     }
     let _ = teardown(&mut slots, &rx, stop_timeout);
     handle.close();
@@ -404,10 +402,10 @@ fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io:
     let name = spec.name.get_ref().clone();
     // The new incarnation's heartbeat starts from nothing (the old counter must not count).
     let heartbeat = rivals_bus::health::path(run_dir, &name);
-    if let Err(e) = std::fs::remove_file(&heartbeat) {
-        if e.kind() != std::io::ErrorKind::NotFound {
-            return Err(e);
-        }
+    if let Err(e) = std::fs::remove_file(&heartbeat)
+        && e.kind() != std::io::ErrorKind::NotFound
+    {
+        return Err(e);
     }
     slot.heartbeat = None;
     slot.heartbeat_moved = Instant::now();
@@ -445,7 +443,8 @@ fn spawn(slot: &mut Slot, env: &ChildEnv, run_dir: &std::path::Path) -> std::io:
         let mut log = slot.log.lock().expect("log lock");
         let _ = writeln!(log, "--- [rivals] start {name} (pid {}, restart {})", child.id(), slot.restarts);
     }
-    let streams: Vec<Box<dyn std::io::Read + Send>> = [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>)].into_iter().flatten().collect();
+    let streams: Vec<Box<dyn std::io::Read + Send>> =
+        [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>)].into_iter().flatten().collect();
     let (done, pumped) = mpsc::channel();
     slot.pumps = Some((pumped, streams.len()));
     for stream in streams {

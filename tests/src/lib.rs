@@ -132,10 +132,10 @@ pub fn logged_pids(run_dir: &Path) -> Vec<u32> {
     for e in dir.flatten() {
         let text = std::fs::read_to_string(e.path()).unwrap_or_default();
         for line in text.lines() {
-            if let Some(rest) = line.split("(pid ").nth(1) {
-                if let Some(pid) = rest.split(',').next().and_then(|p| p.trim().parse().ok()) {
-                    pids.push(pid);
-                }
+            if let Some(rest) = line.split("(pid ").nth(1)
+                && let Some(pid) = rest.split(',').next().and_then(|p| p.trim().parse().ok())
+            {
+                pids.push(pid);
             }
         }
     }

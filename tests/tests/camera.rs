@@ -63,8 +63,18 @@ fn raw_frames_recorded_into_an_mcap_play_back_through_the_same_path() {
     assert_eq!(from_mcap.format(), from_dir.format());
     for _ in 0..4 {
         let (mut a, mut b) = (Vec::new(), Vec::new());
-        from_mcap.next_frame(std::time::Duration::ZERO, &mut |c| Ok(a.extend_from_slice(c.data))).unwrap();
-        from_dir.next_frame(std::time::Duration::ZERO, &mut |c| Ok(b.extend_from_slice(c.data))).unwrap();
+        from_mcap
+            .next_frame(std::time::Duration::ZERO, &mut |c| {
+                a.extend_from_slice(c.data);
+                Ok(())
+            })
+            .unwrap();
+        from_dir
+            .next_frame(std::time::Duration::ZERO, &mut |c| {
+                b.extend_from_slice(c.data);
+                Ok(())
+            })
+            .unwrap();
         assert!(!a.is_empty() && a == b);
     }
     assert_eq!(from_mcap.next_frame(std::time::Duration::ZERO, &mut |_| Ok(())).unwrap(), rivals_capture::Next::End);

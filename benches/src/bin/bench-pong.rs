@@ -126,10 +126,10 @@ fn idle(ctx: &RunContext) {
         match waiter.wait(Duration::from_secs(3600)).unwrap() {
             Wake::Stop => return,
             _ => {
-                if let Some(s) = ping.try_recv().unwrap() {
-                    if s.payload().value == u64::MAX {
-                        return;
-                    }
+                if let Some(s) = ping.try_recv().unwrap()
+                    && s.payload().value == u64::MAX
+                {
+                    return;
                 }
             }
         }

@@ -313,7 +313,7 @@ fn ps() -> anyhow::Result<()> {
         println!("no live runs");
         return Ok(());
     }
-    println!("{:<34} {:<9} {:>9} {:>11} {:>8} {:>8}  {}", "run", "mode", "processes", "trials", "age", "pid", "directory");
+    println!("{:<34} {:<9} {:>9} {:>11} {:>8} {:>8}  directory", "run", "mode", "processes", "trials", "age", "pid");
     for ctx in runs {
         let dir = ctx.run_dir();
         let manifest = dir.as_deref().and_then(|d| rivals::run_dir::Manifest::read(d).ok());

@@ -96,10 +96,10 @@ impl TopicVisitor for Publish<'_> {
             set_field(T::TYPE_NAME, &fields, &mut bytes, spec)?;
         }
         let sample: T = bytemuck::pod_read_unaligned(&bytes);
-        if let Err(e) = sample.check() {
-            if !self.args.force {
-                bail!("{}: the sample fails the contract's checks ({e}); receivers would drop it (--force sends it anyway)", topic.name);
-            }
+        if let Err(e) = sample.check()
+            && !self.args.force
+        {
+            bail!("{}: the sample fails the contract's checks ({e}); receivers would drop it (--force sends it anyway)", topic.name);
         }
         let publisher = self.bus.publisher(topic).map_err(|e| anyhow!("{e}"))?;
         let pause = Duration::from_secs_f64(1.0 / self.args.rate.max(0.001));

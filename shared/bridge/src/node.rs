@@ -211,10 +211,10 @@ impl BridgeNode {
         loop {
             let mut next: Option<(usize, u64)> = None;
             for (i, (input, _)) in self.outgoing.iter().enumerate() {
-                if let Some(h) = io.peek(*input)? {
-                    if next.is_none_or(|(_, t)| h.publish_ns < t) {
-                        next = Some((i, h.publish_ns));
-                    }
+                if let Some(h) = io.peek(*input)?
+                    && next.is_none_or(|(_, t)| h.publish_ns < t)
+                {
+                    next = Some((i, h.publish_ns));
                 }
             }
             let Some((i, _)) = next else { break };
@@ -238,12 +238,12 @@ impl BridgeNode {
                 return Err(NodeError::Stalled(format!("{} local samples wait for the {}, which is not connected", self.pending.len(), self.remote())));
             }
         }
-        if self.state == State::Connected {
-            if let Some(link) = &self.link {
-                while let Some((i, bytes)) = self.pending.pop_front() {
-                    link.put(i, bytes)?;
-                    self.tally.sent += 1;
-                }
+        if self.state == State::Connected
+            && let Some(link) = &self.link
+        {
+            while let Some((i, bytes)) = self.pending.pop_front() {
+                link.put(i, bytes)?;
+                self.tally.sent += 1;
             }
         }
         Ok(())

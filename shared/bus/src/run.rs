@@ -205,10 +205,10 @@ impl RunContext {
     pub fn make_private(&self) {
         use std::os::unix::fs::PermissionsExt;
         for entry in self.shm_entries() {
-            if let Ok(m) = fs::metadata(&entry) {
-                if m.permissions().mode() & 0o077 != 0 {
-                    let _ = fs::set_permissions(&entry, fs::Permissions::from_mode(0o600));
-                }
+            if let Ok(m) = fs::metadata(&entry)
+                && m.permissions().mode() & 0o077 != 0
+            {
+                let _ = fs::set_permissions(&entry, fs::Permissions::from_mode(0o600));
             }
         }
     }

@@ -398,10 +398,10 @@ fn run_source<N: Node>(node: &mut N, io: &mut Wired<IoxTransport>, transport: &I
     let mut judged: Option<(u64, bool)> = None;
     let ended = loop {
         let next = io.last_sent().map_or(0, |f| f + 1);
-        if let (Some(f), Some(w)) = (&recorder, &ack_waiter) {
-            if stats.waiting(|| f.before_frame(next, w, stall))? == Wake::Stop {
-                break Ended::Stopped;
-            }
+        if let (Some(f), Some(w)) = (&recorder, &ack_waiter)
+            && stats.waiting(|| f.before_frame(next, w, stall))? == Wake::Stop
+        {
+            break Ended::Stopped;
         }
         let flow = stats.stepping(|| node.step(io))?;
         if let Some((frame, on_time)) = judged.take() {

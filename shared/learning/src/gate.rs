@@ -83,11 +83,12 @@ impl ExecutionGate {
                 _ => usable.iter().position(|u| *u).unwrap_or(0),
             };
         }
-        if let Some(s) = self.selected {
-            if self.hold_left > 0 && usable.get(s).copied().unwrap_or(false) {
-                self.hold_left -= 1;
-                return s;
-            }
+        if let Some(s) = self.selected
+            && self.hold_left > 0
+            && usable.get(s).copied().unwrap_or(false)
+        {
+            self.hold_left -= 1;
+            return s;
         }
         let g = self.log_reliabilities(usable.len());
         let best = pick(&g, usable);

@@ -68,10 +68,10 @@ impl<T: Sample> RawInput<T> for MemInput<T> {
     type Msg = MemSample<T>;
     fn receive(&self) -> Result<Option<MemSample<T>>, NodeError> {
         let Some((header, payload)) = self.queue.borrow_mut().items.pop_front() else { return Ok(None) };
-        if let Some(last) = self.last_seq.get() {
-            if header.seq > last + 1 {
-                self.gaps.set(self.gaps.get() + header.seq - last - 1);
-            }
+        if let Some(last) = self.last_seq.get()
+            && header.seq > last + 1
+        {
+            self.gaps.set(self.gaps.get() + header.seq - last - 1);
         }
         self.last_seq.set(Some(header.seq));
         self.received.set(self.received.get() + 1);
@@ -311,10 +311,10 @@ impl Local {
         let mut steps = 0;
         while !self.slots[source].finished && steps < max_steps {
             let slot = &self.slots[source];
-            if let Some(frame) = slot.io.last_sent().and_then(|published| slot.node.barrier_frame(published)) {
-                if let Err(topic) = Self::barrier_met(&mut self.slots[source].io, frame)? {
-                    return Err(NodeError::Stalled(format!("no sample of frame {frame} on {topic} (the graph has nothing left to run)")));
-                }
+            if let Some(frame) = slot.io.last_sent().and_then(|published| slot.node.barrier_frame(published))
+                && let Err(topic) = Self::barrier_met(&mut self.slots[source].io, frame)?
+            {
+                return Err(NodeError::Stalled(format!("no sample of frame {frame} on {topic} (the graph has nothing left to run)")));
             }
             let slot = &mut self.slots[source];
             if slot.time.timed(|| slot.node.step(&mut slot.io))? == Flow::Finished {

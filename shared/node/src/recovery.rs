@@ -73,7 +73,7 @@ pub fn forget_after(run_dir: &Path, trial: u32) {
 
 /// True if boundary `trial` is one the nodes save at, for `every` (0: recovery off).
 pub fn is_boundary(trial: u32, every: u32) -> bool {
-    every > 0 && trial % every == 0
+    every > 0 && trial.is_multiple_of(every)
 }
 
 #[cfg(test)]

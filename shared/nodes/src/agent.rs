@@ -214,7 +214,7 @@ impl AgentNode {
                     if let Some(r) = self.records.as_mut() {
                         r.trial(&record).map_err(NodeError::logic)?;
                     }
-                    if self.options.checkpoint_every > 0 && self.trials % self.options.checkpoint_every == 0 {
+                    if self.options.checkpoint_every > 0 && self.trials.is_multiple_of(self.options.checkpoint_every) {
                         self.save()?;
                     }
                     if self.boundaries.as_ref().is_some_and(|b| b.due(e.trial)) {

@@ -220,10 +220,10 @@ impl Node for CameraNode {
     }
 
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
-        if let Some((root, options)) = &self.options.synthesize {
-            if rivals_capture::synth::ensure(root, options).map_err(|e| NodeError::logic(format!("synthesizing the emulated cameras: {e}")))? {
-                tracing::info!("synthesized the emulated robot's camera frames into {}", root.display());
-            }
+        if let Some((root, options)) = &self.options.synthesize
+            && rivals_capture::synth::ensure(root, options).map_err(|e| NodeError::logic(format!("synthesizing the emulated cameras: {e}")))?
+        {
+            tracing::info!("synthesized the emulated robot's camera frames into {}", root.display());
         }
         let geometry = match &self.geometry {
             GeometrySpec::Ready(g) => g.clone(),

@@ -114,16 +114,16 @@ impl Node for MotorsNode {
 
     fn start(&mut self, settings: &Settings) -> Result<(), NodeError> {
         let board = (self.open)(&self.config).map_err(|e| NodeError::logic(e.to_string()))?;
-        if let Some(stop) = board.emergency_stop() {
-            if EMERGENCY.set(stop).is_ok() {
-                let previous = std::panic::take_hook();
-                std::panic::set_hook(Box::new(move |info| {
-                    if let Some(stop) = EMERGENCY.get() {
-                        stop.fire();
-                    }
-                    previous(info);
-                }));
-            }
+        if let Some(stop) = board.emergency_stop()
+            && EMERGENCY.set(stop).is_ok()
+        {
+            let previous = std::panic::take_hook();
+            std::panic::set_hook(Box::new(move |info| {
+                if let Some(stop) = EMERGENCY.get() {
+                    stop.fire();
+                }
+                previous(info);
+            }));
         }
         self.board = Some(board);
         if let Some(dir) = &settings.run_dir {

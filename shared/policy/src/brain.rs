@@ -241,7 +241,7 @@ impl Brain {
             Policy::PassRandom => self.rng.random_bool(0.5),
             Policy::BlockRight | Policy::PassRight => false,
             Policy::Random => self.rng.random_bool(0.5),
-            Policy::Alternate { period } => (trial.saturating_sub(1) / period.max(1)) % 2 == 0,
+            Policy::Alternate { period } => (trial.saturating_sub(1) / period.max(1)).is_multiple_of(2),
             Policy::Schedule => match trial {
                 1..=250 => false,
                 251..=500 => true,

@@ -420,14 +420,14 @@ impl Recording {
                 info.count += 1;
                 info.bytes += data.len() as u64;
                 info.last_ns = m.log_time;
-                if info.is_rivals() {
-                    if let Some(seq) = seq_of(data) {
-                        if let Some(last) = info.last_seq {
-                            info.missing += seq.saturating_sub(last + 1);
-                        }
-                        info.first_seq.get_or_insert(seq);
-                        info.last_seq = Some(seq);
+                if info.is_rivals()
+                    && let Some(seq) = seq_of(data)
+                {
+                    if let Some(last) = info.last_seq {
+                        info.missing += seq.saturating_sub(last + 1);
                     }
+                    info.first_seq.get_or_insert(seq);
+                    info.last_seq = Some(seq);
                 }
                 visit(Message { channel: info, log_time: m.log_time, publish_time: m.publish_time, data });
             }

@@ -118,10 +118,10 @@ fn read_damaged(damage: &[Damage], which: usize) -> Result<bool, TestCaseError> 
     };
     let mut decoded = 0u64;
     r.scan(|m| {
-        if let Some(schema) = &m.channel.schema {
-            if schema.decode(m.data).is_ok() {
-                decoded += 1;
-            }
+        if let Some(schema) = &m.channel.schema
+            && schema.decode(m.data).is_ok()
+        {
+            decoded += 1;
         }
     });
     Ok(r.complete())

@@ -187,10 +187,10 @@ impl World {
             if n < min && n > 1e-9 {
                 let push = d * ((min - n) / n);
                 if b >= 2 {
-                    self.robots[a].p = self.robots[a].p - push;
+                    self.robots[a].p -= push;
                 } else {
-                    self.robots[a].p = self.robots[a].p - push * 0.5;
-                    self.robots[b].p = self.robots[b].p + push * 0.5;
+                    self.robots[a].p -= push * 0.5;
+                    self.robots[b].p += push * 0.5;
                 }
             }
         }
@@ -211,8 +211,8 @@ impl World {
         self.separate_robots();
         let c = self.config.clone();
 
-        self.ball = self.ball + self.ball_vel * c.dt;
-        self.ball_vel = self.ball_vel * (-c.ball_friction * c.dt).exp();
+        self.ball += self.ball_vel * c.dt;
+        self.ball_vel *= (-c.ball_friction * c.dt).exp();
         if self.ball_vel.norm() < c.ball_stop_speed {
             self.ball_vel = Vec2::zeros();
         }
@@ -241,7 +241,7 @@ impl World {
                 self.ball = pose.p + n * body;
                 let vn = self.ball_vel.dot(&n);
                 if vn < 0.0 {
-                    self.ball_vel = self.ball_vel - n * (2.0 * vn);
+                    self.ball_vel -= n * (2.0 * vn);
                 }
             }
         }
