@@ -70,9 +70,8 @@ struct ProcessTime {
 /// frame of the run, to set against the floor's), its waits, the rest, and its wake-up latency.
 fn breakdown(run: &Path) -> Vec<ProcessTime> {
     // Every process that wrote a report, the sim first, the others by name.
-    let mut processes: Vec<String> = std::fs::read_dir(run.join("stats"))
-        .map(|dir| dir.filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(str::to_string)).collect())
-        .unwrap_or_default();
+    let mut processes: Vec<String> =
+        std::fs::read_dir(run.join("stats")).map(|dir| dir.filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(str::to_string)).collect()).unwrap_or_default();
     processes.sort_by_key(|p| (p != "sim", p.clone()));
     let reports: Vec<(String, rivals_node::stats::NodeReport)> = processes
         .into_iter()
@@ -229,7 +228,9 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
         let mp_steal = mp_steal.label();
         let (mp_frames, mp_fps) = sim_fps(&line);
         assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
-        println!("  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s, {floor_steal}); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s ({mp_steal}); {mp_frames} frames");
+        println!(
+            "  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s, {floor_steal}); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s ({mp_steal}); {mp_frames} frames"
+        );
         floors.push(floor_fps);
         multis.push(mp_fps);
         last_line = line;
@@ -258,8 +259,17 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
         println!(
             "  the OS's floor for this graph (rivals_benches::handoff: the six processes on launch/sim.toml's CPUs, each spinning the last round's step times and handing on by yield-polling a counter in shared memory; no bus, no samples, no node code; {model_frames} frames, {rounds} alternating rounds after the runs):"
         );
-        println!("    with the floor's step times: {mf:.0} frames/s ({:.1} empty polls a frame), ratio {:.2} to the floor: what yield hand-offs alone cost on this machine", median(&mut floor_polls), mf / f);
-        println!("    with the run's step times:   {mm:.0} frames/s ({:.1} empty polls a frame), ratio {:.2}: the steps as the processes ran them, handed on with nothing else; the run reaches {:.2} of it", median(&mut run_polls), mm / f, m / mm);
+        println!(
+            "    with the floor's step times: {mf:.0} frames/s ({:.1} empty polls a frame), ratio {:.2} to the floor: what yield hand-offs alone cost on this machine",
+            median(&mut floor_polls),
+            mf / f
+        );
+        println!(
+            "    with the run's step times:   {mm:.0} frames/s ({:.1} empty polls a frame), ratio {:.2}: the steps as the processes ran them, handed on with nothing else; the run reaches {:.2} of it",
+            median(&mut run_polls),
+            mm / f,
+            m / mm
+        );
     }
     println!("  [sim] {last_line}");
     println!("  where the time went in one process (last floor round; compute only):");

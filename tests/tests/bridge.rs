@@ -78,7 +78,8 @@ fn split_equals_one_host(tag: &str, command_delay: u32) {
     assert!(robot.1.status.success() && ws.1.status.success(), "robot:\n{}\nworkstation:\n{}", text(&robot.1), text(&ws.1));
 
     let one_id = unique_run_id("one");
-    let one = Command::new(bin("rivals")).args(["launch", &launch_file("sim.toml"), "--run-id", &one_id, "--set", &sets[0], "--set", &sets[1], "--set", &sets[2]]).current_dir(&s.path).output().unwrap();
+    let one =
+        Command::new(bin("rivals")).args(["launch", &launch_file("sim.toml"), "--run-id", &one_id, "--set", &sets[0], "--set", &sets[1], "--set", &sets[2]]).current_dir(&s.path).output().unwrap();
     assert!(one.status.success(), "{}", text(&one));
 
     let learners = digests(&ws.1);

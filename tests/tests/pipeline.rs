@@ -173,8 +173,7 @@ fn a_run_whose_learner_never_received_a_percept_fails() {
     assert!(graph.contains("fixture-follower"), "{graph}");
     let file = s.write("starved.toml", &graph);
     let id = unique_run_id("starved");
-    let out =
-        rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet", "--set", "run.mode=\"realtime\"", "--set", "run.rate_hz=200.0", "--set", "args.frames=40"]);
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id, "--quiet", "--set", "run.mode=\"realtime\"", "--set", "run.rate_hz=200.0", "--set", "args.frames=40"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("process \"interceptor\" never received a sample on its input \"percept/interceptor\""), "{stderr}");

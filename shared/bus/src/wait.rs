@@ -148,7 +148,18 @@ impl<'a> Waiter<'a> {
             let attachment = s.attachment().ok_or_else(|| BusError::new("waitset", "cannot attach a passive subscriber (it has no listener)".to_string()))?;
             guards.push(waitset.attach_notification(attachment).map_err(|e| BusError::new("waitset", format!("cannot attach: {e:?}")))?);
         }
-        Ok(Waiter { waitset, subscribers: subscribers.to_vec(), guards, ticks: None, keep_alive: None, spin: DEFAULT_SPIN, yielding: false, cadence: None, reports_notifications: false, resumed: std::cell::Cell::new(false) })
+        Ok(Waiter {
+            waitset,
+            subscribers: subscribers.to_vec(),
+            guards,
+            ticks: None,
+            keep_alive: None,
+            spin: DEFAULT_SPIN,
+            yielding: false,
+            cadence: None,
+            reports_notifications: false,
+            resumed: std::cell::Cell::new(false),
+        })
     }
 
     /// Adds a realtime clock: [`Wake::Tick`] at every `period` boundary since `epoch_ns` (the

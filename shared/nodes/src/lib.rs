@@ -12,8 +12,8 @@ pub mod motors;
 pub mod perception;
 pub mod pipeline;
 mod records;
-pub mod render;
 pub mod referee;
+pub mod render;
 pub mod replay;
 pub mod sim;
 

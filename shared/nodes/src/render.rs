@@ -42,7 +42,6 @@ pub(crate) struct Cameras {
     last: Vec<Option<(u64, (usize, usize))>>,
 }
 
-
 impl Cameras {
     /// Declares the front and omni camera outputs of `agents` (in [`Agent::ALL`] order).
     pub(crate) fn declare(ports: &mut Ports, agents: &[Agent]) -> Cameras {

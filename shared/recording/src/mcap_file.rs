@@ -317,24 +317,11 @@ impl McapFile {
             counts.u16(*ch).u64(*n);
         }
         let mut stats = Body::default();
-        stats
-            .u64(self.counts.iter().sum())
-            .u16(self.schemas.len() as u16)
-            .u32(self.channels.len() as u32)
-            .u32(0)
-            .u32(self.metadata_indexes.len() as u32)
-            .u32(self.chunks)
-            .u64(start)
-            .u64(end);
+        stats.u64(self.counts.iter().sum()).u16(self.schemas.len() as u16).u32(self.channels.len() as u32).u32(0).u32(self.metadata_indexes.len() as u32).u32(self.chunks).u64(start).u64(end);
         stats.0.extend_from_slice(&counts.0);
         let statistics = vec![stats.record(op::STATISTICS)];
-        let groups: [(u8, &[Vec<u8>]); 5] = [
-            (op::SCHEMA, &self.schemas),
-            (op::CHANNEL, &self.channels),
-            (op::STATISTICS, &statistics),
-            (op::CHUNK_INDEX, &self.chunk_indexes),
-            (op::METADATA_INDEX, &self.metadata_indexes),
-        ];
+        let groups: [(u8, &[Vec<u8>]); 5] =
+            [(op::SCHEMA, &self.schemas), (op::CHANNEL, &self.channels), (op::STATISTICS, &statistics), (op::CHUNK_INDEX, &self.chunk_indexes), (op::METADATA_INDEX, &self.metadata_indexes)];
         let mut offsets = Vec::new();
         let mut at = self.at;
         for (opcode, records) in groups {
@@ -396,7 +383,11 @@ mod tests {
                 f.metadata("mark", &meta).unwrap();
             }
         }
-        if finish { f.finish().unwrap() } else { f.flush().unwrap() }
+        if finish {
+            f.finish().unwrap()
+        } else {
+            f.flush().unwrap()
+        }
         sent
     }
 

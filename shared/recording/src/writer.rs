@@ -48,11 +48,7 @@ impl Default for Compression {
 
 impl Compression {
     /// Every choice, by the name [`Compression::from_str`] reads.
-    pub const ALL: [(&'static str, Compression); 3] = [
-        (Compression::Lz4.name(), Compression::Lz4),
-        (Compression::Zstd.name(), Compression::Zstd),
-        (Compression::None.name(), Compression::None),
-    ];
+    pub const ALL: [(&'static str, Compression); 3] = [(Compression::Lz4.name(), Compression::Lz4), (Compression::Zstd.name(), Compression::Zstd), (Compression::None.name(), Compression::None)];
 
     /// The choice's name (`lz4`, `zstd`, `none`).
     pub const fn name(self) -> &'static str {

@@ -378,7 +378,10 @@ mod tests {
         let (front, omni) = (FrontCamera::default(), OmniCamera::default());
         let classes = [Class::Ball, Class::Passer, Class::Interceptor, Class::ReceiverLeft];
         let scene_at = |t: usize| -> Vec<Seen> {
-            (0..4).map(|k| Seen { class: classes[k], local: Vec2::new(0.1 + 0.013 * (t * (k + 1)) as f64 % 3.0, 1.5 - 0.021 * (t * (k + 2)) as f64 % 3.0), size: 0.03 + 0.02 * k as f64 }).take(1 + t % 4).collect()
+            (0..4)
+                .map(|k| Seen { class: classes[k], local: Vec2::new(0.1 + 0.013 * (t * (k + 1)) as f64 % 3.0, 1.5 - 0.021 * (t * (k + 2)) as f64 % 3.0), size: 0.03 + 0.02 * k as f64 })
+                .take(1 + t % 4)
+                .collect()
         };
         let check = |w: usize, h: usize, render: &dyn Fn(&[Seen], &mut [u8]) -> Drawn| {
             let (mut before, mut now) = (vec![0u8; w * h * 3], vec![0u8; w * h * 3]);
