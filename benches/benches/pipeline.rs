@@ -18,7 +18,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rivals_benches::{Steal, handoff, helper};
+use rivals_benches::{Steal, handoff, helper, median};
 use rivals_contract::Agent;
 use rivals_node::local::StepTime;
 use rivals_nodes::Pipeline;
@@ -238,7 +238,7 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
         last_floor = floor_breakdown(&floor_times, floor_frames, floor_s);
         last_floor_times = (floor_times, floor_frames);
     }
-    let (f, m) = (median(&mut floors), median(&mut multis));
+    let (f, m) = (median(&floors), median(&multis));
     println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 1.0", m / f);
     if model_frames > 0 {
         // After the rounds, so its processes come and go apart from the runs it is set against.
@@ -253,20 +253,20 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
         }
         let fps = |v: &[handoff::Measured]| v.iter().map(handoff::Measured::frames_per_s).collect::<Vec<_>>();
         let polls = |v: &[handoff::Measured]| v.iter().map(|m| m.empty_polls_per_frame).collect::<Vec<_>>();
-        let (mut floor_fps, mut run_fps) = (fps(&with_floor), fps(&with_run));
-        let (mut floor_polls, mut run_polls) = (polls(&with_floor), polls(&with_run));
-        let (mf, mm) = (median(&mut floor_fps), median(&mut run_fps));
+        let (floor_fps, run_fps) = (fps(&with_floor), fps(&with_run));
+        let (floor_polls, run_polls) = (polls(&with_floor), polls(&with_run));
+        let (mf, mm) = (median(&floor_fps), median(&run_fps));
         println!(
             "  the OS's floor for this graph (rivals_benches::handoff: the six processes on launch/sim.toml's CPUs, each spinning the last round's step times and handing on by yield-polling a counter in shared memory; no bus, no samples, no node code; {model_frames} frames, {rounds} alternating rounds after the runs):"
         );
         println!(
             "    with the floor's step times: {mf:.0} frames/s ({:.1} empty polls a frame), ratio {:.2} to the floor: what yield hand-offs alone cost on this machine",
-            median(&mut floor_polls),
+            median(&floor_polls),
             mf / f
         );
         println!(
             "    with the run's step times:   {mm:.0} frames/s ({:.1} empty polls a frame), ratio {:.2}: the steps as the processes ran them, handed on with nothing else; the run reaches {:.2} of it",
-            median(&mut run_polls),
+            median(&run_polls),
             mm / f,
             m / mm
         );
@@ -280,11 +280,6 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
     for l in &last_breakdown {
         println!("    {}", l.line);
     }
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn main() {

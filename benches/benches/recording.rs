@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use rivals_benches::{Steal, helper};
+use rivals_benches::{Steal, helper, median};
 
 /// What one launch reported: the sim's and the logger's summary lines, the logger's CPU
 /// seconds, the run directory.
@@ -47,11 +47,6 @@ fn launch(runs: &Path, file: &str, sets: &[String]) -> Launched {
 
 fn field(line: &str, before: &str, after: &str) -> f64 {
     line.split(after).next().and_then(|s| s.rsplit(before).next()).and_then(|v| v.trim().parse().ok()).unwrap_or(0.0)
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 /// Up to `n` camera frames of one channel of a recording, decoded (header + payload).
@@ -135,9 +130,9 @@ fn writer_floor(samples: &[Small], dir: &Path) {
         "  writer CPU per message, {:.0} small-service samples of the recording ({} bytes on average): ours {:.0} ns (rounds {:.0?}), the mcap crate's writer {:.0} ns (rounds {:.0?})",
         n,
         samples.iter().map(|s| s.3.len()).sum::<usize>() / samples.len(),
-        median(a.clone()),
+        median(&a),
         a,
-        median(b.clone()),
+        median(&b),
         b
     );
 }
@@ -250,16 +245,16 @@ fn main() {
             let _ = std::fs::remove_dir_all(&run.dir);
         }
     }
-    let base_fps = median(base.clone());
+    let base_fps = median(&base);
     println!("  without the recorder:        {base_fps:.0} frames/s (median of {} runs, one before each recorded run: {base:.0?})", base.len());
     for ((label, _), runs) in cases.iter().zip(per_case) {
-        let fps = median(runs.iter().map(|r| r.0).collect());
-        let mbs = median(runs.iter().map(|r| r.1).collect());
-        let sps = median(runs.iter().map(|r| r.2).collect());
+        let fps = median(&runs.iter().map(|r| r.0).collect::<Vec<_>>());
+        let mbs = median(&runs.iter().map(|r| r.1).collect::<Vec<_>>());
+        let sps = median(&runs.iter().map(|r| r.2).collect::<Vec<_>>());
         let lost: f64 = runs.iter().map(|r| r.3).sum();
-        let cpu = median(runs.iter().map(|r| r.4).collect());
-        let disk = median(runs.iter().map(|r| r.5).collect());
-        let cost = 100.0 * (median(runs.iter().map(|r| r.6).collect()) - 1.0);
+        let cpu = median(&runs.iter().map(|r| r.4).collect::<Vec<_>>());
+        let disk = median(&runs.iter().map(|r| r.5).collect::<Vec<_>>());
+        let cost = 100.0 * (median(&runs.iter().map(|r| r.6).collect::<Vec<_>>()) - 1.0);
         let per_round: Vec<String> = runs.iter().map(|r| format!("{:+.0}", 100.0 * (r.6 - 1.0))).collect();
         let steals: Vec<String> = runs.iter().map(|r| r.7.map_or("?".to_string(), |s| format!("{s:.0}"))).collect();
         println!(

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rivals_benches::Percentiles;
+use rivals_benches::{Percentiles, median};
 use rivals_contract::PixelBox;
 use rivals_vision::segment::{Segmenter, segment};
 use rivals_vision::{Cameras, Drawn, Features, FrontCamera, OmniCamera, render_front, render_front_over, render_omni, render_omni_over, scene, state_indices};
@@ -98,16 +98,12 @@ fn sequence(cams: &Cameras, frames: usize) {
         whole.push(run(false));
         stated.push(run(true));
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     println!(
         "  segment {} consecutive frames of both cameras: whole images {:.2} us a frame (rounds {:.2?}), only where they changed {:.2} us (rounds {:.2?})",
         scenes.len(),
-        median(whole.clone()),
+        median(&whole),
         whole,
-        median(stated.clone()),
+        median(&stated),
         stated
     );
 }

@@ -5,6 +5,15 @@ pub mod handoff;
 
 use std::time::Duration;
 
+/// The median of `values` (the upper one of an even count), as the benches compare alternating
+/// rounds. Panics on no values.
+pub fn median(values: &[f64]) -> f64 {
+    assert!(!values.is_empty(), "no values");
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 /// p50 / p99 / max of a set of durations in nanoseconds.
 #[derive(Debug, Clone, Copy)]
 pub struct Percentiles {
@@ -28,12 +37,8 @@ impl Percentiles {
     /// The median of each figure over rounds (alternating rounds, compared in one run).
     pub fn median_of(rounds: &[Percentiles]) -> Percentiles {
         assert!(!rounds.is_empty(), "no rounds");
-        let median = |f: fn(&Percentiles) -> f64| {
-            let mut v: Vec<f64> = rounds.iter().map(f).collect();
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        Percentiles { p50: median(|p| p.p50), p99: median(|p| p.p99), max: median(|p| p.max) }
+        let of = |f: fn(&Percentiles) -> f64| median(&rounds.iter().map(f).collect::<Vec<_>>());
+        Percentiles { p50: of(|p| p.p50), p99: of(|p| p.p99), max: of(|p| p.max) }
     }
 
     /// `p50 / p99 / max` in microseconds.
