@@ -243,10 +243,10 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     for other in 0..3 {
         for single in 0..2 {
             if ok(2, other) && ok(single, other) {
-                passer_better.push((p(2, other) > p(single, other), format!("{} vs {}: {:.2} > {:.2}", SETS[2].0, SETS[single].0, p(2, other), p(single, other))));
+                passer_better.push((p(2, other) > p(single, other), comparison("interceptor", other, single, p(2, other), p(single, other))));
             }
             if ok(other, 2) && ok(other, single) {
-                interceptor_better.push((i(other, 2) > i(other, single), format!("{} vs {}: {:.2} > {:.2}", SETS[2].0, SETS[single].0, i(other, 2), i(other, single))));
+                interceptor_better.push((i(other, 2) > i(other, single), comparison("passer", other, single, i(other, 2), i(other, single))));
             }
         }
     }
@@ -270,9 +270,30 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     Ok(Section { title: "Table I: frozen agents with restricted module sets".into(), markdown: md })
 }
 
+/// One comparison of a claim: against `opponent`'s module set `other`, the side with both
+/// modules (rate `both`) against the same side with module set `single` (rate `one`), with the
+/// relation that holds between the two rates (not the one the claim hopes for).
+fn comparison(opponent: &str, other: usize, single: usize, both: f64, one: f64) -> String {
+    let relation = if both > one {
+        ">"
+    } else if both < one {
+        "<"
+    } else {
+        "="
+    };
+    format!("against {opponent} {}: {} {both:.2} {relation} {} {one:.2}", SETS[other].0, SETS[2].0, SETS[single].0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_comparison_names_the_opponent_and_shows_the_relation_that_holds() {
+        assert_eq!(comparison("interceptor", 0, 0, 0.36, 0.41), "against interceptor LM0: LM0+LM1 0.36 < LM0 0.41");
+        assert_eq!(comparison("passer", 1, 1, 0.23, 0.18), "against passer LM1: LM0+LM1 0.23 > LM1 0.18");
+        assert_eq!(comparison("passer", 2, 0, 0.5, 0.5), "against passer LM0+LM1: LM0+LM1 0.50 = LM0 0.50");
+    }
 
     #[test]
     fn a_module_below_the_acting_threshold_makes_its_set_degenerate() {
