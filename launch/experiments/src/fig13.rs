@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use super::data::{acting_modules, fmt_interval, mean_over, module_experiences, outcomes, pass_receivers, specialises, spread, t_interval, window_rate};
 use super::jobs::{AgentSpec, Job};
-use super::{Context, Section, check, spread_series, write_spread_csv};
+use super::{Context, Section, check, check_paired, spread_series, write_spread_csv};
 use rivals::plot::{Chart, Series, line_chart};
 
 use crate::ExperimentError;
@@ -118,9 +118,11 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let _ = writeln!(md, "\n![fig13](fig13.png)\n\nPaper's claims, checked on these numbers (means over seeds):\n");
     let avg = |f: fn(&SeedRow) -> f64| t_interval(&col(f)).0;
     let (p0, i0) = (avg(|r| r.passer_first200), avg(|r| r.interceptor_first200));
-    check(&mut md, i0 > p0, &format!("the interceptor leads at first (trials 1-{head}: interceptor {i0:.2}, passer {p0:.2})"));
+    let leads = col(|r| r.interceptor_first200 - r.passer_first200);
+    check_paired(&mut md, &format!("the interceptor leads at first (trials 1-{head}: interceptor {i0:.2}, passer {p0:.2})"), &leads, (0.0, f64::INFINITY));
     let (p, i) = (avg(|r| r.passer_last100), avg(|r| r.interceptor_last100));
-    check(&mut md, (p - i).abs() <= 0.10, &format!("both success rates end about equal, within 10 points (last 100 trials: passer {p:.2}, interceptor {i:.2})"));
+    let apart = col(|r| r.passer_last100 - r.interceptor_last100);
+    check_paired(&mut md, &format!("both success rates end about equal, within 10 points (last 100 trials: passer {p:.2}, interceptor {i:.2})"), &apart, (-0.10, 0.10));
     let max_sum = (50.min(n)..n).map(|t| curves[0][t].0 + curves[1][t].0).fold(0.0, f64::max);
     check(
         &mut md,

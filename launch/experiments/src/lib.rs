@@ -221,6 +221,50 @@ fn check(md: &mut String, holds: bool, claim: &str) {
     let _ = writeln!(md, "- {} {claim}", if holds { "**reproduced:**" } else { "**not reproduced:**" });
 }
 
+/// What the seeds say of a claim about a per-seed difference, given its 95 % t-interval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    /// The whole interval is where the claim holds.
+    Reproduced,
+    /// The whole interval is where it does not.
+    NotReproduced,
+    /// The interval reaches both: these seeds do not decide the claim.
+    Undecided,
+}
+
+impl Verdict {
+    /// The verdict on an interval `[low, high]` of a difference, for a claim that holds where
+    /// the difference lies in `[from, to]` (either end may be infinite).
+    fn of(low: f64, high: f64, (from, to): (f64, f64)) -> Verdict {
+        if low.is_nan() || high.is_nan() {
+            Verdict::Undecided
+        } else if from <= low && high <= to {
+            Verdict::Reproduced
+        } else if high < from || low > to {
+            Verdict::NotReproduced
+        } else {
+            Verdict::Undecided
+        }
+    }
+}
+
+/// Appends a claim checked on the paired per-seed `differences` (e.g. one agent's rate minus
+/// the other's in each seed), which holds where their mean lies in `holds_on`: reproduced only
+/// if the whole 95 % t-interval of the mean lies there, not reproduced only if none of it does,
+/// and otherwise stated as undecided by these seeds, so a verdict does not flip on the
+/// seed-to-seed spread.
+fn check_paired(md: &mut String, claim: &str, differences: &[f64], holds_on: (f64, f64)) -> Verdict {
+    let (mean, half) = data::t_interval(differences);
+    let verdict = Verdict::of(mean - half, mean + half, holds_on);
+    let label = match verdict {
+        Verdict::Reproduced => "**reproduced:**",
+        Verdict::NotReproduced => "**not reproduced:**",
+        Verdict::Undecided => "**undecided by these seeds:**",
+    };
+    let _ = writeln!(md, "- {label} {claim}; the paired difference over {} seeds {mean:.2} +- {half:.2}", differences.len());
+    verdict
+}
+
 /// Writes curves of (mean, min, max) per trial as CSV: `trial,<name>_mean,<name>_min,<name>_max,...`.
 fn write_spread_csv(path: &Path, names: &[String], curves: &[Vec<(f64, f64, f64)>]) -> Result<(), ExperimentError> {
     let err = |source| ExperimentError::Csv { path: path.to_path_buf(), source };
@@ -369,4 +413,36 @@ pub(crate) fn write_report(cx: &Context, args: &ExperimentArgs) -> Result<PathBu
     let path = args.out.join("report.md");
     std::fs::write(&path, report).map_err(|source| ExperimentError::Io { path: path.clone(), source })?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_paired_claim_is_decided_only_by_the_whole_interval() {
+        let within = (-0.10, 0.10);
+        assert_eq!(Verdict::of(-0.05, 0.08, within), Verdict::Reproduced);
+        assert_eq!(Verdict::of(0.15, 0.40, within), Verdict::NotReproduced);
+        assert_eq!(Verdict::of(-0.40, -0.12, within), Verdict::NotReproduced);
+        assert_eq!(Verdict::of(0.02, 0.30, within), Verdict::Undecided, "one end in, one out");
+        assert_eq!(Verdict::of(-0.20, 0.60, within), Verdict::Undecided, "the interval spans the whole band");
+        assert_eq!(Verdict::of(f64::NAN, f64::NAN, within), Verdict::Undecided, "one seed has no interval");
+        let leads = (0.0, f64::INFINITY);
+        assert_eq!(Verdict::of(0.01, 0.2, leads), Verdict::Reproduced);
+        assert_eq!(Verdict::of(-0.2, -0.05, leads), Verdict::NotReproduced);
+    }
+
+    #[test]
+    fn a_paired_claim_states_its_difference_and_the_seeds() {
+        let mut md = String::new();
+        // Differences of 0.5 and -0.5 in alternate seeds: mean 0, but far too spread to say
+        // "within 10 points".
+        let spread: Vec<f64> = (0..20).map(|k| if k % 2 == 0 { 0.5 } else { -0.5 }).collect();
+        assert_eq!(check_paired(&mut md, "equal", &spread, (-0.1, 0.1)), Verdict::Undecided);
+        assert!(md.starts_with("- **undecided by these seeds:** equal; the paired difference over 20 seeds 0.00 +- 0.2"), "{md}");
+        let mut md = String::new();
+        assert_eq!(check_paired(&mut md, "equal", &[0.02, 0.0, 0.02, 0.0], (-0.1, 0.1)), Verdict::Reproduced);
+        assert!(md.starts_with("- **reproduced:** equal; the paired difference over 4 seeds 0.01 +- 0.02"), "{md}");
+    }
 }
