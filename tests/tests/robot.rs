@@ -94,9 +94,9 @@ args = ["--topics", "command/passer,command/interceptor,motors/passer,motors/int
         for (frame, w) in &running {
             let c = commands.get(frame).unwrap_or_else(|| panic!("{agent}: wheel speeds for frame {frame} without its command"));
             let expected = drive.kinematics.inverse(c.vx as f64, c.vy as f64, c.w as f64, drive.max_wheel_speed);
-            for i in 0..wheels_n {
+            for (i, sent) in sent.iter_mut().enumerate() {
                 assert!((w.speeds[i] as f64 - expected.speeds[i]).abs() < 1e-4, "{agent} frame {frame}: wheel {i} {} vs {}", w.speeds[i], expected.speeds[i]);
-                sent[i].insert(sign(i) * to_units(w.speeds[i] as f64));
+                sent.insert(sign(i) * to_units(w.speeds[i] as f64));
             }
         }
         // What the servos received is what the driver sent (mirrored wheels turn the other way).

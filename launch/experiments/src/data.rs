@@ -30,6 +30,11 @@ impl Table {
         self.rows.len()
     }
 
+    /// True if the file has no data rows.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
     /// True if the file has a column `name`.
     pub fn has(&self, name: &str) -> bool {
         self.header.iter().any(|h| h == name)

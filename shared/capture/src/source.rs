@@ -248,13 +248,13 @@ pub enum RawSink {
     /// A directory [`DirSource`] plays.
     Dir(RawDirWriter),
     /// An MCAP file [`crate::McapSource`] plays.
-    Mcap(crate::McapRawWriter),
+    Mcap(Box<crate::McapRawWriter>),
 }
 
 impl RawSink {
     /// Creates the sink `path` names, for frames of `format`.
     pub fn create(path: &Path, format: StreamFormat) -> Result<RawSink, CaptureError> {
-        Ok(if path.extension().is_some_and(|e| e == "mcap") { RawSink::Mcap(crate::McapRawWriter::create(path, format)?) } else { RawSink::Dir(RawDirWriter::create(path, format)?) })
+        Ok(if path.extension().is_some_and(|e| e == "mcap") { RawSink::Mcap(Box::new(crate::McapRawWriter::create(path, format)?)) } else { RawSink::Dir(RawDirWriter::create(path, format)?) })
     }
 
     /// Appends one raw frame.

@@ -55,7 +55,7 @@ fn raw_frames_convert_back_to_what_the_simulator_renders() {
             let angle = (ours.features.ball_omni_angle - sims.features.ball_omni_angle).abs();
             if sims.visible & rivals_contract::VIS_BALL_OMNI != 0 {
                 ball_seen += 1;
-                assert!(angle < 0.15 || angle > std::f32::consts::TAU - 0.15, "frame {frame} {agent:?}: ball bearing {} vs {}", ours.features.ball_omni_angle, sims.features.ball_omni_angle);
+                assert!(!(0.15..=std::f32::consts::TAU - 0.15).contains(&angle), "frame {frame} {agent:?}: ball bearing {} vs {}", ours.features.ball_omni_angle, sims.features.ball_omni_angle);
             }
         }
     }

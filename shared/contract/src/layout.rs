@@ -119,6 +119,12 @@ impl Field {
         self.scalar.size() * self.count
     }
 
+    /// True if the field covers no bytes (a variable-length tail: its bytes are the rest of the
+    /// struct, not counted in [`Field::len`]).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// True for a variable-length tail.
     pub fn is_tail(&self) -> bool {
         self.count == 0

@@ -629,9 +629,12 @@ pub trait Sample: Pod + Layout + core::fmt::Debug + Send + 'static {
     }
 }
 
+/// A sample type's name, one of its fields, and the names of that field's values.
+type EnumField = (&'static str, &'static str, &'static [(u8, &'static str)]);
+
 /// The fields that hold a wire enum, by sample type and field name: one table, so schemas and
 /// decoders can name the values (`outcome=passer`, not `outcome=1`).
-const ENUM_FIELDS: &[(&str, &str, &[(u8, &str)])] = &[
+const ENUM_FIELDS: &[EnumField] = &[
     (TrialEvent::TYPE_NAME, "kind", TrialEventKind::NAMES),
     (TrialEvent::TYPE_NAME, "outcome", Outcome::NAMES),
     (CameraFrame::TYPE_NAME, "agent", Agent::NAMES),

@@ -206,6 +206,8 @@ impl Planner {
             for (si, &s) in c.states.iter().enumerate() {
                 let (p0, p1) = (c.pair_start[si] as usize, c.pair_start[si + 1] as usize);
                 let mut best = if c.has_untried[si] { self.q_init } else { f64::NEG_INFINITY };
+                // `p` indexes the compiled model's parallel arrays and `qs` alike.
+                #[allow(clippy::needless_range_loop)]
                 for p in p0..p1 {
                     let (t0, t1) = (c.term_start[p] as usize, c.term_start[p + 1] as usize);
                     let mut q = c.pair_reward[p];

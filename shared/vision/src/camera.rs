@@ -357,7 +357,9 @@ mod tests {
         };
         let fs = front.width as usize * front.height as usize * 3;
         let os = omni.size as usize * omni.size as usize * 3;
-        let mut slots: Vec<(Vec<u8>, Option<Drawn>, Vec<u8>, Option<Drawn>)> = (0..3).map(|_| (vec![7u8; fs], None, vec![9u8; os], None)).collect();
+        // A publisher's reused slot: its front image and what was drawn there, its omni likewise.
+        type Slot = (Vec<u8>, Option<Drawn>, Vec<u8>, Option<Drawn>);
+        let mut slots: Vec<Slot> = (0..3).map(|_| (vec![7u8; fs], None, vec![9u8; os], None)).collect();
         let (mut full_front, mut full_omni) = (vec![0u8; fs], vec![0u8; os]);
         for t in 0..200 {
             let seen = scene_at(t);

@@ -98,7 +98,7 @@ impl SceneConfig {
         if !(f.hfov > 0.1 && f.hfov < 3.0) {
             return Err(camera("cameras.front.hfov", "must be in (0.1, 3.0) rad".into()));
         }
-        if !(self.cameras.omni.half_radius_distance > 0.0) {
+        if self.cameras.omni.half_radius_distance.is_nan() || self.cameras.omni.half_radius_distance <= 0.0 {
             return Err(camera("cameras.omni.half_radius_distance", "must be > 0".into()));
         }
         Ok(())

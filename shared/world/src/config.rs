@@ -140,7 +140,7 @@ impl WorldConfig {
         pos(self.kick_depth, "kick_depth")?;
         pos(self.kick_half_angle, "kick_half_angle")?;
         pos(self.receiver_catch_radius, "receiver_catch_radius")?;
-        if !(self.ball_friction >= 0.0) {
+        if self.ball_friction.is_nan() || self.ball_friction < 0.0 {
             return Err(bad("ball_friction", "must be >= 0"));
         }
         if self.timeout_frames == 0 {
