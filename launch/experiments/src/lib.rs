@@ -246,6 +246,22 @@ impl Verdict {
             Verdict::Undecided
         }
     }
+
+    /// The verdict on per-seed `values` (one per seed, e.g. paired differences) for a claim that
+    /// holds where their mean lies in `holds_on`, with the mean and its 95 % t half-width.
+    fn over_seeds(values: &[f64], holds_on: (f64, f64)) -> (Verdict, f64, f64) {
+        let (mean, half) = data::t_interval(values);
+        (Verdict::of(mean - half, mean + half, holds_on), mean, half)
+    }
+
+    /// How a report states the verdict.
+    fn label(self) -> &'static str {
+        match self {
+            Verdict::Reproduced => "**reproduced:**",
+            Verdict::NotReproduced => "**not reproduced:**",
+            Verdict::Undecided => "**undecided by these seeds:**",
+        }
+    }
 }
 
 /// Appends a claim checked on the paired per-seed `differences` (e.g. one agent's rate minus
@@ -254,14 +270,8 @@ impl Verdict {
 /// and otherwise stated as undecided by these seeds, so a verdict does not flip on the
 /// seed-to-seed spread.
 fn check_paired(md: &mut String, claim: &str, differences: &[f64], holds_on: (f64, f64)) -> Verdict {
-    let (mean, half) = data::t_interval(differences);
-    let verdict = Verdict::of(mean - half, mean + half, holds_on);
-    let label = match verdict {
-        Verdict::Reproduced => "**reproduced:**",
-        Verdict::NotReproduced => "**not reproduced:**",
-        Verdict::Undecided => "**undecided by these seeds:**",
-    };
-    let _ = writeln!(md, "- {label} {claim}; the paired difference over {} seeds {mean:.2} +- {half:.2}", differences.len());
+    let (verdict, mean, half) = Verdict::over_seeds(differences, holds_on);
+    let _ = writeln!(md, "- {} {claim}; the paired difference over {} seeds {mean:.2} +- {half:.2}", verdict.label(), differences.len());
     verdict
 }
 

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use super::data::{module_experiences, outcomes, wilson};
 use super::jobs::{AgentSpec, Job, checkpoint_of};
-use super::{Context, ExperimentError, Section, check, fig13};
+use super::{Context, ExperimentError, Section, Verdict, fig13};
 
 /// Module sets of the table: label and `--use-modules` value.
 const SETS: [(&str, &str); 3] = [("LM0", "0"), ("LM1", "1"), ("LM0+LM1", "0,1")];
@@ -168,6 +168,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let dirs = cx.ws.run(&format!("table1: {} evaluation runs", jobs.len()), &jobs, &cx.bar)?;
     let mut table = [[Cell::default(); 3]; 3];
     let mut seed_rows = Vec::new();
+    let mut per_seed = PerSeed::default();
     for (dir, (seed, pi, ii, is_degenerate)) in dirs.iter().zip(&cells) {
         let mut one = Cell { runs: 1, degenerate: *is_degenerate as usize, ..Cell::default() };
         for o in outcomes(dir)? {
@@ -176,6 +177,9 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
                 "interceptor" => one.interceptor += 1,
                 _ => one.draw += 1,
             }
+        }
+        if !*is_degenerate {
+            per_seed.0.insert((*seed, *pi, *ii), [one.rate(one.passer), one.rate(one.interceptor), one.rate(one.draw)]);
         }
         let c = &mut table[*pi][*ii];
         (c.passer, c.interceptor, c.draw, c.runs, c.degenerate) = (c.passer + one.passer, c.interceptor + one.interceptor, c.draw + one.draw, c.runs + 1, c.degenerate + one.degenerate);
@@ -198,7 +202,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "After the {} trials of Fig. 13's simultaneous learning, both agents are frozen (`--eval`: no learning; a random action with probability {} instead of the greedy one, `eval_epsilon`) and restricted to a module set (`--use-modules`); {} evaluation trials per seed and cell, pooled over {} seed(s) (per-seed cells with the module experience counts in `table1_seeds.csv`). Each cell: passer / interceptor / draw rate with its Wilson 95% interval.\n",
+        "After the {} trials of Fig. 13's simultaneous learning, both agents are frozen (`--eval`: no learning; a random action with probability {} instead of the greedy one, `eval_epsilon`) and restricted to a module set (`--use-modules`); {} evaluation trials per seed and cell, pooled over {} seed(s) (per-seed cells with the module experience counts in `table1_seeds.csv`). Each cell: passer / interceptor / draw rate over the pooled trials with its Wilson 95% interval. Pooled intervals leave out how far the trained agents differ from seed to seed, so the claims below are checked on per-seed differences instead.\n",
         cx.trials, cx.eval_epsilon, cx.eval_trials, cx.seeds
     );
     let _ = writeln!(md, "| passer \\ interceptor | {} | {} | {} |\n|---|---|---|---|", SETS[0].0, SETS[1].0, SETS[2].0);
@@ -233,24 +237,23 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
         }
     }
     let _ = writeln!(md, "\nPaper's claims, checked on these numbers:\n");
-    let p = |pi: usize, ii: usize| table[pi][ii].rate(table[pi][ii].passer);
-    let i = |pi: usize, ii: usize| table[pi][ii].rate(table[pi][ii].interceptor);
-    // A cell counts when it has trials and is not degenerate in every seed.
-    let ok = |pi: usize, ii: usize| table[pi][ii].n() > 0 && table[pi][ii].degenerate < table[pi][ii].runs;
-    // The side that switches between its two modules beats the same side with one module.
+    // Each comparison is decided on the per-seed differences between its two cells (paired by
+    // seed: both agents' training is the seed's), not on the pooled counts, whose Wilson
+    // intervals leave out how far the trained agents differ from seed to seed.
     let mut passer_better = Vec::new();
     let mut interceptor_better = Vec::new();
     for other in 0..3 {
         for single in 0..2 {
-            if ok(2, other) && ok(single, other) {
-                passer_better.push((p(2, other) > p(single, other), comparison("interceptor", other, single, p(2, other), p(single, other))));
+            let passer = per_seed.differences((2, other), (single, other), PASSER);
+            if !passer.is_empty() {
+                passer_better.push(comparison("interceptor", other, single, &passer));
             }
-            if ok(other, 2) && ok(other, single) {
-                interceptor_better.push((i(other, 2) > i(other, single), comparison("passer", other, single, i(other, 2), i(other, single))));
+            let interceptor = per_seed.differences((other, 2), (other, single), INTERCEPTOR);
+            if !interceptor.is_empty() {
+                interceptor_better.push(comparison("passer", other, single, &interceptor));
             }
         }
     }
-    let summarise = |v: &[(bool, String)]| format!("{} of {} comparisons ({})", v.iter().filter(|x| x.0).count(), v.len(), v.iter().map(|x| x.1.clone()).collect::<Vec<_>>().join("; "));
     for (v, claim) in [
         (&passer_better, "a passer switching between LM0 and LM1 beats the passer with one module, against the same interceptor"),
         (&interceptor_better, "an interceptor switching between LM0 and LM1 beats the interceptor with one module, against the same passer"),
@@ -258,30 +261,78 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
         if v.is_empty() {
             let _ = writeln!(md, "- **not measurable:** {claim}: every comparison rests on cells that are missing or degenerate in every seed");
         } else {
-            check(&mut md, v.iter().all(|x| x.0), &format!("{claim}: {}", summarise(v)));
+            let count = |w: Verdict| v.iter().filter(|x| x.0 == w).count();
+            let verdict = if count(Verdict::NotReproduced) > 0 {
+                Verdict::NotReproduced
+            } else if count(Verdict::Reproduced) == v.len() {
+                Verdict::Reproduced
+            } else {
+                Verdict::Undecided
+            };
+            let details = v.iter().map(|x| x.1.clone()).collect::<Vec<_>>().join("; ");
+            let _ = writeln!(
+                md,
+                "- {} {claim}: of {} comparisons, {} hold over the whole 95 % t-interval of their paired per-seed difference, {} fail over it, {} are undecided ({details})",
+                verdict.label(),
+                v.len(),
+                count(Verdict::Reproduced),
+                count(Verdict::NotReproduced),
+                count(Verdict::Undecided)
+            );
         }
     }
-    if ok(2, 0) {
-        let c = table[2][0];
-        let (a, b, d) = (100.0 * c.rate(c.passer), 100.0 * c.rate(c.interceptor), 100.0 * c.rate(c.draw));
-        let close = (a - 59.0).abs() <= 10.0 && (b - 23.0).abs() <= 10.0 && (d - 18.0).abs() <= 10.0;
-        check(&mut md, close, &format!("passer LM0+LM1 vs interceptor LM0 within 10 points of 59 / 23 / 18 % (measured {a:.0} / {b:.0} / {d:.0} %)"));
+    let known: Vec<[f64; 3]> = per_seed.0.iter().filter(|((_, pi, ii), _)| (*pi, *ii) == (2, 0)).map(|(_, r)| *r).collect();
+    if !known.is_empty() {
+        let paper = [0.59, 0.23, 0.18];
+        let each: Vec<(Verdict, f64, f64)> = (0..3).map(|k| Verdict::over_seeds(&known.iter().map(|r| r[k]).collect::<Vec<_>>(), (paper[k] - 0.10, paper[k] + 0.10))).collect();
+        let verdict = if each.iter().any(|e| e.0 == Verdict::NotReproduced) {
+            Verdict::NotReproduced
+        } else if each.iter().all(|e| e.0 == Verdict::Reproduced) {
+            Verdict::Reproduced
+        } else {
+            Verdict::Undecided
+        };
+        let measured: Vec<String> = each.iter().map(|(_, m, h)| format!("{:.0} +- {:.0}", 100.0 * m, 100.0 * h)).collect();
+        let _ = writeln!(
+            md,
+            "- {} passer LM0+LM1 vs interceptor LM0 within 10 points of 59 / 23 / 18 % (per-seed means over {} seeds with their 95 % t-intervals: {} %)",
+            verdict.label(),
+            known.len(),
+            measured.join(" / ")
+        );
     }
     Ok(Section { title: "Table I: frozen agents with restricted module sets".into(), markdown: md })
 }
 
+/// Index of the passer's, interceptor's and draw rate in a cell's rates.
+const PASSER: usize = 0;
+const INTERCEPTOR: usize = 1;
+
+/// Each seed's rates `[passer, interceptor, draw]` by `(seed, passer set, interceptor set)`, for
+/// the cells that are not degenerate in that seed.
+#[derive(Default)]
+struct PerSeed(std::collections::BTreeMap<(u32, usize, usize), [f64; 3]>);
+
+impl PerSeed {
+    /// Per seed, rate `k` of cell `a` minus that of cell `b` (each `(passer set, interceptor
+    /// set)`), over the seeds that have both cells.
+    fn differences(&self, a: (usize, usize), b: (usize, usize), k: usize) -> Vec<f64> {
+        let seeds: std::collections::BTreeSet<u32> = self.0.keys().map(|(s, _, _)| *s).collect();
+        seeds.into_iter().filter_map(|seed| Some(self.0.get(&(seed, a.0, a.1))?[k] - self.0.get(&(seed, b.0, b.1))?[k])).collect()
+    }
+}
+
 /// One comparison of a claim: against `opponent`'s module set `other`, the side with both
-/// modules (rate `both`) against the same side with module set `single` (rate `one`), with the
-/// relation that holds between the two rates (not the one the claim hopes for).
-fn comparison(opponent: &str, other: usize, single: usize, both: f64, one: f64) -> String {
-    let relation = if both > one {
-        ">"
-    } else if both < one {
-        "<"
-    } else {
-        "="
+/// modules against the same side with module set `single`, decided on the per-seed
+/// `differences` (both modules' rate minus one module's): the verdict and how it reads.
+fn comparison(opponent: &str, other: usize, single: usize, differences: &[f64]) -> (Verdict, String) {
+    let (verdict, mean, half) = Verdict::over_seeds(differences, (0.0, f64::INFINITY));
+    let word = match verdict {
+        Verdict::Reproduced => "holds",
+        Verdict::NotReproduced => "fails",
+        Verdict::Undecided => "undecided",
     };
-    format!("against {opponent} {}: {} {both:.2} {relation} {} {one:.2}", SETS[other].0, SETS[2].0, SETS[single].0)
+    (verdict, format!("against {opponent} {}: {} minus {} {mean:+.2} +- {half:.2} over {} seeds, {word}", SETS[other].0, SETS[2].0, SETS[single].0, differences.len()))
 }
 
 #[cfg(test)]
@@ -289,10 +340,25 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_comparison_names_the_opponent_and_shows_the_relation_that_holds() {
-        assert_eq!(comparison("interceptor", 0, 0, 0.36, 0.41), "against interceptor LM0: LM0+LM1 0.36 < LM0 0.41");
-        assert_eq!(comparison("passer", 1, 1, 0.23, 0.18), "against passer LM1: LM0+LM1 0.23 > LM1 0.18");
-        assert_eq!(comparison("passer", 2, 0, 0.5, 0.5), "against passer LM0+LM1: LM0+LM1 0.50 = LM0 0.50");
+    fn a_comparison_is_decided_on_the_paired_per_seed_differences() {
+        let (v, text) = comparison("interceptor", 0, 0, &[0.10, 0.12, 0.08, 0.11]);
+        assert_eq!(v, Verdict::Reproduced);
+        assert_eq!(text, "against interceptor LM0: LM0+LM1 minus LM0 +0.10 +- 0.03 over 4 seeds, holds");
+        let (v, text) = comparison("passer", 1, 1, &[-0.3, 0.4, -0.2, 0.3]);
+        assert_eq!(v, Verdict::Undecided, "{text}");
+        assert_eq!(comparison("passer", 2, 0, &[-0.10, -0.12, -0.08, -0.11]).0, Verdict::NotReproduced);
+    }
+
+    #[test]
+    fn per_seed_differences_pair_the_cells_of_each_seed() {
+        let mut p = PerSeed::default();
+        p.0.insert((1, 2, 0), [0.5, 0.2, 0.3]);
+        p.0.insert((1, 0, 0), [0.4, 0.3, 0.3]);
+        p.0.insert((2, 2, 0), [0.6, 0.1, 0.3]);
+        // Seed 2 has no LM0 cell (degenerate there): it is left out, not paired with seed 1's.
+        let d = p.differences((2, 0), (0, 0), PASSER);
+        assert_eq!(d.len(), 1);
+        assert!((d[0] - 0.1).abs() < 1e-12);
     }
 
     #[test]
