@@ -12,7 +12,10 @@
 //! the main job's 0, then 1 and 2, where the sim draws ahead while perception and the agents are
 //! on the frames before), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30
 //! seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed before
-//! it, 10 s).
+//! it, 10 s), `REALTIME_LAYOUTS` (default: the launch file as it is; layouts separated by `|`,
+//! each a `;`-separated list of `--set` overrides, e.g.
+//! `|process.render-passer.cpus=[0];process.perception-passer.cpus=[0];process.passer.cpus=[0]`
+//! against the file's own lanes) and `REALTIME_ROUNDS` (default 1: rounds of the layouts in turn).
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -305,13 +308,25 @@ fn main() {
             println!("  floor: an idle CPU {cpu} woken at 30 Hz boundaries ({floor_ticks} ticks) is late by {}", p.us());
         }
         let frames_arg = format!("args.frames={realtime_frames}");
-        // The host's steal over the run: a vCPU the hypervisor holds back wakes late whatever
-        // the run does, so the latency figures are read against it.
-        let steal = Steal::start();
-        let (line, _, breakdown) = launch_file(&runs, "record.toml", &["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg], Some("camera/passer/omni"));
-        println!("  [sim] {line} ({})", steal.label());
-        for l in &breakdown {
-            println!("    {}", l.line);
+        let layouts_var = std::env::var("REALTIME_LAYOUTS").unwrap_or_default();
+        let layouts: Vec<Vec<&str>> = layouts_var.split('|').map(|l| l.split(';').map(str::trim).filter(|s| !s.is_empty()).collect()).collect();
+        let realtime_rounds = env_or("REALTIME_ROUNDS", 1).max(1);
+        for round in 0..realtime_rounds {
+            for layout in &layouts {
+                if layouts.len() > 1 || realtime_rounds > 1 {
+                    println!("  round {}, layout: {}", round + 1, if layout.is_empty() { "the launch file's".to_string() } else { layout.join(" ") });
+                }
+                let mut sets = vec!["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg];
+                sets.extend(layout.iter().copied());
+                // The host's steal over the run: a vCPU the hypervisor holds back wakes late
+                // whatever the run does, so the latency figures are read against it.
+                let steal = Steal::start();
+                let (line, _, breakdown) = launch_file(&runs, "record.toml", &sets, Some("camera/passer/omni"));
+                println!("  [sim] {line} ({})", steal.label());
+                for l in &breakdown {
+                    println!("    {}", l.line);
+                }
+            }
         }
         println!("  goals: 0 deadline misses over 10,000 frames, frame-to-command p99 < 1 ms");
     }
