@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use super::data::{acting_modules, blocked_sides, fmt_interval, mean_over, module_experiences, outcomes, specialises, spread, t_interval, window_rate};
 use super::jobs::{AgentSpec, Job};
-use super::{Context, Section, check, spread_series, write_spread_csv};
+use super::{Context, Section, Verdict, spread_series, write_spread_csv};
 use rivals::plot::{Chart, Series, line_chart};
 
 use crate::ExperimentError;
@@ -81,7 +81,6 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
         }
         curves.push((CONDITIONS[c].0, spread(&seeds)));
     }
-    let n = curves.iter().map(|c| c.1.len()).min().unwrap_or(0);
     let names: Vec<String> = curves.iter().map(|(label, _)| label.replace([',', ' '], "_")).collect();
     let spreads: Vec<_> = curves.iter().map(|(_, c)| c.clone()).collect();
     write_spread_csv(&cx.out().join("fig8.csv"), &names, &spreads)?;
@@ -124,18 +123,69 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
         );
     }
     rivals::results::write_csv(&cx.out().join("fig8_seeds.csv"), &seed_rows)?;
-    let _ = writeln!(md, "\n![fig8](fig8.png)\n\nPaper's claims, checked on these numbers (means over seeds):\n");
-    // A stage the run did not reach does not count against the claim.
-    let above = |a: f64, b: f64| a.is_nan() || b.is_nan() || a > b;
-    let s2 = n > 250 && above(stage(0, 1), stage(1, 1));
-    let s3 = above(stage(0, 2), stage(1, 2));
-    check(
-        &mut md,
-        s2 && s3,
-        &format!("multi-module with schedule above monolithic with schedule after trial 250 (stage 2: {:.2} vs {:.2}, stage 3: {:.2} vs {:.2})", stage(0, 1), stage(1, 1), stage(0, 2), stage(1, 2)),
-    );
+    let _ = writeln!(md, "\n![fig8](fig8.png)\n\nPaper's claims, checked on the per-seed differences between conditions (paired by seed):\n");
+    // Each claim compares conditions on the same seeds: it is decided on the per-seed
+    // differences (paired by seed) and their 95 % t-intervals. A stage the runs did not reach
+    // does not count.
+    let paired = |a: usize, b: usize, k: usize| -> Vec<f64> {
+        let value = |c: usize, seed: u32| seed_rows.iter().find(|r| r.condition == CONDITIONS[c].0 && r.seed == seed).map(STAGES[k]);
+        cx.fig8_seed_list().filter_map(|seed| Some(value(a, seed)? - value(b, seed)?)).filter(|d| !d.is_nan()).collect()
+    };
+    let mut above = Vec::new();
+    for (k, name) in [(1, "stage 2"), (2, "stage 3")] {
+        let d = paired(0, 1, k);
+        if !d.is_empty() {
+            let (v, m, h) = Verdict::over_seeds(&d, (0.0, f64::INFINITY));
+            above.push((v, format!("{name}: {:.2} vs {:.2}, paired difference {m:+.2} +- {h:.2}", stage(0, k), stage(1, k))));
+        }
+    }
+    claim(&mut md, "multi-module with schedule above monolithic with schedule after trial 250", &above);
     let overall: Vec<f64> = (0..4).map(|c| stage(c, 3)).collect();
-    let worst = overall.iter().copied().fold(f64::INFINITY, f64::min);
-    check(&mut md, overall[3] <= worst + 0.05, &format!("multi-module without schedule is the worst or close to it (its mean {:.2}, the worst {:.2})", overall[3], worst));
+    let mut worst = Vec::new();
+    for c in 0..3 {
+        let d = paired(3, c, 3);
+        if !d.is_empty() {
+            let (v, m, h) = Verdict::over_seeds(&d, (f64::NEG_INFINITY, 0.05));
+            worst.push((v, format!("against {}: {:.2} vs {:.2}, paired difference {m:+.2} +- {h:.2}", CONDITIONS[c].0, overall[3], overall[c])));
+        }
+    }
+    claim(&mut md, &format!("multi-module without schedule is the worst or close to it, within 0.05 of every other condition over all trials (its mean {:.2})", overall[3]), &worst);
     Ok(Section { title: "Fig. 8: learning under the schedule".into(), markdown: md })
+}
+
+/// Appends a claim made of several comparisons, each with its verdict: reproduced if every one
+/// holds over its whole interval, not reproduced if any fails over its whole interval,
+/// undecided by these seeds otherwise.
+fn claim(md: &mut String, claim: &str, parts: &[(Verdict, String)]) {
+    if parts.is_empty() {
+        let _ = writeln!(md, "- **not measurable:** {claim}: no seed has both conditions");
+        return;
+    }
+    let verdict = if parts.iter().any(|p| p.0 == Verdict::NotReproduced) {
+        Verdict::NotReproduced
+    } else if parts.iter().all(|p| p.0 == Verdict::Reproduced) {
+        Verdict::Reproduced
+    } else {
+        Verdict::Undecided
+    };
+    let _ = writeln!(md, "- {} {claim} ({})", verdict.label(), parts.iter().map(|p| p.1.as_str()).collect::<Vec<_>>().join("; "));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_claim_of_several_comparisons_needs_all_to_hold_and_fails_on_one() {
+        let part = |v: Verdict| (v, "x".to_string());
+        let verdict_of = |parts: &[(Verdict, String)]| {
+            let mut md = String::new();
+            claim(&mut md, "c", parts);
+            md
+        };
+        assert!(verdict_of(&[part(Verdict::Reproduced), part(Verdict::Reproduced)]).starts_with("- **reproduced:** c (x; x)"));
+        assert!(verdict_of(&[part(Verdict::Reproduced), part(Verdict::Undecided)]).starts_with("- **undecided by these seeds:** c"));
+        assert!(verdict_of(&[part(Verdict::Undecided), part(Verdict::NotReproduced)]).starts_with("- **not reproduced:** c"));
+        assert!(verdict_of(&[]).starts_with("- **not measurable:** c"));
+    }
 }
