@@ -153,21 +153,13 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     Ok(Section { title: "Fig. 8: learning under the schedule".into(), markdown: md })
 }
 
-/// Appends a claim made of several comparisons, each with its verdict: reproduced if every one
-/// holds over its whole interval, not reproduced if any fails over its whole interval,
-/// undecided by these seeds otherwise.
+/// Appends a claim made of several comparisons, each with its verdict ([`Verdict::all_of`]).
 fn claim(md: &mut String, claim: &str, parts: &[(Verdict, String)]) {
     if parts.is_empty() {
         let _ = writeln!(md, "- **not measurable:** {claim}: no seed has both conditions");
         return;
     }
-    let verdict = if parts.iter().any(|p| p.0 == Verdict::NotReproduced) {
-        Verdict::NotReproduced
-    } else if parts.iter().all(|p| p.0 == Verdict::Reproduced) {
-        Verdict::Reproduced
-    } else {
-        Verdict::Undecided
-    };
+    let verdict = Verdict::all_of(parts.iter().map(|p| p.0));
     let _ = writeln!(md, "- {} {claim} ({})", verdict.label(), parts.iter().map(|p| p.1.as_str()).collect::<Vec<_>>().join("; "));
 }
 

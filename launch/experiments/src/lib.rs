@@ -254,6 +254,20 @@ impl Verdict {
         (Verdict::of(mean - half, mean + half, holds_on), mean, half)
     }
 
+    /// The verdict on a claim made of several comparisons: not reproduced if any fails over its
+    /// whole interval, reproduced if every one holds over its whole interval, undecided
+    /// otherwise (and undecided for no comparison at all).
+    fn all_of(parts: impl IntoIterator<Item = Verdict>) -> Verdict {
+        let parts: Vec<Verdict> = parts.into_iter().collect();
+        if parts.contains(&Verdict::NotReproduced) {
+            Verdict::NotReproduced
+        } else if !parts.is_empty() && parts.iter().all(|v| *v == Verdict::Reproduced) {
+            Verdict::Reproduced
+        } else {
+            Verdict::Undecided
+        }
+    }
+
     /// How a report states the verdict.
     fn label(self) -> &'static str {
         match self {
@@ -441,6 +455,15 @@ mod tests {
         let leads = (0.0, f64::INFINITY);
         assert_eq!(Verdict::of(0.01, 0.2, leads), Verdict::Reproduced);
         assert_eq!(Verdict::of(-0.2, -0.05, leads), Verdict::NotReproduced);
+    }
+
+    #[test]
+    fn a_claim_of_several_comparisons_fails_on_one_and_holds_only_on_all() {
+        use Verdict::*;
+        assert_eq!(Verdict::all_of([Reproduced, Reproduced]), Reproduced);
+        assert_eq!(Verdict::all_of([Reproduced, Undecided]), Undecided);
+        assert_eq!(Verdict::all_of([Undecided, NotReproduced, Reproduced]), NotReproduced);
+        assert_eq!(Verdict::all_of([]), Undecided);
     }
 
     #[test]

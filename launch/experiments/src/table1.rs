@@ -262,13 +262,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
             let _ = writeln!(md, "- **not measurable:** {claim}: every comparison rests on cells that are missing or degenerate in every seed");
         } else {
             let count = |w: Verdict| v.iter().filter(|x| x.0 == w).count();
-            let verdict = if count(Verdict::NotReproduced) > 0 {
-                Verdict::NotReproduced
-            } else if count(Verdict::Reproduced) == v.len() {
-                Verdict::Reproduced
-            } else {
-                Verdict::Undecided
-            };
+            let verdict = Verdict::all_of(v.iter().map(|x| x.0));
             let details = v.iter().map(|x| x.1.clone()).collect::<Vec<_>>().join("; ");
             let _ = writeln!(
                 md,
@@ -285,13 +279,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     if !known.is_empty() {
         let paper = [0.59, 0.23, 0.18];
         let each: Vec<(Verdict, f64, f64)> = (0..3).map(|k| Verdict::over_seeds(&known.iter().map(|r| r[k]).collect::<Vec<_>>(), (paper[k] - 0.10, paper[k] + 0.10))).collect();
-        let verdict = if each.iter().any(|e| e.0 == Verdict::NotReproduced) {
-            Verdict::NotReproduced
-        } else if each.iter().all(|e| e.0 == Verdict::Reproduced) {
-            Verdict::Reproduced
-        } else {
-            Verdict::Undecided
-        };
+        let verdict = Verdict::all_of(each.iter().map(|e| e.0));
         let measured: Vec<String> = each.iter().map(|(_, m, h)| format!("{:.0} +- {:.0}", 100.0 * m, 100.0 * h)).collect();
         let _ = writeln!(
             md,
