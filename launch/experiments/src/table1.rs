@@ -292,8 +292,9 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     Ok(Section { title: "Table I: frozen agents with restricted module sets".into(), markdown: md })
 }
 
-/// Index of the passer's, interceptor's and draw rate in a cell's rates.
+/// Index of the passer's success rate in a cell's rates `[passer, interceptor, draw]`.
 const PASSER: usize = 0;
+/// Index of the interceptor's success rate in a cell's rates.
 const INTERCEPTOR: usize = 1;
 
 /// Each seed's rates `[passer, interceptor, draw]` by `(seed, passer set, interceptor set)`, for
