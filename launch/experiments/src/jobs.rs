@@ -94,9 +94,42 @@ pub struct Workspace {
     pub tag: String,
     /// Make or only read the runs.
     pub mode: Mode,
+    /// The run ids this invocation made, and those it found made before (see
+    /// [`Workspace::tally`]).
+    pub tally: std::sync::Mutex<RunTally>,
+}
+
+/// The runs of one invocation: made now, or found finished from an earlier invocation over the
+/// same directory. A run id counts once however many experiments ask for it.
+#[derive(Debug, Default)]
+pub struct RunTally {
+    made: std::collections::BTreeSet<String>,
+    reused: std::collections::BTreeSet<String>,
+}
+
+impl RunTally {
+    /// Counts `run_id` as made now (`made`) or as found made before.
+    pub fn count(&mut self, run_id: &str, made: bool) {
+        if made {
+            self.made.insert(run_id.to_string());
+        } else if !self.made.contains(run_id) {
+            self.reused.insert(run_id.to_string());
+        }
+    }
+
+    /// Runs made by this invocation and runs it found made before.
+    pub fn counts(&self) -> (usize, usize) {
+        (self.made.len(), self.reused.len())
+    }
 }
 
 impl Workspace {
+    /// Runs made by this invocation and runs it found made before, so a report can say how it
+    /// came about (an invocation that only reuses runs takes seconds, not the runs' time).
+    pub fn tally(&self) -> (usize, usize) {
+        self.tally.lock().map(|t| t.counts()).unwrap_or((0, 0))
+    }
+
     /// The run directory of a run id.
     pub fn run_dir(&self, run_id: &str) -> PathBuf {
         self.out.join("runs").join(run_id)
@@ -195,7 +228,11 @@ impl Workspace {
 
     fn run_one(&self, exe: &Path, launch_dir: &Path, job: &Job) -> Result<(), ExperimentError> {
         let file = launch_dir.join(format!("{}.toml", job.run_id));
-        if self.done_before(&file, job) {
+        let before = self.done_before(&file, job);
+        if let Ok(mut t) = self.tally.lock() {
+            t.count(&job.run_id, !before);
+        }
+        if before {
             return Ok(());
         }
         let _ = std::fs::remove_dir_all(self.run_dir(&job.run_id));
@@ -255,6 +292,16 @@ fn rivals_exe() -> Result<PathBuf, ExperimentError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_counts_once_as_made_or_as_reused() {
+        let mut t = RunTally::default();
+        t.count("a", true);
+        t.count("a", false); // asked for again later in the same invocation (Table I reuses Fig. 13's runs)
+        t.count("b", false);
+        t.count("b", false);
+        assert_eq!(t.counts(), (1, 1));
+    }
 
     #[test]
     fn resolved_checkpoint_paths_read_back_as_the_plan_writes_them() {

@@ -336,7 +336,7 @@ pub(crate) fn context(args: &ExperimentArgs, tag: String, mode: Mode) -> Result<
     let bar = ProgressBar::with_draw_target(Some(0), if visible { ProgressDrawTarget::stderr_with_hz(4) } else { ProgressDrawTarget::hidden() });
     bar.set_style(ProgressStyle::with_template("[rivals] {bar:30.cyan/blue} {pos}/{len} runs  {msg}  ({elapsed})").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
     let cx = Context {
-        ws: Workspace { out: args.out.clone(), parallel, tag, mode },
+        ws: Workspace { out: args.out.clone(), parallel, tag, mode, tally: Default::default() },
         seeds: args.seeds,
         fig8_seeds: args.fig8_seeds.unwrap_or(args.seeds).max(1),
         first_seed: args.first_seed,
@@ -413,7 +413,10 @@ pub(crate) fn write_report(cx: &Context, args: &ExperimentArgs) -> Result<PathBu
     cx.bar.finish_and_clear();
     let mut report = String::from("# Rivals: reproduction of the paper's experiments\n\n");
     let made = match cx.ws.mode {
-        Mode::Run => format!("in {:.0} s", started.elapsed().as_secs_f64()),
+        Mode::Run => {
+            let (made, reused) = cx.ws.tally();
+            format!("in {:.0} s, making {made} run(s) and reusing {reused} finished by earlier invocations over the same directory", started.elapsed().as_secs_f64())
+        }
         Mode::Report => "from the runs found in the directory (`rivals experiment report`)".to_string(),
     };
     let _ = writeln!(
