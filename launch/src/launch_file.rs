@@ -340,6 +340,25 @@ impl Plan {
         }
         counts
     }
+
+    /// The processes that record the run for it (they publish `log/ack`): lockstep sources
+    /// pace themselves on them.
+    fn recorders(&self) -> impl Iterator<Item = &ResolvedProcess> {
+        self.processes.iter().filter(|p| p.publishes.iter().any(|t| t == rivals_contract::topics::LOG_ACK.name))
+    }
+
+    /// The flow-control topic of the run's recorders (`log/ack`), if the graph has one.
+    pub fn flow_control(&self) -> Option<String> {
+        self.recorders().next().map(|_| rivals_contract::topics::LOG_ACK.name.to_string())
+    }
+
+    /// Frames a lockstep source may run ahead of the recorders' acknowledgements: what the
+    /// shortest passive queue of what they subscribe to holds, minus one
+    /// ([`rivals_contract::topics::recorder_lag`]); `None` without a recorder.
+    pub fn recorder_lag(&self) -> Option<u64> {
+        self.flow_control()?;
+        Some(rivals_contract::topics::recorder_lag(self.recorders().flat_map(|p| p.subscribes.iter().map(String::as_str))))
+    }
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
@@ -688,6 +707,33 @@ fn describe_exit(status: std::process::ExitStatus) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn plan_of(processes: &[(&str, &[&str], &[&str])]) -> Plan {
+        let processes = processes
+            .iter()
+            .map(|(name, publishes, subscribes)| ResolvedProcess {
+                spec: ProcessSpec::new(name, "x"),
+                exe: "/bin/true".into(),
+                publishes: publishes.iter().map(|s| s.to_string()).collect(),
+                subscribes: subscribes.iter().map(|s| s.to_string()).collect(),
+                declared: None,
+            })
+            .collect();
+        Plan { file: "x.toml".into(), run: RunSettings::default(), processes, resolved: LaunchFile { args: None, run: RunSettings::default(), process: Vec::new(), host: Vec::new() } }
+    }
+
+    #[test]
+    fn the_recorder_lag_is_what_the_recorders_queues_hold() {
+        use rivals_contract::topics::{SENSOR_DRAINED, SMALL_DRAINED};
+        let sim: (&str, &[&str], &[&str]) = ("sim", &["camera/passer/omni", "world/ground_truth"], &["command/passer", "log/ack"]);
+        assert_eq!((plan_of(&[sim]).flow_control(), plan_of(&[sim]).recorder_lag()), (None, None));
+        let small = plan_of(&[sim, ("logger", &["log/ack"], &["log/drain", "world/ground_truth", "command/passer"])]);
+        assert_eq!(small.flow_control().as_deref(), Some("log/ack"));
+        assert_eq!(small.recorder_lag(), Some(SMALL_DRAINED as u64 - 1));
+        // A second recorder of camera frames: the sources keep to the shorter queues.
+        let both = plan_of(&[sim, ("logger", &["log/ack"], &["world/ground_truth"]), ("frames", &["log/ack"], &["camera/passer/omni"])]);
+        assert_eq!(both.recorder_lag(), Some(SENSOR_DRAINED as u64 - 1));
+    }
 
     #[test]
     fn line_and_column_are_one_based() {

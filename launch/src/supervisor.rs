@@ -146,9 +146,9 @@ pub fn run(
             pumps: None,
         });
     }
-    // A recorder in the graph publishes `log/ack`: lockstep sources then wait for it.
-    let ack = rivals_contract::topics::LOG_ACK.name;
-    let flow_control = plan.processes.iter().any(|p| p.publishes.iter().any(|t| t == ack)).then(|| ack.to_string());
+    // A recorder in the graph publishes `log/ack`: lockstep sources then wait for it, running
+    // ahead of it by what the shortest queue of what the recorders record holds.
+    let (flow_control, recorder_lag) = (plan.flow_control(), plan.recorder_lag());
     let mode = rivals_bus::ClockMode::parse(&plan.run.mode, plan.run.rate_hz).map_err(std::io::Error::other)?;
     let settings = rivals_bus::Settings {
         run_id: ctx.run_id().to_string(),
@@ -159,6 +159,7 @@ pub fn run(
         run_dir: Some(dir.path.clone()),
         subscribers: counts,
         flow_control,
+        recorder_lag,
         spin_us: None,
         lead_us: (plan.run.lead_us > 0).then_some(plan.run.lead_us),
         recovery_every: plan.run.recovery_every,

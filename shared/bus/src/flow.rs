@@ -2,16 +2,18 @@
 //! acknowledgements (`log/ack`) so a recording loses nothing, and asks the recorder to drain
 //! (`log/drain`) once per batch of frames, so the recorder does not wake at every sample.
 //!
-//! Lockstep: the source may run [`RECORDER_LAG`] frames ahead of the newest acknowledged
-//! frame (the recorder's queues hold [`DRAINED_BUFFER`]); it asks for a drain when it is
-//! [`DRAIN_AT`] frames ahead, so a recorder that keeps up never makes it wait. Realtime: no
+//! Lockstep: the source may run a lag of frames ahead of the newest acknowledged frame: one
+//! fewer than the recorder's shortest queue holds ([`topics::recorder_lag`] of what it records,
+//! which the launcher passes as [`Settings::recorder_lag`]; 63 for a recorder of camera
+//! frames, 1023 without them). It asks for a drain when it is half the lag ahead, so a recorder
+//! that keeps up never makes it wait. Realtime: no
 //! waiting (a frame is never held back for a recorder); a drain request for every frame, sent
 //! once its barrier inputs are in (the runner), so the recorder drains while the pipeline is idle.
 
 use std::cell::Cell;
 use std::time::{Duration, Instant};
 
-use rivals_contract::topics::{self, DRAINED_BUFFER};
+use rivals_contract::topics;
 use rivals_contract::{Ack, DrainRequest};
 use rivals_node::{NodeError, Settings};
 
@@ -19,15 +21,10 @@ use crate::ports::{Bus, Publisher, Subscriber, Waitable};
 use crate::runner::RunnerError;
 use crate::wait::{RECHECK, Waiter, Wake};
 
-/// Frames a lockstep source may run ahead of a recorder's acknowledgements: one fewer than
-/// the recorder's queues hold.
-pub const RECORDER_LAG: u64 = DRAINED_BUFFER as u64 - 1;
-
-/// Frames ahead of the acknowledgements at which a lockstep source asks the recorder to drain.
-pub const DRAIN_AT: u64 = RECORDER_LAG / 2;
-
 /// The two flow-control services of a source in a run with a recorder.
 pub struct RecorderFlow {
+    /// Frames the source may run ahead of the acknowledgements.
+    lag: u64,
     acks: Subscriber<Ack>,
     drains: Publisher<DrainRequest>,
     /// The newest frame the recorder acknowledged.
@@ -41,7 +38,8 @@ impl RecorderFlow {
     pub fn open(bus: &Bus, settings: &Settings) -> Result<Option<RecorderFlow>, RunnerError> {
         match &settings.flow_control {
             Some(t) if t == topics::LOG_ACK.name => {
-                Ok(Some(RecorderFlow { acks: bus.subscriber(&topics::LOG_ACK)?, drains: bus.publisher(&topics::LOG_DRAIN)?, acked: Cell::new(None), requested_at: Cell::new(None) }))
+                let lag = settings.recorder_lag.unwrap_or(topics::SAFE_RECORDER_LAG);
+                Ok(Some(RecorderFlow { lag, acks: bus.subscriber(&topics::LOG_ACK)?, drains: bus.publisher(&topics::LOG_DRAIN)?, acked: Cell::new(None), requested_at: Cell::new(None) }))
             }
             _ => Ok(None),
         }
@@ -75,18 +73,24 @@ impl RecorderFlow {
         Ok(())
     }
 
-    /// Lockstep, before frame `next`: asks for a drain at [`DRAIN_AT`] frames ahead and waits
-    /// (asking again every [`RECHECK`]) while the recorder is [`RECORDER_LAG`] frames behind.
+    /// Frames ahead of the acknowledgements at which the source asks the recorder to drain.
+    fn drain_at(&self) -> u64 {
+        self.lag / 2
+    }
+
+    /// Lockstep, before frame `next`: asks for a drain at [`RecorderFlow::drain_at`] frames
+    /// ahead and waits (asking again every [`RECHECK`]) while the recorder is more than
+    /// its lag behind.
     pub fn before_frame(&self, next: u64, waiter: &Waiter, stall: Duration) -> Result<Wake, RunnerError> {
         let deadline = Instant::now() + stall;
         let mut asked = false;
         loop {
             self.take_acks()?;
             let ahead = self.ahead(next);
-            if ahead >= DRAIN_AT {
+            if ahead >= self.drain_at() {
                 self.request(next, asked)?;
             }
-            if ahead <= RECORDER_LAG {
+            if ahead <= self.lag {
                 return Ok(Wake::Data);
             }
             asked = true;

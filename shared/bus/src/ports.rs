@@ -12,7 +12,6 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
-use rivals_contract::topics::DRAINED_BUFFER;
 use rivals_contract::{Header, LAYOUT_VERSION, Sample, Topic, monotonic_ns};
 use rivals_node::Settings;
 
@@ -91,7 +90,7 @@ impl Bus {
             .service_builder(&name)
             .publish_subscribe::<Wire<T>>()
             .user_header::<Wire<Header>>()
-            .subscriber_max_buffer_size(topic.qos.subscriber_buffer.max(DRAINED_BUFFER))
+            .subscriber_max_buffer_size(topic.qos.drained())
             .history_size(topic.qos.history)
             .max_subscribers(topic.qos.max_subscribers)
             .max_publishers(topic.qos.max_publishers)
@@ -157,9 +156,9 @@ impl Bus {
     /// A subscriber on `topic` that is only read, never waited on, and drained in batches (a
     /// recorder's passive inputs): it has no listener, so the publisher's notification after
     /// each send is not sent to it (one system call fewer per sample for the publisher, and no
-    /// wake-up of this process), and its queue holds [`DRAINED_BUFFER`] samples.
+    /// wake-up of this process), and its queue holds [`rivals_contract::Qos::drained`] samples.
     pub fn passive_subscriber<T: Sample>(&self, topic: &Topic<T>) -> Result<Subscriber<T>, BusError> {
-        self.open_subscriber(topic, None, topic.qos.subscriber_buffer.max(DRAINED_BUFFER))
+        self.open_subscriber(topic, None, topic.qos.drained())
     }
 
     fn bell(&self, topic: &str) -> Option<Doorbell> {

@@ -25,8 +25,6 @@ use crate::ports::{Bus, Publisher, Received, Subscriber, Waitable};
 use crate::run::RunContext;
 use crate::wait::{Waiter, Wake, waitset};
 
-pub use crate::flow::{DRAIN_AT, RECORDER_LAG};
-
 /// What the runner takes from a process's command line.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunnerArgs {

@@ -23,13 +23,16 @@ pub struct Qos {
     /// Samples come only when someone acts (an operator's request, an e-stop): a run may end
     /// without one, and nobody waits for them.
     pub on_demand: bool,
+    /// Samples the queue of a subscriber that drains in batches holds (a recorder's passive
+    /// inputs, see [`Qos::drained`]).
+    pub drained_buffer: usize,
 }
 
 impl Qos {
     /// Large sensor samples: few subscribers, short queues (consumers want the latest frame).
-    pub const SENSOR: Qos = Qos { subscriber_buffer: 4, history: 0, max_subscribers: 4, max_publishers: 1, max_borrowed: 2, on_demand: false };
+    pub const SENSOR: Qos = Qos { subscriber_buffer: 4, history: 0, max_subscribers: 4, max_publishers: 1, max_borrowed: 2, on_demand: false, drained_buffer: SENSOR_DRAINED };
     /// Small per-frame state samples.
-    pub const STATE: Qos = Qos { subscriber_buffer: 16, history: 0, max_subscribers: 12, max_publishers: 1, max_borrowed: 2, on_demand: false };
+    pub const STATE: Qos = Qos { subscriber_buffer: 16, history: 0, max_subscribers: 12, max_publishers: 1, max_borrowed: 2, on_demand: false, drained_buffer: SMALL_DRAINED };
     /// Acknowledgements: small, and every recorder of a run may send its own.
     pub const ACKS: Qos = Qos { max_publishers: 4, ..Qos::STATE };
     /// Drain requests: small, and every source of a run (a robot's cameras) may send its own.
@@ -39,19 +42,53 @@ impl Qos {
     /// A state republished at every frame; a late subscriber gets the newest at once.
     pub const STATUS: Qos = Qos { history: 1, ..Qos::STATE };
     /// Rare events that must not be missed by a consumer that drains once per frame.
-    pub const EVENTS: Qos = Qos { subscriber_buffer: 64, history: 0, max_subscribers: 16, max_publishers: 1, max_borrowed: 2, on_demand: false };
+    pub const EVENTS: Qos = Qos { subscriber_buffer: 64, history: 0, max_subscribers: 16, max_publishers: 1, max_borrowed: 2, on_demand: false, drained_buffer: SMALL_DRAINED };
+
+    /// The depth of a queue drained in batches: [`Qos::drained_buffer`], at least
+    /// [`Qos::subscriber_buffer`].
+    pub const fn drained(&self) -> usize {
+        if self.drained_buffer > self.subscriber_buffer { self.drained_buffer } else { self.subscriber_buffer }
+    }
 }
 
-/// Samples the queue of a subscriber that drains in batches holds (a recorder's passive
-/// inputs): every service admits queues this deep, while a consumer that wakes at each sample
-/// keeps its [`Qos::subscriber_buffer`]. A lockstep source runs at most this many frames minus
-/// one ahead of a recorder's acknowledgements, so the recorder can wake once per batch (asked to
-/// drain at half of that). Measured, 100 lockstep trials of `launch/record.toml`, 3 alternating
-/// rounds in one build: batches of 31 frames (64-deep queues) against 7 (16-deep) recorded the
-/// small services at 15595 / 14915 / 15487 frames/s against 15120 / 14078 / 12619, every service
-/// at 8452 / 7968 / 6791 against 7348 / 7395 / 6519 (faster in 6 of 6); batches of 127 (256-deep)
-/// gained nothing over 31 (every service 7526 / 6385 / 6471 against 7758 / 6879 / 7100).
-pub const DRAINED_BUFFER: usize = 64;
+/// A recorder's passive queue of camera frames: 64 frames. A lockstep source runs at most the
+/// shortest recorded queue minus one frames ahead of a recorder's acknowledgements
+/// ([`recorder_lag`]), so the recorder can wake once per batch (asked to drain at half of that).
+/// Measured, 100 lockstep trials of `launch/record.toml`, 3 alternating rounds in one build:
+/// batches of 31 frames (64-deep queues) against 7 (16-deep) recorded the small services at
+/// 15595 / 14915 / 15487 frames/s against 15120 / 14078 / 12619, every service at
+/// 8452 / 7968 / 6791 against 7348 / 7395 / 6519 (faster in 6 of 6); with camera frames, batches
+/// of 127 (256-deep) gained nothing over 31 (every service 7526 / 6385 / 6471 against
+/// 7758 / 6879 / 7100): each frame a source draws then goes to a slot last used 256 frames ago.
+pub const SENSOR_DRAINED: usize = 64;
+
+/// A recorder's passive queue of small samples (percepts, commands, ground truth, events): a
+/// recording without camera frames drains once per 511 frames instead of 31, and the recorder
+/// wakes 16 times less often (a few hundred bytes a sample, so a few hundred kB of shared
+/// memory a service).
+pub const SMALL_DRAINED: usize = 1024;
+
+/// Frames a lockstep source may run ahead of the acknowledgements of a recorder whose passive
+/// queues are those of `recorded` (their shortest minus one); [`SAFE_RECORDER_LAG`] if it
+/// records nothing of the contract.
+pub fn recorder_lag<'a>(recorded: impl IntoIterator<Item = &'a str>) -> u64 {
+    recorded.into_iter().filter_map(find).map(|t| t.qos.drained() as u64 - 1).min().unwrap_or(SAFE_RECORDER_LAG)
+}
+
+/// The lag every recorder admits, whatever it records (the shortest passive queue of the
+/// contract minus one): what a source assumes when the launcher did not say.
+pub const SAFE_RECORDER_LAG: u64 = {
+    let mut shortest = usize::MAX;
+    let mut i = 0;
+    while i < ALL_TOPICS.len() {
+        let depth = ALL_TOPICS[i].qos.drained();
+        if depth < shortest {
+            shortest = depth;
+        }
+        i += 1;
+    }
+    shortest as u64 - 1
+};
 
 /// A typed service of the run.
 #[derive(Debug)]
@@ -252,6 +289,19 @@ mod tests {
             assert_eq!(visit(t.name, Name), Some(t.name));
         }
         assert_eq!(visit("nope", Name), None);
+    }
+
+    #[test]
+    fn a_recorder_of_camera_frames_admits_the_shortest_lag() {
+        let small = ["percept/passer", "command/passer", "world/ground_truth", "world/trial_events"];
+        assert_eq!(recorder_lag(small), SMALL_DRAINED as u64 - 1);
+        assert_eq!(recorder_lag(small.into_iter().chain(["camera/passer/omni"])), SENSOR_DRAINED as u64 - 1);
+        assert_eq!(recorder_lag(["not/a/topic"]), SAFE_RECORDER_LAG);
+        // Whatever a recorder records, the safe lag fits its queues.
+        for t in ALL_TOPICS {
+            assert!(SAFE_RECORDER_LAG <= recorder_lag([t.name]), "{}", t.name);
+            assert!(t.qos.drained() >= t.qos.subscriber_buffer, "{}", t.name);
+        }
     }
 
     #[test]

@@ -125,6 +125,10 @@ pub struct Settings {
     pub subscribers: BTreeMap<String, usize>,
     /// A recorder's flow-control topic (`log/ack`) when the graph has a recorder.
     pub flow_control: Option<String>,
+    /// Frames a lockstep source may run ahead of the recorder's acknowledgements (the launcher
+    /// derives it from what the graph's recorders record, `rivals_contract::topics::recorder_lag`;
+    /// `None`: the lag every recorder admits).
+    pub recorder_lag: Option<u64>,
     /// How long a wait polls before it blocks, µs (`None`: the bus's default).
     pub spin_us: Option<u64>,
     /// Realtime: how long before each period boundary a wait starts polling for its frame (a
@@ -172,6 +176,7 @@ impl Default for Settings {
             run_dir: None,
             subscribers: BTreeMap::new(),
             flow_control: None,
+            recorder_lag: None,
             spin_us: None,
             lead_us: None,
             recovery_every: 0,
@@ -218,6 +223,7 @@ pub const VARIABLES: &[(&str, &str)] = &[
     (Settings::RUN_DIR, "run directory"),
     (Settings::SUBSCRIBERS, "topic=count,..."),
     (Settings::FLOW_CONTROL, "recorder flow-control topic"),
+    (Settings::RECORDER_LAG, "lockstep: frames a source may run ahead of the recorder"),
     (Settings::SPIN_US, "poll before blocking, us (tuning)"),
     (Settings::LEAD_US, "realtime: poll from this long before each frame, us (tuning; unset or 0: off)"),
     (Settings::RECOVERY_EVERY, "trials between recovery states (0: off)"),
@@ -248,6 +254,8 @@ impl Settings {
     pub const SUBSCRIBERS: &'static str = "RIVALS_SUBSCRIBERS";
     /// Variable of [`Settings::flow_control`].
     pub const FLOW_CONTROL: &'static str = "RIVALS_FLOW_CONTROL";
+    /// Variable of [`Settings::recorder_lag`].
+    pub const RECORDER_LAG: &'static str = "RIVALS_RECORDER_LAG";
     /// Variable of [`Settings::spin_us`].
     pub const SPIN_US: &'static str = "RIVALS_SPIN_US";
     /// Variable of [`Settings::lead_us`].
@@ -314,6 +322,7 @@ impl Settings {
             run_dir: get(Self::RUN_DIR).filter(|v| !v.is_empty()).map(PathBuf::from),
             subscribers,
             flow_control,
+            recorder_lag: get(Self::RECORDER_LAG).map(|v| parse(Self::RECORDER_LAG, Some(v), 0, "a number of frames")).transpose()?,
             spin_us: get(Self::SPIN_US).map(|v| parse(Self::SPIN_US, Some(v), 0, "microseconds")).transpose()?,
             lead_us: get(Self::LEAD_US).map(|v| parse(Self::LEAD_US, Some(v), 0, "microseconds")).transpose()?,
             recovery_every: parse(Self::RECOVERY_EVERY, get(Self::RECOVERY_EVERY), d.recovery_every, "an unsigned integer")?,
@@ -339,6 +348,9 @@ impl Settings {
         ];
         if let Some(d) = &self.run_dir {
             env.push((Self::RUN_DIR, d.display().to_string()));
+        }
+        if let Some(lag) = self.recorder_lag {
+            env.push((Self::RECORDER_LAG, lag.to_string()));
         }
         if let Some(us) = self.spin_us {
             env.push((Self::SPIN_US, us.to_string()));
@@ -408,6 +420,7 @@ mod tests {
         let mut s = Settings { run_id: "abc".into(), process: "sim".into(), mode: ClockMode::Realtime { rate_hz: 60.0 }, seed: 9, trials: 3, ..Settings::default() };
         s.subscribers.insert("camera/passer/front".into(), 2);
         s.flow_control = Some("log/ack".into());
+        s.recorder_lag = Some(1023);
         s.run_dir = Some("/tmp/x".into());
         s.spin_us = Some(0);
         s.lead_us = Some(250);
