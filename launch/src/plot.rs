@@ -25,14 +25,17 @@ pub struct Series {
     pub label: String,
     /// `(x, y)` points.
     pub points: Vec<(f64, f64)>,
-    /// `(x, low, high)`: spread around the curve (e.g. min..max over seeds).
+    /// `(x, low, high)`: spread around the curve (e.g. min..max over seeds), drawn light.
     pub band: Vec<(f64, f64, f64)>,
+    /// `(x, low, high)`: a narrower band drawn darker over it (e.g. the 95 % interval of the
+    /// mean over seeds).
+    pub inner_band: Vec<(f64, f64, f64)>,
 }
 
 impl Series {
     /// A curve without a band.
     pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>) -> Series {
-        Series { label: label.into(), points, band: Vec::new() }
+        Series { label: label.into(), points, band: Vec::new(), inner_band: Vec::new() }
     }
 }
 
@@ -48,6 +51,8 @@ pub struct Chart<'a> {
     pub y_range: Option<(f64, f64)>,
     /// X positions of dashed vertical lines.
     pub markers: Vec<f64>,
+    /// What the bands show, written under the legend (`(light, dark)`), if any series has them.
+    pub band_legend: Option<(&'a str, &'a str)>,
 }
 
 impl Chart<'_> {
@@ -99,10 +104,16 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
     }
     for (i, s) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        if !s.band.is_empty() {
-            let upper = s.band.iter().map(|b| (b.0, b.2.clamp(y0, y1)));
-            let lower = s.band.iter().rev().map(|b| (b.0, b.1.clamp(y0, y1)));
-            c.draw_series(std::iter::once(Polygon::new(upper.chain(lower).collect::<Vec<_>>(), colour.mix(0.15).filled()))).map_err(|e| err(&e))?;
+        for (band, opacity) in [(&s.band, 0.12), (&s.inner_band, 0.35)] {
+            // A band's finite stretch only (a band point without a value, e.g. an interval of
+            // one seed, would pull the polygon to the axis).
+            let band: Vec<_> = band.iter().filter(|b| b.0.is_finite() && b.1.is_finite() && b.2.is_finite()).collect();
+            if band.is_empty() {
+                continue;
+            }
+            let upper = band.iter().map(|b| (b.0, b.2.clamp(y0, y1)));
+            let lower = band.iter().rev().map(|b| (b.0, b.1.clamp(y0, y1)));
+            c.draw_series(std::iter::once(Polygon::new(upper.chain(lower).collect::<Vec<_>>(), colour.mix(opacity).filled()))).map_err(|e| err(&e))?;
         }
         c.draw_series(LineSeries::new(clipped(&s.points, (y0, y1)), colour.stroke_width(2))).map_err(|e| err(&e))?;
     }
@@ -112,6 +123,14 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
         let y = 40 + 24 * i as i32;
         legend.draw(&PathElement::new([(6, y), (30, y)], colour.stroke_width(3))).map_err(|e| err(&e))?;
         legend.draw(&Text::new(s.label.clone(), (36, y - 8), ("sans-serif", 14))).map_err(|e| err(&e))?;
+    }
+    if let Some((light, dark)) = chart.band_legend.filter(|_| series.iter().any(|s| !s.band.is_empty() || !s.inner_band.is_empty())) {
+        let y = 40 + 24 * series.len() as i32 + 12;
+        for (k, (text, opacity)) in [(light, 0.12), (dark, 0.35)].into_iter().enumerate() {
+            let y = y + 22 * k as i32;
+            legend.draw(&Rectangle::new([(6, y - 6), (30, y + 6)], BLACK.mix(opacity).filled())).map_err(|e| err(&e))?;
+            legend.draw(&Text::new(text.to_string(), (36, y - 8), ("sans-serif", 13))).map_err(|e| err(&e))?;
+        }
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
@@ -131,7 +150,7 @@ mod tests {
     fn a_chart_with_wild_values_is_drawn() {
         let path = std::env::temp_dir().join(format!("rivals-plot-{}.png", std::process::id()));
         let series = [Series::line("LM0", vec![(0.0, 1.0), (1.0, 1e12), (2.0, f64::INFINITY), (3.0, 2.0)]), Series::line("LM1", vec![(0.0, 0.5), (3.0, 0.7)])];
-        line_chart(&path, &Chart { title: "a title", x_label: "trial", y_label: "module reliability (log g)", y_range: Some((0.0, 3.0)), markers: vec![1.5] }, &series).unwrap();
+        line_chart(&path, &Chart { title: "a title", x_label: "trial", y_label: "module reliability (log g)", y_range: Some((0.0, 3.0)), markers: vec![1.5], band_legend: None }, &series).unwrap();
         assert!(std::fs::metadata(&path).unwrap().len() > 1000);
         let _ = std::fs::remove_file(&path);
     }

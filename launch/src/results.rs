@@ -124,7 +124,7 @@ pub fn write(dir: &Path, log: &TrialLog, title: &str) -> Result<RunResults, Resu
         let series = |label: &str, y: fn(&CurveRow) -> f64| Series::line(label, curve.iter().map(|c| (c.trial as f64, y(c))).collect());
         let window = if curve.len() < WINDOW { format!("all trials so far (the window is {WINDOW}; this run has {})", curve.len()) } else { format!("the last {WINDOW} trials") };
         let caption = format!("{title}: success rates over {window}");
-        let chart = Chart { title: &caption, x_label: "trial", y_label: "success rate", y_range: Some((0.0, 1.0)), markers: Vec::new() };
+        let chart = Chart { title: &caption, x_label: "trial", y_label: "success rate", y_range: Some((0.0, 1.0)), markers: Vec::new(), band_legend: None };
         line_chart(&dir.join("learning_curve.png"), &chart, &[series("passer", |c| c.passer), series("interceptor", |c| c.interceptor), series("draw", |c| c.draw)])?;
     }
     let n = log.trials.len();

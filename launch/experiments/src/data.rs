@@ -72,16 +72,30 @@ pub fn window_rate(outcomes: &[String], what: &str, window: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Mean, min and max over seeds, per trial (curves of equal length).
-pub fn spread(curves: &[Vec<f64>]) -> Vec<(f64, f64, f64)> {
+/// One trial's values over seeds: their mean, min and max, and the half-width of the mean's
+/// 95 % t-interval (NaN with one seed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    /// Mean over seeds.
+    pub mean: f64,
+    /// Smallest value.
+    pub min: f64,
+    /// Largest value.
+    pub max: f64,
+    /// Half-width of the mean's 95 % t-interval ([`t_interval`]).
+    pub half: f64,
+}
+
+/// The [`Spread`] over seeds, per trial (curves of equal length).
+pub fn spread(curves: &[Vec<f64>]) -> Vec<Spread> {
     let n = curves.iter().map(Vec::len).min().unwrap_or(0);
     (0..n)
         .map(|k| {
             let vals: Vec<f64> = curves.iter().map(|c| c[k]).collect();
-            let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+            let (mean, half) = t_interval(&vals);
             let min = vals.iter().copied().fold(f64::INFINITY, f64::min);
             let max = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            (mean, min, max)
+            Spread { mean, min, max, half }
         })
         .collect()
 }
@@ -236,7 +250,11 @@ mod tests {
         let o: Vec<String> = ["passer", "draw", "passer", "interceptor"].iter().map(|s| s.to_string()).collect();
         assert_eq!(window_rate(&o, "passer", 2), vec![1.0, 0.5, 0.5, 0.5]);
         let s = spread(&[vec![0.0, 1.0], vec![1.0, 1.0]]);
-        assert_eq!(s, vec![(0.5, 0.0, 1.0), (1.0, 1.0, 1.0)]);
+        assert_eq!((s[0].mean, s[0].min, s[0].max), (0.5, 0.0, 1.0));
+        // Two seeds: t(1) = 12.706 times the standard error 0.5.
+        assert!((s[0].half - 12.706 * 0.5).abs() < 1e-9, "{:?}", s[0]);
+        assert_eq!(s[1], Spread { mean: 1.0, min: 1.0, max: 1.0, half: 0.0 });
+        assert!(spread(&[vec![0.3]])[0].half.is_nan(), "one seed has no interval");
         assert_eq!(mean_over(&[1.0, 2.0, 3.0], 2, 3), 2.5);
         assert!(mean_over(&[1.0], 2, 3).is_nan());
     }

@@ -62,9 +62,13 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     write_spread_csv(&cx.out().join("fig13.csv"), &kinds.map(String::from), &curves)?;
     let series: Vec<Series> = kinds.iter().zip(&curves).map(|(k, c)| spread_series(format!("{k} success").replace("draw success", "draw"), c, cx.seeds > 1)).collect();
     let title = format!("Fig. 13: simultaneous learning, rates over the last 50 trials, {} seed(s)", cx.seeds);
-    line_chart(&cx.out().join("fig13.png"), &Chart { title: &title, x_label: "trial", y_label: "rate", y_range: Some((0.0, 1.0)), markers: Vec::new() }, &series)?;
+    line_chart(
+        &cx.out().join("fig13.png"),
+        &Chart { title: &title, x_label: "trial", y_label: "rate", y_range: Some((0.0, 1.0)), markers: Vec::new(), band_legend: Some(super::SPREAD_BANDS) },
+        &series,
+    )?;
 
-    let mean = |c: usize, a: usize, b: usize| mean_over(&curves[c].iter().map(|v| v.0).collect::<Vec<_>>(), a, b);
+    let mean = |c: usize, a: usize, b: usize| mean_over(&curves[c].iter().map(|v| v.mean).collect::<Vec<_>>(), a, b);
     let tail = n.saturating_sub(99).max(1);
     let head = 200.min(n);
     // Per seed: the rates over the first 200 and the last 100 trials, and whether each agent's
@@ -123,7 +127,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     let (p, i) = (avg(|r| r.passer_last100), avg(|r| r.interceptor_last100));
     let apart = col(|r| r.passer_last100 - r.interceptor_last100);
     check_paired(&mut md, &format!("both success rates end about equal, within 10 points (last 100 trials: passer {p:.2}, interceptor {i:.2})"), &apart, (-0.10, 0.10));
-    let max_sum = (50.min(n)..n).map(|t| curves[0][t].0 + curves[1][t].0).fold(0.0, f64::max);
+    let max_sum = (50.min(n)..n).map(|t| curves[0][t].mean + curves[1][t].mean).fold(0.0, f64::max);
     check(
         &mut md,
         max_sum < 1.0 && mean(2, tail, n) > 0.0,

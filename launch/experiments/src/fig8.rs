@@ -86,7 +86,11 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
     write_spread_csv(&cx.out().join("fig8.csv"), &names, &spreads)?;
     let series: Vec<Series> = curves.iter().map(|(label, c)| spread_series(label.to_string(), c, cx.fig8_seeds > 1)).collect();
     let title = format!("Fig. 8: passer success rate (last 50 trials), {} seed(s)", cx.fig8_seeds);
-    line_chart(&cx.out().join("fig8.png"), &Chart { title: &title, x_label: "trial", y_label: "passer success rate", y_range: Some((0.0, 1.0)), markers: vec![250.0, 500.0] }, &series)?;
+    line_chart(
+        &cx.out().join("fig8.png"),
+        &Chart { title: &title, x_label: "trial", y_label: "passer success rate", y_range: Some((0.0, 1.0)), markers: vec![250.0, 500.0], band_legend: Some(super::SPREAD_BANDS) },
+        &series,
+    )?;
 
     // Per condition and stage: the per-seed stage means.
     let of = |c: usize, f: fn(&SeedRow) -> f64| seed_rows.iter().filter(|r| r.condition == CONDITIONS[c].0).map(f).collect::<Vec<f64>>();

@@ -92,6 +92,7 @@ pub fn run(cx: &Context) -> Result<Section, ExperimentError> {
             y_label: "module reliability (log g)",
             y_range: None,
             markers: markers.clone(),
+            band_legend: None,
         },
         &series,
     )?;

@@ -289,26 +289,36 @@ fn check_paired(md: &mut String, claim: &str, differences: &[f64], holds_on: (f6
     verdict
 }
 
-/// Writes curves of (mean, min, max) per trial as CSV: `trial,<name>_mean,<name>_min,<name>_max,...`.
-fn write_spread_csv(path: &Path, names: &[String], curves: &[Vec<(f64, f64, f64)>]) -> Result<(), ExperimentError> {
+/// Writes curves of [`data::Spread`] per trial as CSV:
+/// `trial,<name>_mean,<name>_min,<name>_max,<name>_ci95,...` (`_ci95`: the half-width of the
+/// mean's 95 % t-interval over seeds, empty with one seed).
+fn write_spread_csv(path: &Path, names: &[String], curves: &[Vec<data::Spread>]) -> Result<(), ExperimentError> {
     let err = |source| ExperimentError::Csv { path: path.to_path_buf(), source };
     let mut w = csv::Writer::from_path(path).map_err(err)?;
-    let header = std::iter::once("trial".to_string()).chain(names.iter().flat_map(|k| [format!("{k}_mean"), format!("{k}_min"), format!("{k}_max")]));
+    let header = std::iter::once("trial".to_string()).chain(names.iter().flat_map(|k| [format!("{k}_mean"), format!("{k}_min"), format!("{k}_max"), format!("{k}_ci95")]));
     w.write_record(header).map_err(err)?;
     let n = curves.iter().map(Vec::len).min().unwrap_or(0);
+    let value = |v: f64| if v.is_nan() { String::new() } else { format!("{v:.4}") };
     for t in 0..n {
-        let fields = curves.iter().flat_map(|c| [c[t].0, c[t].1, c[t].2]).map(|v| format!("{v:.4}"));
+        let fields = curves.iter().flat_map(|c| [c[t].mean, c[t].min, c[t].max, c[t].half]).map(value);
         w.write_record(std::iter::once((t + 1).to_string()).chain(fields)).map_err(err)?;
     }
     w.flush().map_err(|e| err(e.into()))
 }
 
-/// A plotted mean curve over trials, with its min..max band when there are several seeds.
-fn spread_series(label: String, curve: &[(f64, f64, f64)], band: bool) -> Series {
+/// What the bands of [`spread_series`] show, for the chart's legend.
+const SPREAD_BANDS: (&str, &str) = ("min..max over seeds", "95 % CI of the mean");
+
+/// A plotted mean curve over trials, with its min..max band and the 95 % interval of its mean
+/// when there are several seeds (the claims are decided on the interval; the min..max band
+/// shows how far single seeds go).
+fn spread_series(label: String, curve: &[data::Spread], band: bool) -> Series {
+    let at = |t: usize| (t + 1) as f64;
     Series {
         label,
-        points: curve.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.0)).collect(),
-        band: if band { curve.iter().enumerate().map(|(t, v)| ((t + 1) as f64, v.1, v.2)).collect() } else { Vec::new() },
+        points: curve.iter().enumerate().map(|(t, v)| (at(t), v.mean)).collect(),
+        band: if band { curve.iter().enumerate().map(|(t, v)| (at(t), v.min, v.max)).collect() } else { Vec::new() },
+        inner_band: if band { curve.iter().enumerate().map(|(t, v)| (at(t), v.mean - v.half, v.mean + v.half)).collect() } else { Vec::new() },
     }
 }
 

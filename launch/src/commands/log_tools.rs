@@ -286,7 +286,14 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
         let path = out.join("success_rates.png");
         line_chart(
             &path,
-            &Chart { title: "Success rates over the last 50 trials (fewer at the start)", x_label: "trial", y_label: "success rate", y_range: Some((0.0, 1.0)), markers: Vec::new() },
+            &Chart {
+                title: "Success rates over the last 50 trials (fewer at the start)",
+                x_label: "trial",
+                y_label: "success rate",
+                y_range: Some((0.0, 1.0)),
+                markers: Vec::new(),
+                band_legend: None,
+            },
             &series,
         )?;
         made.push(path);
@@ -299,7 +306,7 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
         let path = out.join(format!("reliability_{}.png", topic.replace('/', "_")));
         let title = format!("{topic}: reliability of each learning module while it acts");
         let x_label = if starts.is_empty() { "trial (no trial events recorded: all at 0)" } else { "trial (with the time into it)" };
-        line_chart(&path, &Chart { title: &title, x_label, y_label: "module reliability (log g)", y_range: None, markers: Vec::new() }, &series)?;
+        line_chart(&path, &Chart { title: &title, x_label, y_label: "module reliability (log g)", y_range: None, markers: Vec::new(), band_legend: None }, &series)?;
         made.push(path);
     }
     if !hops.is_empty() {
@@ -324,6 +331,7 @@ fn plot(file: &Path, out: &Path) -> anyhow::Result<ExitCode> {
                 y_label: "latency (microseconds)",
                 y_range: None,
                 markers: Vec::new(),
+                band_legend: None,
             },
             &series,
         )?;
