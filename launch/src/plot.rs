@@ -104,7 +104,7 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
     }
     for (i, s) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        for (band, opacity) in [(&s.band, 0.12), (&s.inner_band, 0.35)] {
+        for (band, opacity) in [(&s.band, 0.07), (&s.inner_band, 0.35)] {
             // A band's finite stretch only (a band point without a value, e.g. an interval of
             // one seed, would pull the polygon to the axis).
             let band: Vec<_> = band.iter().filter(|b| b.0.is_finite() && b.1.is_finite() && b.2.is_finite()).collect();
@@ -126,7 +126,7 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
     }
     if let Some((light, dark)) = chart.band_legend.filter(|_| series.iter().any(|s| !s.band.is_empty() || !s.inner_band.is_empty())) {
         let y = 40 + 24 * series.len() as i32 + 12;
-        for (k, (text, opacity)) in [(light, 0.12), (dark, 0.35)].into_iter().enumerate() {
+        for (k, (text, opacity)) in [(light, 0.07), (dark, 0.35)].into_iter().enumerate() {
             let y = y + 22 * k as i32;
             legend.draw(&Rectangle::new([(6, y - 6), (30, y + 6)], BLACK.mix(opacity).filled())).map_err(|e| err(&e))?;
             legend.draw(&Text::new(text.to_string(), (36, y - 8), ("sans-serif", 13))).map_err(|e| err(&e))?;
