@@ -65,7 +65,7 @@ impl Chart<'_> {
 const COLOURS: [RGBColor; 6] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14), RGBColor(127, 127, 127)];
 
 /// Width of the legend column right of the plot: the legend never covers data.
-const LEGEND_WIDTH: u32 = 190;
+const LEGEND_WIDTH: u32 = 230;
 
 /// The finite points of `points`, with y clamped into `y0..=y1` (plotters does not clip lines,
 /// so a point outside the range would be drawn across the title or the axes).
