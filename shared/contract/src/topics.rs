@@ -75,20 +75,27 @@ pub fn recorder_lag<'a>(recorded: impl IntoIterator<Item = &'a str>) -> u64 {
     recorded.into_iter().filter_map(find).map(|t| t.qos.drained() as u64 - 1).min().unwrap_or(SAFE_RECORDER_LAG)
 }
 
-/// The lag every recorder admits, whatever it records (the shortest passive queue of the
-/// contract minus one): what a source assumes when the launcher did not say.
-pub const SAFE_RECORDER_LAG: u64 = {
-    let mut shortest = usize::MAX;
+/// The shortest (`longest == false`) or longest passive queue of the contract.
+const fn drained_extreme(longest: bool) -> usize {
+    let mut found = if longest { 0 } else { usize::MAX };
     let mut i = 0;
     while i < ALL_TOPICS.len() {
         let depth = ALL_TOPICS[i].qos.drained();
-        if depth < shortest {
-            shortest = depth;
+        if (longest && depth > found) || (!longest && depth < found) {
+            found = depth;
         }
         i += 1;
     }
-    shortest as u64 - 1
-};
+    found
+}
+
+/// The lag every recorder admits, whatever it records (the shortest passive queue of the
+/// contract minus one): what a source assumes when the launcher did not say.
+pub const SAFE_RECORDER_LAG: u64 = drained_extreme(false) as u64 - 1;
+
+/// The largest lag any recorder admits (the longest passive queue of the contract minus one):
+/// a larger one is not a lag of this contract.
+pub const MAX_RECORDER_LAG: u64 = drained_extreme(true) as u64 - 1;
 
 /// A typed service of the run.
 #[derive(Debug)]
@@ -299,7 +306,7 @@ mod tests {
         assert_eq!(recorder_lag(["not/a/topic"]), SAFE_RECORDER_LAG);
         // Whatever a recorder records, the safe lag fits its queues.
         for t in ALL_TOPICS {
-            assert!(SAFE_RECORDER_LAG <= recorder_lag([t.name]), "{}", t.name);
+            assert!(SAFE_RECORDER_LAG <= recorder_lag([t.name]) && recorder_lag([t.name]) <= MAX_RECORDER_LAG, "{}", t.name);
             assert!(t.qos.drained() >= t.qos.subscriber_buffer, "{}", t.name);
         }
     }

@@ -308,6 +308,15 @@ impl Settings {
         if !process.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') || process.len() > 64 {
             return Err(SettingsError::Invalid { var: Self::PROCESS, value: process, reason: "use letters, digits, '-' and '_' (at most 64)".into() });
         }
+        // A lag longer than the recorder's queues would lose samples: only the contract's lags.
+        let recorder_lag = get(Self::RECORDER_LAG).map(|v| parse(Self::RECORDER_LAG, Some(v), 0u64, "a number of frames")).transpose()?;
+        if let Some(lag) = recorder_lag.filter(|&l| l == 0 || l > rivals_contract::topics::MAX_RECORDER_LAG) {
+            return Err(SettingsError::Invalid {
+                var: Self::RECORDER_LAG,
+                value: lag.to_string(),
+                reason: format!("expected 1 to {} frames (a recorder's longest queue minus one)", rivals_contract::topics::MAX_RECORDER_LAG),
+            });
+        }
         let command_delay: u32 = parse(Self::COMMAND_DELAY, get(Self::COMMAND_DELAY), 0, "a number of frames")?;
         if let Err(e) = check_command_delay(command_delay, &mode) {
             return Err(SettingsError::Invalid { var: Self::COMMAND_DELAY, value: command_delay.to_string(), reason: e.to_string() });
@@ -322,7 +331,7 @@ impl Settings {
             run_dir: get(Self::RUN_DIR).filter(|v| !v.is_empty()).map(PathBuf::from),
             subscribers,
             flow_control,
-            recorder_lag: get(Self::RECORDER_LAG).map(|v| parse(Self::RECORDER_LAG, Some(v), 0, "a number of frames")).transpose()?,
+            recorder_lag,
             spin_us: get(Self::SPIN_US).map(|v| parse(Self::SPIN_US, Some(v), 0, "microseconds")).transpose()?,
             lead_us: get(Self::LEAD_US).map(|v| parse(Self::LEAD_US, Some(v), 0, "microseconds")).transpose()?,
             recovery_every: parse(Self::RECOVERY_EVERY, get(Self::RECOVERY_EVERY), d.recovery_every, "an unsigned integer")?,
@@ -456,6 +465,12 @@ mod tests {
         assert!(read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_FLOW_CONTROL", "log/nack")]).is_err());
         let e = read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_SPIN_US", "-5")]).unwrap_err().to_string();
         assert!(e.contains("RIVALS_SPIN_US") && e.contains("-5"), "{e}");
+        // A lag the recorders' queues cannot hold, or none at all, is refused by name.
+        for lag in ["0", "5000"] {
+            let e = read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_RECORDER_LAG", lag)]).unwrap_err().to_string();
+            assert!(e.contains("RIVALS_RECORDER_LAG") && e.contains(lag) && e.contains(&rivals_contract::topics::MAX_RECORDER_LAG.to_string()), "{e}");
+        }
+        assert_eq!(read(&[("RIVALS_RUN_ID", "a"), ("RIVALS_RECORDER_LAG", "63")]).unwrap().recorder_lag, Some(63));
     }
 
     #[test]
