@@ -429,7 +429,7 @@ mod tests {
         let mut s = Settings { run_id: "abc".into(), process: "sim".into(), mode: ClockMode::Realtime { rate_hz: 60.0 }, seed: 9, trials: 3, ..Settings::default() };
         s.subscribers.insert("camera/passer/front".into(), 2);
         s.flow_control = Some("log/ack".into());
-        s.recorder_lag = Some(1023);
+        s.recorder_lag = Some(rivals_contract::topics::MAX_RECORDER_LAG);
         s.run_dir = Some("/tmp/x".into());
         s.spin_us = Some(0);
         s.lead_us = Some(250);
