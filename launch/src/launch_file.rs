@@ -704,28 +704,37 @@ fn describe_exit(status: std::process::ExitStatus) -> String {
     }
 }
 
+/// Plans built in memory, for the tests of the modules that read them.
+#[cfg(test)]
+pub(crate) mod test_plans {
+    use super::*;
+
+    /// A process of `publishes` and `subscribes` (its exe `/bin/true`).
+    pub fn process(name: &str, publishes: &[&str], subscribes: &[&str]) -> ResolvedProcess {
+        ResolvedProcess {
+            spec: ProcessSpec::new(name, "x"),
+            exe: "/bin/true".into(),
+            publishes: publishes.iter().map(|s| s.to_string()).collect(),
+            subscribes: subscribes.iter().map(|s| s.to_string()).collect(),
+            declared: None,
+        }
+    }
+
+    /// A plan of `processes` from `file`, with default run settings.
+    pub fn plan(file: &str, processes: Vec<ResolvedProcess>) -> Plan {
+        Plan { file: file.into(), run: RunSettings::default(), processes, resolved: LaunchFile { args: None, run: RunSettings::default(), process: Vec::new(), host: Vec::new() } }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn plan_of(processes: &[(&str, &[&str], &[&str])]) -> Plan {
-        let processes = processes
-            .iter()
-            .map(|(name, publishes, subscribes)| ResolvedProcess {
-                spec: ProcessSpec::new(name, "x"),
-                exe: "/bin/true".into(),
-                publishes: publishes.iter().map(|s| s.to_string()).collect(),
-                subscribes: subscribes.iter().map(|s| s.to_string()).collect(),
-                declared: None,
-            })
-            .collect();
-        Plan { file: "x.toml".into(), run: RunSettings::default(), processes, resolved: LaunchFile { args: None, run: RunSettings::default(), process: Vec::new(), host: Vec::new() } }
-    }
 
     #[test]
     fn the_recorder_lag_is_what_the_recorders_queues_hold() {
         use rivals_contract::topics::{SENSOR_DRAINED, SMALL_DRAINED};
         let sim: (&str, &[&str], &[&str]) = ("sim", &["camera/passer/omni", "world/ground_truth"], &["command/passer", "log/ack"]);
+        let plan_of = |ps: &[(&str, &[&str], &[&str])]| test_plans::plan("x.toml", ps.iter().map(|(n, p, s)| test_plans::process(n, p, s)).collect());
         assert_eq!((plan_of(&[sim]).flow_control(), plan_of(&[sim]).recorder_lag()), (None, None));
         let small = plan_of(&[sim, ("logger", &["log/ack"], &["log/drain", "world/ground_truth", "command/passer"])]);
         assert_eq!(small.flow_control().as_deref(), Some("log/ack"));

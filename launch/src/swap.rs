@@ -139,21 +139,7 @@ pub fn compare(first: &Plan, second: &Plan, processes: Option<&[String]>) -> Vec
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::launch_file::{LaunchFile, ProcessSpec, RunSettings};
-
-    fn process(name: &str, publishes: &[&str], subscribes: &[&str]) -> ResolvedProcess {
-        ResolvedProcess {
-            spec: ProcessSpec::new(name, "x"),
-            exe: "/bin/true".into(),
-            publishes: publishes.iter().map(|s| s.to_string()).collect(),
-            subscribes: subscribes.iter().map(|s| s.to_string()).collect(),
-            declared: None,
-        }
-    }
-
-    fn plan(file: &str, processes: Vec<ResolvedProcess>) -> Plan {
-        Plan { file: file.into(), run: RunSettings::default(), processes, resolved: LaunchFile { args: None, run: RunSettings::default(), process: Vec::new(), host: Vec::new() } }
-    }
+    use crate::launch_file::test_plans::{plan, process};
 
     fn sim() -> Plan {
         plan(
