@@ -356,7 +356,7 @@ impl Plan {
     /// shortest passive queue of what they subscribe to holds, minus one
     /// ([`rivals_contract::topics::recorder_lag`]); `None` without a recorder.
     pub fn recorder_lag(&self) -> Option<u64> {
-        self.flow_control()?;
+        self.recorders().next()?;
         Some(rivals_contract::topics::recorder_lag(self.recorders().flat_map(|p| p.subscribes.iter().map(String::as_str))))
     }
 }
