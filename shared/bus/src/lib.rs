@@ -21,6 +21,7 @@ pub mod health;
 mod ports;
 mod run;
 pub mod runner;
+mod stop;
 mod wait;
 mod wakeup;
 
@@ -30,6 +31,7 @@ pub use ports::{Attachment, Bus, CONNECT_TIMEOUT, Publisher, Received, Subscribe
 pub use rivals_node::{ClockMode, Settings};
 pub use run::{DEFAULT_IPC_BASE, ENV_IPC_BASE, OWNER_FILE, RUN_DIR_FILE, RunContext, RunError, RunGuard, clean_stale_runs, live_runs, process_alive};
 pub use runner::{RunnerArgs, run};
+pub use stop::{catch_stop_signals, stop_requested};
 pub use wait::{DEFAULT_SPIN, LOCKSTEP_SPIN, Waiter, Wake, waitset};
 pub use wakeup::Wakeup;
 

@@ -54,7 +54,9 @@ pub struct Bus {
 
 impl Bus {
     /// Joins the run `ctx` as a node named `name`. SIGINT / SIGTERM are caught by iceoryx2 and
-    /// reported by every wait as [`crate::Wake::Stop`].
+    /// reported by every wait as [`crate::Wake::Stop`], from the first blocking wait on or from
+    /// [`crate::catch_stop_signals`] (the node runner calls it; joining does not, so a tool whose
+    /// process handles signals itself keeps its handlers).
     pub fn join(ctx: &RunContext, name: &str) -> Result<Bus, BusError> {
         let config = ctx.iceoryx_config();
         let node_name = NodeName::new(name).map_err(|e| BusError::new(name, format!("invalid node name: {e:?}")))?;
@@ -195,7 +197,8 @@ impl Bus {
         let start = Instant::now();
         while count() < want {
             crate::health::beat();
-            if self.node.wait(Duration::from_millis(1)).is_err() {
+            if crate::stop::stop_seen() || self.node.wait(Duration::from_millis(1)).is_err() {
+                crate::stop::note_stop_request();
                 return Err(BusError::stopped(topic));
             }
             if start.elapsed() > CONNECT_TIMEOUT {

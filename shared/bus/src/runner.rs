@@ -158,6 +158,7 @@ pub fn run_node<N: Node>(node: &mut N, args: &RunnerArgs) -> Result<(), RunnerEr
     if !(args.stall_timeout_s.is_finite() && args.stall_timeout_s > 0.0) {
         return Err(NodeError::logic(format!("--stall-timeout-s {}: must be a positive number of seconds", args.stall_timeout_s)).into());
     }
+    crate::catch_stop_signals();
     let ctx = RunContext::new(&settings.run_id)?;
     let name = if settings.process.is_empty() { node.name().to_string() } else { settings.process.clone() };
     let mut bus = Bus::join(&ctx, &name)?;

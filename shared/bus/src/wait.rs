@@ -285,6 +285,9 @@ impl<'a> Waiter<'a> {
     /// arrives; data already queued returns at once. A waiter with a clock waits for its next
     /// tick instead of data; a boundary that passed before the wait began is skipped ([`Ticks`]).
     pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
+        if crate::stop::stop_seen() {
+            return Ok(Wake::Stop);
+        }
         let clocked = self.ticks.is_some();
         if !clocked && self.any_ready() {
             return Ok(Wake::Data);
@@ -335,7 +338,10 @@ impl<'a> Waiter<'a> {
             );
             self.drain_listeners();
             match result {
-                Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => return Ok(Wake::Stop),
+                Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
+                    crate::stop::note_stop_request();
+                    return Ok(Wake::Stop);
+                }
                 Ok(_) => {}
                 Err(e) => return Err(BusError::new("waitset", format!("wait failed: {e:?}"))),
             }

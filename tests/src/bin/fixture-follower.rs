@@ -54,6 +54,7 @@ fn run(args: &Args) -> Result<(), rivals_bus::BusError> {
     let seed: u64 = std::env::var("RIVALS_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
     let name = std::env::var("RIVALS_PROCESS_NAME").unwrap_or_else(|_| "follower".into());
     let bus = Bus::join(&ctx, &name)?;
+    rivals_bus::catch_stop_signals();
     // Beat like every runner-based process, so the launcher's health check watches it.
     if let Some(dir) = std::env::var_os("RIVALS_RUN_DIR") {
         let heartbeat = rivals_bus::health::Heartbeat::create(&rivals_bus::health::path(std::path::Path::new(&dir), &name)).map_err(|e| rivals_bus::BusError::new("health", e.to_string()))?;

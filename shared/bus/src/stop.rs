@@ -1,0 +1,74 @@
+//! SIGINT / SIGTERM as a stop request. iceoryx2 catches both, but it installs its handlers at a
+//! process's first blocking wait, and it reports a caught signal to one wait only. Until that
+//! first wait a SIGTERM kills the process with nothing cleaned up, and a process that finds
+//! data queued at every wait never blocks (seen: a test follower that got its first sample
+//! before it ever waited died of the launcher's SIGTERM, while it should have ignored it).
+//! [`catch_stop_signals`] installs the handlers at once, and the request is latched here, so
+//! every later wait reports it.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use iceoryx2_bb_posix::signal::SignalHandler;
+
+/// Set once a stop signal was seen by any wait of this process.
+static REQUESTED: AtomicBool = AtomicBool::new(false);
+
+/// Installs iceoryx2's SIGINT / SIGTERM handlers now (the node runner does this before it
+/// starts a node; a process that joins a bus without the runner calls it itself). From then
+/// on a stop signal does not kill the process: its next wait returns [`crate::Wake::Stop`].
+pub fn catch_stop_signals() {
+    stop_requested();
+}
+
+/// True once SIGINT or SIGTERM arrived (asks iceoryx2's handler, which reports a signal once,
+/// and remembers the answer).
+pub fn stop_requested() -> bool {
+    if REQUESTED.load(Ordering::Relaxed) {
+        return true;
+    }
+    let requested = SignalHandler::termination_requested();
+    if requested {
+        note_stop_request();
+    }
+    requested
+}
+
+/// True if a stop request was already seen (no call into iceoryx2: for the fast paths).
+pub(crate) fn stop_seen() -> bool {
+    REQUESTED.load(Ordering::Relaxed)
+}
+
+/// Remembers a stop request a wait reported.
+pub(crate) fn note_stop_request() {
+    REQUESTED.store(true, Ordering::Relaxed);
+}
+
+#[cfg(test)]
+mod tests {
+    use std::process::Command;
+    use std::time::Duration;
+
+    const CHILD: &str = "RIVALS_STOP_SIGNAL_CHILD";
+    const NAME: &str = "stop::tests::a_sigterm_before_any_wait_is_caught_and_every_later_wait_reports_it";
+
+    /// Runs in a child process (the latch is process-wide): without the handlers installed
+    /// up front the SIGTERM it sends itself would kill it.
+    #[test]
+    fn a_sigterm_before_any_wait_is_caught_and_every_later_wait_reports_it() {
+        if std::env::var_os(CHILD).is_some() {
+            super::catch_stop_signals();
+            // SAFETY: raise(3) on this process.
+            unsafe { libc::raise(libc::SIGTERM) };
+            let ws = crate::waitset().unwrap();
+            let waiter = crate::Waiter::new(&ws, &[]).unwrap();
+            let wakes: Vec<crate::Wake> = (0..2).map(|_| waiter.wait(Duration::from_secs(5)).unwrap()).collect();
+            println!("alive after SIGTERM; waits: {wakes:?}; requested: {}", super::stop_requested());
+            return;
+        }
+        let exe = std::env::current_exe().unwrap();
+        let out = Command::new(exe).args(["--exact", NAME, "--nocapture", "--test-threads", "1"]).env(CHILD, "1").output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "the child died: {:?}\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains("alive after SIGTERM; waits: [Stop, Stop]; requested: true"), "{stdout}");
+    }
+}
