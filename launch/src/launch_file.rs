@@ -211,8 +211,8 @@ pub struct ProcessSpec {
     #[serde(default)]
     pub ends_run: bool,
     /// Stop this process after every other one when the run ends (processes are otherwise
-    /// stopped in reverse start order): a hardware stand-in such as a servo-bus emulator, which
-    /// the drivers talk to until they have stopped.
+    /// stopped in reverse start order, the run's recorders after the rest): a hardware stand-in
+    /// such as a servo-bus emulator, which the drivers talk to until they have stopped.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub stop_last: bool,
     /// CPUs to pin the process to (empty: wherever the kernel puts it). CPUs the machine or
@@ -314,6 +314,13 @@ impl ResolvedProcess {
         let declared = self.declared.as_ref().and_then(|d| d.inputs.iter().chain(&d.outputs).find(|p| p.topic == topic).map(|p| p.type_name.clone()));
         declared.or_else(|| rivals_contract::topics::find(topic).map(|t| t.type_name.to_string()))
     }
+
+    /// True for a recorder the run planned for (it publishes the flow control, `log/ack`):
+    /// lockstep sources pace themselves on it, and the launcher stops it after every other
+    /// process, so it records what they publish until they end.
+    pub fn records_the_run(&self) -> bool {
+        self.publishes.iter().any(|t| t == rivals_contract::topics::LOG_ACK.name)
+    }
 }
 
 /// A launch file that passed every check.
@@ -341,10 +348,9 @@ impl Plan {
         counts
     }
 
-    /// The processes that record the run for it (they publish `log/ack`): lockstep sources
-    /// pace themselves on them.
+    /// The processes that record the run for it ([`ResolvedProcess::records_the_run`]).
     fn recorders(&self) -> impl Iterator<Item = &ResolvedProcess> {
-        self.processes.iter().filter(|p| p.publishes.iter().any(|t| t == rivals_contract::topics::LOG_ACK.name))
+        self.processes.iter().filter(|p| p.records_the_run())
     }
 
     /// The flow-control topic of the run's recorders (`log/ack`), if the graph has one.

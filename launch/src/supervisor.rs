@@ -197,6 +197,20 @@ pub fn run(
             outcome = Some(RunOutcome::Failed(f));
             break;
         }
+        // The run's recorders record until every other process has ended, then they are
+        // stopped (and take what is still queued): so they hold all the others published.
+        if slots.iter().all(|s| s.proc.records_the_run() || matches!(s.state, State::Done(_))) {
+            for slot in slots.iter_mut().filter(|s| s.proc.records_the_run()) {
+                let mut interrupted = None;
+                stop(slot, &rx, stop_timeout, &mut interrupted);
+                if let Some(s) = interrupted {
+                    outcome = Some(RunOutcome::Interrupted(s));
+                }
+            }
+        }
+        if outcome.is_some() {
+            break;
+        }
         if slots.iter().all(|s| matches!(s.state, State::Done(_))) {
             outcome = Some(RunOutcome::Succeeded);
             break;
@@ -528,11 +542,23 @@ fn last_lines(log: &std::path::Path, n: usize) -> String {
     if tail.is_empty() { String::new() } else { format!("; its last lines:\n    {}", tail.join("\n    ")) }
 }
 
-/// Stops every running child in reverse start order: SIGTERM, wait up to `timeout`, SIGKILL.
+/// When a process is stopped at the end of a run: the others first, then the recorders (they
+/// record what the others publish until these end: a motor driver's zeroing, say), then the
+/// `stop_last` ones (hardware stand-ins the others talk to until they have stopped).
+fn stop_rank(p: &ResolvedProcess) -> u8 {
+    match (p.spec.stop_last, p.records_the_run()) {
+        (true, _) => 2,
+        (false, true) => 1,
+        (false, false) => 0,
+    }
+}
+
+/// Stops every running child by [`stop_rank`], each rank in reverse start order: SIGTERM, wait
+/// up to `timeout`, SIGKILL.
 fn teardown(slots: &mut [Slot], rx: &Receiver<i32>, timeout: Duration) -> Option<i32> {
     let mut interrupted = None;
-    for last in [false, true] {
-        for slot in slots.iter_mut().rev().filter(|s| s.proc.spec.stop_last == last) {
+    for rank in 0..=2 {
+        for slot in slots.iter_mut().rev().filter(|s| stop_rank(&s.proc) == rank) {
             stop(slot, rx, timeout, &mut interrupted);
         }
     }

@@ -99,6 +99,11 @@ args = ["--topics", "command/passer,command/interceptor,motors/passer,motors/int
                 sent.insert(sign(i) * to_units(w.speeds[i] as f64));
             }
         }
+        // The recorder records until the drivers have stopped (the launcher stops it after
+        // them): the last wheel speeds on record are the driver's zeroing at its stop.
+        let (_, last) = wheels.last().unwrap_or_else(|| panic!("{agent}: no wheel speeds"));
+        assert_eq!(last.state, u8::from(DriveState::Stopped), "{agent}: the last wheel speeds recorded are the shutdown's");
+        assert!(last.speeds.iter().all(|&v| v == 0.0), "{agent}: the shutdown zeroed the wheels: {:?}", last.speeds);
         // What the servos received is what the driver sent (mirrored wheels turn the other way).
         let servo_log = read_log(&run_dir.join(format!("servos-{agent}.csv"))).unwrap();
         for (i, &id) in drive.dynamixel.ids.iter().enumerate() {

@@ -93,6 +93,11 @@ pub struct LoggerNode {
     total: u64,
     acked: Option<u64>,
     run_ended: bool,
+    /// A recorder the launcher planned for (the run has flow control) records until it is
+    /// stopped, which the launcher does once every other process has ended: what they publish
+    /// after the run's end (the last frame's commands, a motor driver's zeroing) is recorded.
+    /// Any other recorder ends with the run's end event.
+    until_stopped: bool,
     boundaries: Option<Boundaries>,
     /// Boundaries seen on the trial events (trial, first frame after it), not yet durable.
     pending: Vec<LoggerState>,
@@ -156,6 +161,7 @@ impl LoggerNode {
             total: 0,
             acked: None,
             run_ended: false,
+            until_stopped: false,
             boundaries: None,
             pending: Vec::new(),
         })
@@ -302,6 +308,7 @@ impl Node for LoggerNode {
         }
         self.writer = Some(writer);
         self.run_id = settings.run_id.clone();
+        self.until_stopped = !self.options.attach && settings.flow_control.is_some();
         // A recorder the run planned for (not one attached to a running run) keeps boundaries.
         if !self.options.attach {
             self.boundaries = Boundaries::of(settings, self.name(), STATE_MAGIC, STATE_VERSION);
@@ -330,7 +337,7 @@ impl Node for LoggerNode {
         if !self.pending.is_empty() {
             self.settle_boundaries(self.newest_frame())?;
         }
-        Ok(if self.run_ended { Flow::Finished } else { Flow::Continue })
+        Ok(if self.run_ended && !self.until_stopped { Flow::Finished } else { Flow::Continue })
     }
 
     fn stop<I: Io>(&mut self, io: &mut I, _ended: Ended) -> Result<String, NodeError> {
