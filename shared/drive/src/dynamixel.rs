@@ -3,8 +3,15 @@
 //! not answer is an error naming it), switched to velocity mode, its bus watchdog cleared and
 //! then armed, and its torque enabled. Wheel speeds go out as one sync write per command (no
 //! answer to wait for); a stop is written to each servo and confirmed.
+//!
+//! A host that was silent for about its servos' bus-watchdog time (this process stalled: a
+//! loaded machine, a swap) may have tripped them: a tripped servo holds zero and refuses every
+//! goal until its watchdog is cleared, and a sync write gets no answer that would say so. So
+//! before it drives again after such a silence the board clears and re-arms every servo's
+//! watchdog, as a restarted driver does on open, and counts it ([`DynamixelBoard::rearms`]).
 
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use dynamixel2::Bus;
 use dynamixel2::instructions::SyncWriteData;
@@ -57,6 +64,10 @@ fn default_bus_watchdog() -> u32 {
 pub struct DynamixelBoard {
     bus: Bus<Vec<u8>, Vec<u8>>,
     options: DynamixelOptions,
+    /// When the last packet went out.
+    last_packet: Instant,
+    /// Bus watchdogs re-armed after a silence of the host.
+    rearms: u32,
 }
 
 impl std::fmt::Debug for DynamixelBoard {
@@ -78,9 +89,44 @@ impl DynamixelBoard {
             return Err(DriveError::Config { path: options.port.clone(), message: format!("bus_watchdog_ms {}: at most 2540", options.bus_watchdog_ms) });
         }
         let bus = Bus::open(&options.port, options.baud).map_err(|e| DriveError::Port { port: options.port.clone(), message: e.to_string() })?;
-        let mut board = DynamixelBoard { bus, options };
+        let mut board = DynamixelBoard { bus, options, last_packet: Instant::now(), rearms: 0 };
         board.prepare()?;
+        board.last_packet = Instant::now();
         Ok(board)
+    }
+
+    /// How often the servos' bus watchdogs were re-armed after a silence of this host.
+    pub fn rearms(&self) -> u32 {
+        self.rearms
+    }
+
+    /// The watchdog setting (20 ms steps).
+    fn watchdog_steps(&self) -> u8 {
+        self.options.bus_watchdog_ms.div_ceil(20) as u8
+    }
+
+    /// A silence after which the servos may have tripped: the watchdog time less one of its
+    /// 20 ms steps (the servo counts from when the packet arrived), at least half of it.
+    fn risky_silence(&self) -> Option<Duration> {
+        let ms = self.options.bus_watchdog_ms;
+        (ms > 0).then(|| Duration::from_millis(u64::from(ms.saturating_sub(20).max(ms / 2))))
+    }
+
+    /// Clears and re-arms every servo's bus watchdog if this host was silent long enough to
+    /// have tripped it.
+    fn rearm_after_silence(&mut self) -> Result<(), DriveError> {
+        let Some(risky) = self.risky_silence() else { return Ok(()) };
+        if self.last_packet.elapsed() < risky {
+            return Ok(());
+        }
+        let watchdog = self.watchdog_steps();
+        for id in self.options.ids.clone() {
+            self.bus.write_u8(id, address::BUS_WATCHDOG, 0).map_err(|e| self.servo_error(id, "clear the bus watchdog after a silence", e))?;
+            self.bus.write_u8(id, address::BUS_WATCHDOG, watchdog).map_err(|e| self.servo_error(id, "re-arm the bus watchdog after a silence", e))?;
+        }
+        self.rearms += 1;
+        self.last_packet = Instant::now();
+        Ok(())
     }
 
     fn servo_error(&self, id: u8, what: &str, e: impl std::fmt::Display) -> DriveError {
@@ -88,7 +134,7 @@ impl DynamixelBoard {
     }
 
     fn prepare(&mut self) -> Result<(), DriveError> {
-        let watchdog = self.options.bus_watchdog_ms.div_ceil(20) as u8;
+        let watchdog = self.watchdog_steps();
         for id in self.options.ids.clone() {
             self.bus.ping(id).map_err(|e| self.servo_error(id, "did not answer a ping", e))?;
             self.bus.write_u8(id, address::TORQUE_ENABLE, 0).map_err(|e| self.servo_error(id, "torque off", e))?;
@@ -125,8 +171,11 @@ impl DynamixelBoard {
 
 impl MotorBoard for DynamixelBoard {
     fn set_wheel_speeds(&mut self, speeds: &[f64]) -> Result<(), DriveError> {
+        self.rearm_after_silence()?;
         let data = self.units(speeds);
-        self.bus.sync_write(address::GOAL_VELOCITY, 4, &data).map_err(|e| DriveError::Port { port: self.options.port.clone(), message: format!("sync write: {e}") })
+        self.bus.sync_write(address::GOAL_VELOCITY, 4, &data).map_err(|e| DriveError::Port { port: self.options.port.clone(), message: format!("sync write: {e}") })?;
+        self.last_packet = Instant::now();
+        Ok(())
     }
 
     fn stop(&mut self) -> Result<(), DriveError> {
@@ -152,6 +201,7 @@ impl MotorBoard for DynamixelBoard {
     }
 
     fn describe(&self) -> String {
-        format!("Dynamixel servos {:?} on {}", self.options.ids, self.options.port.display())
+        let rearms = if self.rearms > 0 { format!(" (bus watchdogs re-armed {} times after a silence of this host)", self.rearms) } else { String::new() };
+        format!("Dynamixel servos {:?} on {}{rearms}", self.options.ids, self.options.port.display())
     }
 }

@@ -253,15 +253,20 @@ impl Emulator {
             if (1..=127).contains(&w) {
                 let silence = now.saturating_duration_since(s.last_packet);
                 if silence > Duration::from_millis(20 * w as u64) {
+                    let moving = s.i32(address::GOAL_VELOCITY) != 0;
                     s.table[address::BUS_WATCHDOG as usize] = 0xFF;
                     s.set_i32(address::GOAL_VELOCITY, 0);
                     s.set_i32(address::PRESENT_VELOCITY, 0);
-                    stops.push((id, silence.as_millis() as u32));
+                    stops.push((id, silence.as_millis() as u32, moving));
                 }
             }
         }
-        for (id, ms) in stops {
+        // The stop is a change of the goal too: the log's last goal is what the servo holds.
+        for (id, ms, moving) in stops {
             self.event(id, EventKind::WatchdogStop(ms));
+            if moving {
+                self.event(id, EventKind::GoalVelocity(0));
+            }
         }
     }
 

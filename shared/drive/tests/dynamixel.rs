@@ -134,3 +134,29 @@ fn the_servos_bus_watchdog_stops_them_when_the_host_goes_silent() {
     let emulator = bus.finish();
     assert!(emulator.events().iter().any(|e| e.id == 1 && e.kind == EventKind::GoalVelocity(to_units(1.0))), "moves again after re-arming");
 }
+
+#[test]
+fn a_host_that_was_silent_past_the_watchdog_re_arms_its_servos_and_drives_again() {
+    let bus = start(EmulatorOptions { ids: vec![1, 2], ..EmulatorOptions::default() });
+    let mut board = DynamixelBoard::open(options(&bus.port, &[1, 2])).unwrap();
+    board.set_wheel_speeds(&[2.0, 2.0]).unwrap();
+    // The host stalls (it lives, but sends nothing): serve until both servos have tripped.
+    let mut emulator = bus.finish();
+    let tripped = |e: &Emulator| e.events().iter().filter(|e| matches!(e.kind, EventKind::WatchdogStop(_))).count();
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while tripped(&emulator) < 2 && Instant::now() < deadline {
+        emulator.serve_once(Duration::from_millis(2)).unwrap();
+    }
+    assert_eq!(tripped(&emulator), 2, "both servos tripped: {:?}", emulator.events());
+    assert_eq!(board.rearms(), 0);
+    // The host resumes: its next command re-arms them first, so it moves them, and the stop is
+    // confirmed by servos that accept goals again.
+    let bus = serve(emulator);
+    board.set_wheel_speeds(&[1.0, 1.0]).unwrap();
+    board.stop().unwrap();
+    assert_eq!(board.rearms(), 1);
+    assert!(board.describe().contains("re-armed 1 times"), "{}", board.describe());
+    let emulator = bus.finish();
+    assert!(emulator.events().iter().any(|e| e.id == 1 && e.kind == EventKind::GoalVelocity(to_units(1.0))), "moves again: {:?}", emulator.events());
+    assert_eq!([emulator.goal_velocity(1), emulator.goal_velocity(2)], [Some(0), Some(0)]);
+}
