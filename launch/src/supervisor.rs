@@ -199,7 +199,8 @@ pub fn run(
         }
         // The run's recorders record until every other process has ended, then they are
         // stopped (and take what is still queued): so they hold all the others published.
-        if slots.iter().all(|s| s.proc.records_the_run() || matches!(s.state, State::Done(_))) {
+        let others = slots.iter().filter(|s| !s.proc.records_the_run());
+        if others.clone().next().is_some() && others.clone().all(|s| matches!(s.state, State::Done(_))) {
             for slot in slots.iter_mut().filter(|s| s.proc.records_the_run()) {
                 let mut interrupted = None;
                 stop(slot, &rx, stop_timeout, &mut interrupted);

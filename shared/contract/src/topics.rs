@@ -62,13 +62,15 @@ impl Qos {
 /// 7758 / 6879 / 7100): each frame a source draws then goes to a slot last used 256 frames ago.
 pub const SENSOR_DRAINED: usize = 64;
 
-/// A recorder's passive queue of small samples (percepts, commands, ground truth, events).
-/// 1024 (a recording without camera frames then drains once a trial instead of every 31 frames:
-/// recorder CPU -23 % / -18 %, the run +2.0 % / +1.6 % in alternating rounds) made the
-/// emulated-robot test (`tests/robot.rs`: realtime, a recorder of commands and wheel speeds, the
-/// passer's driver killed and restarted) fail in 2 of 3 full-suite runs, never alone (7 of 7),
-/// for reasons not yet found; so it is 64, as before, until that is understood.
-pub const SMALL_DRAINED: usize = 64;
+/// A recorder's passive queue of small samples (percepts, commands, ground truth, events):
+/// 1024, so a recording without camera frames drains once a trial (the trial events wake the
+/// recorder) instead of every 31 frames. Measured 2026-12-21, 300 lockstep trials in
+/// alternating rounds against 64: recorder CPU -23 % / -18 %, the run +2.0 % / +1.6 %. The
+/// emulated-robot test's failures first seen with it (`tests/robot.rs`) had two causes that
+/// were not the depth and are fixed: the recorder ended at the run's end event, before the
+/// drivers' last wheel speeds; and a driver stalled past its servos' bus watchdog left them
+/// tripped (refusing every goal) without knowing it.
+pub const SMALL_DRAINED: usize = 1024;
 
 /// Frames a lockstep source may run ahead of the acknowledgements of a recorder whose passive
 /// queues are those of `recorded` (their shortest minus one); [`SAFE_RECORDER_LAG`] if it
