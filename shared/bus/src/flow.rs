@@ -4,8 +4,8 @@
 //!
 //! Lockstep: the source may run a lag of frames ahead of the newest acknowledged frame: one
 //! fewer than the recorder's shortest queue holds ([`topics::recorder_lag`] of what it records,
-//! which the launcher passes as [`Settings::recorder_lag`]; 63 today whatever it records, see
-//! `topics::SMALL_DRAINED`). It asks for a drain when it is half the lag ahead, so a recorder
+//! which the launcher passes as [`Settings::recorder_lag`]; 63 for a recorder of camera
+//! frames, 1023 without them, see `topics::SMALL_DRAINED`). It asks for a drain when it is half the lag ahead, so a recorder
 //! that keeps up never makes it wait. Realtime: no
 //! waiting (a frame is never held back for a recorder); a drain request for every frame, sent
 //! once its barrier inputs are in (the runner), so the recorder drains while the pipeline is idle.
