@@ -8,7 +8,9 @@
 //! floor and multi-process alternate, medians are compared; this machine's run-to-run noise is
 //! about +-10 %), `PIPELINE_MODEL_FRAMES` (default 100000; 0 skips the hand-off model, the
 //! operating system's floor for the graph, run after the rounds: [`rivals_benches::handoff`]),
-//! `PIPELINE_COMMAND_DELAYS` (default `0,1,2`: the rounds are run at each `run.command_delay`,
+//! `PIPELINE_LAYOUTS` (default `sim.toml,lanes.toml`: the launch files of the same run each
+//! round runs after the floor; `lanes.toml` is the main job with each robot's lane in one
+//! process), `PIPELINE_COMMAND_DELAYS` (default `0,1,2`: the rounds are run at each `run.command_delay`,
 //! the main job's 0, then 1 and 2, where the sim draws ahead while perception and the agents are
 //! on the frames before), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30
 //! seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed before
@@ -154,12 +156,6 @@ fn floor_step_us(times: &[(String, StepTime)], frames: u64, process: &str) -> f6
     times.iter().find(|(n, _)| n == node).map_or(0.0, |(_, t)| 1e6 * t.total.as_secs_f64() / frames.max(1) as f64 / share)
 }
 
-/// Runs the main job through the launcher; returns the sim's final line, the wall time and the
-/// per-process breakdown.
-fn launch(runs: &Path, sets: &[&str]) -> (String, f64, Vec<ProcessTime>) {
-    launch_file(runs, "sim.toml", sets, None)
-}
-
 /// Runs `file` (in `launch/`) through the launcher; with `hz_topic`, `rivals hz` watches that
 /// service live for the whole run. Returns the sim's final line, the wall time and the
 /// per-process breakdown (and prints the watcher's last line).
@@ -212,12 +208,14 @@ fn sim_fps(line: &str) -> (u64, f64) {
     (frames, fps)
 }
 
-/// Floor and multi-process rounds alternated at one command delay (`run.command_delay`), their
-/// medians and ratio, the hand-off model and the breakdowns.
-fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u32) {
-    let (mut floors, mut multis) = (Vec::new(), Vec::new());
-    let mut last_line = String::new();
-    let (mut last_breakdown, mut last_floor) = (Vec::new(), Vec::new());
+/// Floor and multi-process rounds alternated at one command delay (`run.command_delay`): each
+/// round runs the floor, then each of `layouts` (launch files of the same run); their medians and
+/// ratios, the hand-off model of the main job's graph and the breakdowns.
+fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u32, layouts: &[&str]) {
+    let mut floors = Vec::new();
+    let mut multis: Vec<Vec<f64>> = vec![Vec::new(); layouts.len()];
+    let mut last: Vec<(String, Vec<ProcessTime>)> = layouts.iter().map(|_| (String::new(), Vec::new())).collect();
+    let mut last_floor = Vec::new();
     let mut last_floor_times = (Vec::new(), 0);
     let what = if delay == 0 { "commands act on the next frame".to_string() } else { format!("commands act {delay} frame(s) later, so the sim draws ahead of perception and the agents") };
     println!("lockstep, run.command_delay = {delay} ({what}):");
@@ -226,29 +224,35 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
         let (floor_frames, floor_s, floor_times) = floor(trials, 1, delay);
         let floor_steal = floor_steal.label();
         let floor_fps = floor_frames as f64 / floor_s;
-        let mp_steal = Steal::start();
-        let (line, wall, breakdown) = launch(runs, &[&format!("run.trials={trials}"), &format!("run.command_delay={delay}")]);
-        let mp_steal = mp_steal.label();
-        let (mp_frames, mp_fps) = sim_fps(&line);
-        assert_eq!(mp_frames, floor_frames, "both ran the same trials (the runs are identical)");
-        println!(
-            "  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s, {floor_steal}); multi-process sim loop {mp_fps:.0} frames/s, launcher wall {wall:.1} s ({mp_steal}); {mp_frames} frames"
-        );
+        let mut line = format!("  round {round}: one process, no IPC (floor) {floor_fps:.0} frames/s ({floor_s:.1} s, {floor_steal})");
+        for (i, layout) in layouts.iter().enumerate() {
+            let mp_steal = Steal::start();
+            let (sim_line, wall, breakdown) = launch_file(runs, layout, &[&format!("run.trials={trials}"), &format!("run.command_delay={delay}")], None);
+            let mp_steal = mp_steal.label();
+            let (mp_frames, mp_fps) = sim_fps(&sim_line);
+            assert_eq!(mp_frames, floor_frames, "{layout} and the floor ran the same trials (the runs are identical)");
+            line.push_str(&format!("; {layout} {mp_fps:.0} frames/s, launcher wall {wall:.1} s ({mp_steal})"));
+            multis[i].push(mp_fps);
+            last[i] = (sim_line, breakdown);
+        }
+        println!("{line}; {floor_frames} frames");
         floors.push(floor_fps);
-        multis.push(mp_fps);
-        last_line = line;
-        last_breakdown = breakdown;
         last_floor = floor_breakdown(&floor_times, floor_frames, floor_s);
         last_floor_times = (floor_times, floor_frames);
     }
-    let (f, m) = (median(&floors), median(&multis));
-    println!("  medians: floor {f:.0} frames/s, multi-process {m:.0} frames/s; ratio {:.2}   goal >= 1.0", m / f);
-    if model_frames > 0 {
+    let f = median(&floors);
+    for (layout, fps) in layouts.iter().zip(&multis) {
+        let m = median(fps);
+        println!("  medians: floor {f:.0} frames/s, multi-process ({layout}) {m:.0} frames/s; ratio {:.2}   goal >= 1.0", m / f);
+    }
+    let main_job = layouts.iter().position(|l| *l == "sim.toml");
+    if let (true, Some(i)) = (model_frames > 0, main_job) {
         // After the rounds, so its processes come and go apart from the runs it is set against.
+        let m = median(&multis[i]);
         let (times, frames) = &last_floor_times;
         let cpus = main_job_cpus();
         let floor_model = handoff_model(&cpus, delay, |p| floor_step_us(times, *frames, p));
-        let run_model = handoff_model(&cpus, delay, |p| last_breakdown.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame));
+        let run_model = handoff_model(&cpus, delay, |p| last[i].1.iter().find(|t| t.name == p).map_or(0.0, |t| t.step_us_per_frame));
         let (mut with_floor, mut with_run) = (Vec::new(), Vec::new());
         for _ in 0..rounds {
             with_floor.push(floor_model.run(model_frames).expect("hand-off model"));
@@ -260,7 +264,7 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
         let (floor_polls, run_polls) = (polls(&with_floor), polls(&with_run));
         let (mf, mm) = (median(&floor_fps), median(&run_fps));
         println!(
-            "  the OS's floor for this graph (rivals_benches::handoff: the six processes on launch/sim.toml's CPUs, each spinning the last round's step times and handing on by yield-polling a counter in shared memory; no bus, no samples, no node code; {model_frames} frames, {rounds} alternating rounds after the runs):"
+            "  the OS's floor for the main job's graph (rivals_benches::handoff: the six processes on launch/sim.toml's CPUs, each spinning the last round's step times and handing on by yield-polling a counter in shared memory; no bus, no samples, no node code; {model_frames} frames, {rounds} alternating rounds after the runs):"
         );
         println!(
             "    with the floor's step times: {mf:.0} frames/s ({:.1} empty polls a frame), ratio {:.2} to the floor: what yield hand-offs alone cost on this machine",
@@ -274,14 +278,16 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
             m / mm
         );
     }
-    println!("  [sim] {last_line}");
     println!("  where the time went in one process (last floor round; compute only):");
     for l in &last_floor {
         println!("    {l}");
     }
-    println!("  where the time went (last multi-process round; wake-up: from the publish of the sample that made a process runnable to its step):");
-    for l in &last_breakdown {
-        println!("    {}", l.line);
+    for (layout, (sim_line, breakdown)) in layouts.iter().zip(&last) {
+        println!("  [sim] ({layout}) {sim_line}");
+        println!("  where the time went in {layout} (last round; wake-up: from the publish of the sample that made a process runnable to its step):");
+        for l in breakdown {
+            println!("    {}", l.line);
+        }
     }
 }
 
@@ -293,9 +299,11 @@ fn main() {
     let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
     let model_frames = env_or("PIPELINE_MODEL_FRAMES", 100_000);
     let delays = std::env::var("PIPELINE_COMMAND_DELAYS").unwrap_or_else(|_| "0,1,2".into());
+    let layouts_var = std::env::var("PIPELINE_LAYOUTS").unwrap_or_else(|_| "sim.toml,lanes.toml".into());
+    let layouts: Vec<&str> = layouts_var.split(',').map(str::trim).filter(|l| !l.is_empty()).collect();
     for d in delays.split(',').filter(|d| !d.trim().is_empty()) {
         let delay: u32 = d.trim().parse().unwrap_or_else(|_| panic!("PIPELINE_COMMAND_DELAYS: {d:?} is not a number of frames"));
-        lockstep(&runs, trials, rounds, model_frames, delay);
+        lockstep(&runs, trials, rounds, model_frames, delay, &layouts);
     }
     if realtime_frames > 0 {
         println!(

@@ -79,12 +79,12 @@ fn in_process_digests(trials: u32, seed: u64, command_delay: u32) -> (Vec<u64>, 
     (p.brains().iter().map(|b| b.digest()).collect(), tally)
 }
 
-/// The main job's multi-process run against the in-process pipeline at `command_delay`: the
-/// same trials and the same agent digests.
-fn multi_process_equals_in_process(name: &str, command_delay: u32) {
+/// A multi-process run of `file` (the main job's graph, or its lanes) against the in-process
+/// pipeline at `command_delay`: the same trials and the same agent digests.
+fn multi_process_equals_in_process(name: &str, file: &str, command_delay: u32) {
     let s = Scratch::new(name);
     let delay = format!("run.command_delay={command_delay}");
-    let lines = digests(&s, &launch_file("sim.toml"), &["run.trials=12", "run.seed=3", &delay]);
+    let lines = digests(&s, &launch_file(file), &["run.trials=12", "run.seed=3", &delay]);
     let (digests, tally) = in_process_digests(12, 3, command_delay);
     // Lines are sorted: interceptor first, then passer.
     let field = |l: &str| l.split("digest ").nth(1).and_then(|d| d.split(',').next()).map(str::to_string).unwrap();
@@ -96,7 +96,26 @@ fn multi_process_equals_in_process(name: &str, command_delay: u32) {
 
 #[test]
 fn the_multi_process_run_equals_the_in_process_pipeline() {
-    multi_process_equals_in_process("inproc", 0);
+    multi_process_equals_in_process("inproc", "sim.toml", 0);
+}
+
+/// `lanes.toml` is the main job with each robot's camera, perception and learner in one process
+/// (`rivals-agent --perceive [--render]`): three processes, still the in-process run trial for
+/// trial, with and without a command delay.
+#[test]
+fn the_lanes_run_equals_the_in_process_pipeline() {
+    multi_process_equals_in_process("inproc-lanes", "lanes.toml", 0);
+    multi_process_equals_in_process("inproc-lanes-delay", "lanes.toml", 1);
+}
+
+/// `lanes.toml` runs what `sim.toml` runs: the same `[run]` and `[args]`, so its speed is
+/// compared with the main job's on the same trials.
+#[test]
+fn the_lanes_file_is_the_main_jobs_run() {
+    let table = |name: &str, key: &str| toml::from_str::<toml::Value>(&std::fs::read_to_string(launch_file(name)).unwrap()).unwrap()[key].clone();
+    for key in ["run", "args"] {
+        assert_eq!(table("lanes.toml", key), table("sim.toml", key), "[{key}]");
+    }
 }
 
 /// With a command delay the sim draws frame k+1 while perception and the agents are on frame k,
@@ -104,7 +123,7 @@ fn the_multi_process_run_equals_the_in_process_pipeline() {
 /// without a delay.
 #[test]
 fn with_a_command_delay_the_overlapping_run_still_equals_the_in_process_pipeline() {
-    multi_process_equals_in_process("inproc-delay", 1);
+    multi_process_equals_in_process("inproc-delay", "sim.toml", 1);
     assert_ne!(in_process_digests(12, 3, 1).0, in_process_digests(12, 3, 0).0, "the delay changes what the agents learn");
 }
 
@@ -154,7 +173,7 @@ fn the_recording_launch_file_is_the_main_job_plus_a_logger() {
 #[test]
 fn every_shipped_launch_file_validates() {
     let s = Scratch::new("check");
-    for name in ["sim.toml", "scripted.toml", "schedule.toml", "record.toml"] {
+    for name in ["sim.toml", "lanes.toml", "scripted.toml", "schedule.toml", "record.toml"] {
         let out = rivals(&s, &["check", &launch_file(name)]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));

@@ -13,6 +13,7 @@
 //! realtime pacing ([`Kind`]), stall detection, statistics. A node only says what to do with a
 //! sample.
 
+pub mod chain;
 mod error;
 pub mod io;
 pub mod local;
@@ -21,6 +22,7 @@ pub mod recovery;
 pub mod settings;
 pub mod stats;
 
+pub use chain::Chain;
 pub use error::NodeError;
 pub use io::{Delivered, Io, Transport, Wired};
 pub use ports::{AnyInput, AnyOutput, Input, Output, PortDecl, Ports, PortsDecl, Role};

@@ -71,6 +71,11 @@ impl<T> Clone for Input<T> {
 }
 impl<T> Copy for Input<T> {}
 impl<T> Input<T> {
+    /// The handle of input `index` (a [`crate::chain::Chain`] translating its nodes' handles).
+    pub(crate) fn at(index: usize) -> Input<T> {
+        Input { index, _t: PhantomData }
+    }
+
     /// Position among the node's inputs.
     pub fn index(self) -> usize {
         self.index
@@ -94,6 +99,11 @@ impl<T> Clone for Output<T> {
 }
 impl<T> Copy for Output<T> {}
 impl<T> Output<T> {
+    /// The handle of output `index` (a [`crate::chain::Chain`] translating its nodes' handles).
+    pub(crate) fn at(index: usize) -> Output<T> {
+        Output { index, _t: PhantomData }
+    }
+
     /// Position among the node's outputs.
     pub fn index(self) -> usize {
         self.index
@@ -132,6 +142,21 @@ impl Ports {
     fn add_output(&mut self, topic: &str, type_name: &str) -> usize {
         self.decl.outputs.push(PortDecl { topic: topic.to_string(), type_name: type_name.to_string(), role: None, optional: false });
         self.decl.outputs.len() - 1
+    }
+
+    /// Appends a copy of another node's input `decl` with `role`; returns its index.
+    pub(crate) fn push_input(&mut self, decl: &PortDecl, role: Role) -> usize {
+        self.decl.inputs.push(PortDecl { role: Some(role), ..decl.clone() });
+        self.decl.inputs.len() - 1
+    }
+
+    /// Appends a copy of another node's output `decl`, or finds the output already declared on
+    /// its topic (a process opens each of its topics once); returns its index.
+    pub(crate) fn push_output(&mut self, decl: &PortDecl) -> usize {
+        match self.decl.outputs.iter().position(|o| o.topic == decl.topic && o.type_name == decl.type_name) {
+            Some(index) => index,
+            None => self.add_output(&decl.topic, &decl.type_name),
+        }
     }
 
     /// An input whose samples wake the node.

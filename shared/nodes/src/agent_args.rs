@@ -5,10 +5,13 @@ use std::path::PathBuf;
 
 use clap::builder::PossibleValuesParser;
 use rivals_contract::Agent;
-use rivals_node::NodeError;
+use rivals_node::{Chain, NodeError};
 use rivals_policy::{ActionSet, Policy};
+use rivals_vision::SceneConfig;
 
 use crate::agent::{AgentNode, AgentOptions};
+use crate::perception::PerceptionNode;
+use crate::render::RenderNode;
 
 /// Everything `rivals-agent` takes besides the runner's arguments.
 #[derive(clap::Args, Debug, Clone)]
@@ -54,9 +57,54 @@ pub struct AgentArgs {
     /// Also write every decision to `$RIVALS_RUN_DIR/agents/<agent>.decisions.csv`.
     #[arg(long)]
     pub trace: bool,
+    /// Also run this robot's perception in this process, before the agent at every step (a
+    /// lane, [`rivals_node::Chain`]): its camera frames become percepts and commands with no
+    /// switch to another process. The percepts are still published (recordable); the results
+    /// are those of a separate `rivals-perception --agent <role>`.
+    #[arg(long)]
+    pub perceive: bool,
+    /// With `--perceive`, in simulation: also draw this robot's simulated cameras from the
+    /// ground truth in this process, before its perception (the robot's whole lane in one
+    /// process: ground truth in, commands out; the frames are still published). Leave it out
+    /// with real cameras or when the sim or a `rivals-render` draws them.
+    #[arg(long, requires = "perceive")]
+    pub render: bool,
+    /// With `--perceive`: the scene file (the camera models must match the simulator's or the
+    /// real cameras').
+    #[arg(long, requires = "perceive")]
+    pub scene: Option<PathBuf>,
 }
 
+/// A robot's perception and its agent in one process (`rivals-agent --perceive`).
+pub type Lane = Chain<PerceptionNode, AgentNode>;
+
+/// A robot's simulated cameras, perception and agent in one process (`rivals-agent --perceive
+/// --render`).
+pub type DrawnLane = Chain<RenderNode, Lane>;
+
 impl AgentArgs {
+    /// The lane these arguments describe (`--perceive`): this robot's perception, then its
+    /// agent, as one node.
+    pub fn lane(self) -> Result<Lane, NodeError> {
+        let cfg = SceneConfig::load(self.scene.as_deref()).map_err(NodeError::logic)?;
+        self.lane_in(cfg)
+    }
+
+    fn lane_in(self, cfg: SceneConfig) -> Result<Lane, NodeError> {
+        let perception = PerceptionNode::for_agents(cfg, &[self.role]);
+        let name = format!("{}-lane", self.role.name());
+        Chain::new(name, perception, self.node()?)
+    }
+
+    /// The lane with its cameras drawn in it (`--perceive --render`): this robot's renderer,
+    /// then its perception, then its agent, as one node.
+    pub fn drawn_lane(self) -> Result<DrawnLane, NodeError> {
+        let cfg = SceneConfig::load(self.scene.as_deref()).map_err(NodeError::logic)?;
+        let render = RenderNode::new(cfg.clone(), &[self.role])?;
+        let name = format!("{}-lane", self.role.name());
+        Chain::new(name, render, self.lane_in(cfg)?)
+    }
+
     /// The agent these arguments describe.
     pub fn node(self) -> Result<AgentNode, NodeError> {
         // The parsers above admit only known names; a library caller may pass others.
@@ -77,5 +125,53 @@ impl AgentArgs {
             ..AgentOptions::new(a.role, policy)
         };
         Ok(AgentNode::new(options))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::AgentArgs;
+    use clap::Parser;
+    use rivals_node::{Node, Role};
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        agent: AgentArgs,
+    }
+
+    fn parse(args: &[&str]) -> Result<AgentArgs, clap::Error> {
+        Cli::try_parse_from(std::iter::once("rivals-agent").chain(args.iter().copied())).map(|c| c.agent)
+    }
+
+    fn waking_and_published(node: &impl Node) -> (Vec<String>, Vec<String>) {
+        let decl = node.ports().decl();
+        let mut waking: Vec<String> = decl.inputs.iter().filter(|p| p.role == Some(Role::Wake)).map(|p| p.topic.clone()).collect();
+        waking.dedup();
+        (waking, decl.outputs.iter().map(|p| p.topic.clone()).collect())
+    }
+
+    #[test]
+    fn a_lane_wakes_on_its_cameras_and_a_drawn_lane_on_the_ground_truth_and_both_publish_every_sample_between() {
+        let lane = parse(&["--role", "passer", "--perceive"]).unwrap().lane().unwrap();
+        let (waking, published) = waking_and_published(&lane);
+        assert_eq!(waking, ["camera/passer/front", "camera/passer/omni", "world/trial_events"]);
+        assert_eq!(published, ["percept/passer", "command/passer"]);
+        assert_eq!(lane.name(), "passer-lane");
+
+        let drawn = parse(&["--role", "interceptor", "--perceive", "--render"]).unwrap().drawn_lane().unwrap();
+        let (waking, published) = waking_and_published(&drawn);
+        assert_eq!(waking, ["world/ground_truth", "world/trial_events"], "the frames and percepts it makes itself do not wake it");
+        assert_eq!(published, ["camera/interceptor/front", "camera/interceptor/omni", "percept/interceptor", "command/interceptor"]);
+    }
+
+    #[test]
+    fn render_and_scene_need_perceive() {
+        for flag in [&["--render"][..], &["--scene", "s.toml"]] {
+            let mut args = vec!["--role", "passer"];
+            args.extend_from_slice(flag);
+            let e = parse(&args).expect_err("refused").to_string();
+            assert!(e.contains("--perceive"), "{e}");
+        }
     }
 }
