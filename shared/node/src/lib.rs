@@ -7,7 +7,9 @@
 //!
 //! * in its own process, over iceoryx2 shared memory (`rivals_bus::runner`), and
 //! * wired to other nodes in one process over memory ([`local::Local`], the in-process
-//!   pipeline and the tests' way to run a node without a bus).
+//!   pipeline and the tests' way to run a node without a bus), and
+//! * sharing a process with another node on either runtime ([`Chain`]: a robot's lane, each
+//!   node keeping its own ports).
 //!
 //! The runtimes own everything every loop needs: settings, waits for subscribers, lockstep and
 //! realtime pacing ([`Kind`]), stall detection, statistics. A node only says what to do with a
