@@ -49,9 +49,9 @@ impl<A: Node, B: Node> Chain<A, B> {
     /// `first` then `then`, stepped in that order at every step of the chain, which is named
     /// `name`. Both must be [`Kind::Reactive`].
     pub fn new(name: impl Into<String>, first: A, then: B) -> Result<Chain<A, B>, NodeError> {
-        for node in [first.name(), then.name()].iter().zip([first.kind(), then.kind()]) {
-            if node.1 != Kind::Reactive {
-                return Err(NodeError::logic(format!("{} is a source: only reactive nodes can share a process with another node", node.0)));
+        for (name, kind) in [(first.name(), first.kind()), (then.name(), then.kind())] {
+            if kind != Kind::Reactive {
+                return Err(NodeError::logic(format!("{name} is a source: only reactive nodes can share a process with another node")));
             }
         }
         let mut ports = Ports::new();
@@ -73,16 +73,6 @@ impl<A: Node, B: Node> Chain<A, B> {
             }
         }
         Ok(Chain { name: name.into(), first, then, ports, first_map, then_map, finished: [false; 2] })
-    }
-
-    /// The first node.
-    pub fn first(&self) -> &A {
-        &self.first
-    }
-
-    /// The second node.
-    pub fn then(&self) -> &B {
-        &self.then
     }
 }
 

@@ -86,23 +86,31 @@ impl AgentArgs {
     /// The lane these arguments describe (`--perceive`): this robot's perception, then its
     /// agent, as one node.
     pub fn lane(self) -> Result<Lane, NodeError> {
-        let cfg = SceneConfig::load(self.scene.as_deref()).map_err(NodeError::logic)?;
+        let cfg = self.scene()?;
         self.lane_in(cfg)
-    }
-
-    fn lane_in(self, cfg: SceneConfig) -> Result<Lane, NodeError> {
-        let perception = PerceptionNode::for_agents(cfg, &[self.role]);
-        let name = format!("{}-lane", self.role.name());
-        Chain::new(name, perception, self.node()?)
     }
 
     /// The lane with its cameras drawn in it (`--perceive --render`): this robot's renderer,
     /// then its perception, then its agent, as one node.
     pub fn drawn_lane(self) -> Result<DrawnLane, NodeError> {
-        let cfg = SceneConfig::load(self.scene.as_deref()).map_err(NodeError::logic)?;
+        let cfg = self.scene()?;
         let render = RenderNode::new(cfg.clone(), &[self.role])?;
-        let name = format!("{}-lane", self.role.name());
-        Chain::new(name, render, self.lane_in(cfg)?)
+        Chain::new(self.lane_name(), render, self.lane_in(cfg)?)
+    }
+
+    /// The scene `--scene` names (the default scene without it).
+    fn scene(&self) -> Result<SceneConfig, NodeError> {
+        SceneConfig::load(self.scene.as_deref()).map_err(NodeError::logic)
+    }
+
+    /// A lane's node name (`<role>-lane`).
+    fn lane_name(&self) -> String {
+        format!("{}-lane", self.role.name())
+    }
+
+    fn lane_in(self, cfg: SceneConfig) -> Result<Lane, NodeError> {
+        let perception = PerceptionNode::for_agents(cfg, &[self.role]);
+        Chain::new(self.lane_name(), perception, self.node()?)
     }
 
     /// The agent these arguments describe.
