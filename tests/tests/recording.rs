@@ -139,6 +139,28 @@ fn a_lockstep_recording_holds_every_published_sample_without_gaps() {
     assert!(String::from_utf8_lossy(&plot.stderr).contains("nothing to plot"), "{}", String::from_utf8_lossy(&plot.stderr));
 }
 
+/// A recorder of no per-frame service (the trial events alone) still acknowledges: the source
+/// runs more frames than its lag ahead of the recorder and ends, with every event recorded.
+#[test]
+fn a_recorder_of_the_trial_events_alone_keeps_a_lockstep_run_going() {
+    let s = Scratch::new("record-events");
+    let id = unique_run_id("recev");
+    let file = launch_file("record.toml");
+    let logger = "process.logger.args=[\"--topics\", \"world/trial_events\"]";
+    let out = rivals(&s, &["launch", &file, "--run-id", &id, "--set", "run.trials=20", "--set", logger]);
+    let text = format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    let dir = s.path.join("runs").join(&id);
+    assert_nothing_left(&id, &logged_pids(&dir));
+    let frames = number_after(&text, "frames in", "trials, ");
+    let lag = rivals_contract::topics::recorder_lag([rivals_contract::topics::TRIAL_EVENTS.name]);
+    assert!(frames > 2 * lag, "more frames than twice the recorder's lag ({lag}): {frames}");
+    let (code, info) = info_json(&s, &dir.join("recording.mcap"));
+    assert_eq!(code, Some(0), "complete file: {info}");
+    assert_eq!(count(&info, "world/trial_events"), 2 * 20 + 1, "start + end per trial, and the run end");
+    assert_eq!(info["channels"].as_array().unwrap().iter().filter(|c| c["topic"] != "rivals/gaps").count(), 1, "{info}");
+}
+
 /// `python3` with the independent MCAP reader, a test prerequisite the README names and
 /// `.ci/run` installs (`python3 -m pip install mcap`). The tests install nothing themselves.
 fn python_with_mcap() -> (String, String) {

@@ -5,7 +5,8 @@
 //! A step only copies bytes; the writer thread compresses and writes. Sequence numbers are
 //! checked per service: a gap is written into the file and reported at the end. Started by a
 //! lockstep launch file it acknowledges on `log/ack` the newest frame every per-frame service
-//! delivered, and the source paces itself on that, so nothing is lost. Attached to a running
+//! delivered (one recording no per-frame service: the newest frame a drain request named), and
+//! the source paces itself on that, so nothing is lost. Attached to a running
 //! run it records best effort and reports every gap.
 //!
 //! In a run with recovery states the recorder is stateful too: once every recorded service has
@@ -92,6 +93,9 @@ pub struct LoggerNode {
     run_id: String,
     total: u64,
     acked: Option<u64>,
+    /// The newest frame a drain request named: everything its source published up to it was
+    /// queued before the request, so one drain later it is recorded.
+    requested: Option<u64>,
     run_ended: bool,
     /// A recorder the launcher planned for (the run has flow control) records until it is
     /// stopped, which the launcher does once every other process has ended: what they publish
@@ -160,6 +164,7 @@ impl LoggerNode {
             run_id: String::new(),
             total: 0,
             acked: None,
+            requested: None,
             run_ended: false,
             until_stopped: false,
             boundaries: None,
@@ -170,7 +175,10 @@ impl LoggerNode {
     fn drain<I: Io>(&mut self, io: &mut I) -> Result<(), NodeError> {
         // A request only says "drain now": this is the drain.
         if let Some(drains) = self.drains {
-            while io.recv(drains)?.is_some() {}
+            while let Some(r) = io.recv(drains)? {
+                let frame = rivals_node::Delivered::payload(&r).frame;
+                self.requested = Some(self.requested.map_or(frame, |f| f.max(frame)));
+            }
         }
         let writer = self.writer.as_mut().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
         let mut failure = None;
@@ -226,6 +234,14 @@ impl LoggerNode {
     /// frame, and on-demand samples such as an e-stop come once, so neither counts).
     fn newest_frame(&self) -> Option<u64> {
         self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name && !t.info.qos.on_demand).filter_map(|t| t.last_frame).min()
+    }
+
+    /// The frame to acknowledge: the newest every per-frame service delivered, or, for a
+    /// recorder of no per-frame service (the trial events alone), the newest a drain request
+    /// named, since all its source sent before the request is drained with it.
+    fn acknowledgeable(&self) -> Option<u64> {
+        let per_frame = self.taps.iter().any(|t| t.info.name != topics::TRIAL_EVENTS.name && !t.info.qos.on_demand);
+        if per_frame { self.newest_frame() } else { self.requested }
     }
 
     /// Marks and saves every pending boundary whose trials every recorded service has delivered:
@@ -328,7 +344,7 @@ impl Node for LoggerNode {
     fn step<I: Io>(&mut self, io: &mut I) -> Result<Flow, NodeError> {
         self.drain(io)?;
         if let Some(acks) = self.acks {
-            let newest = self.newest_frame();
+            let newest = self.acknowledgeable();
             if let Some(frame) = newest.filter(|f| self.acked != Some(*f)) {
                 io.send(acks, frame, None, Ack { frame, samples: self.total })?;
                 self.acked = Some(frame);
