@@ -12,9 +12,16 @@ use rivals_tests::{Scratch, assert_nothing_left, bin, logged_pids, rivals, uniqu
 
 const TRIALS: u32 = 16;
 
-/// The main job (two learning agents) plus a recorder of the small services, in lockstep.
-fn graph() -> String {
-    let main = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/sim.toml")).expect("launch/sim.toml");
+/// The main job's graph (`sim.toml`, six processes).
+const MAIN: &str = "sim.toml";
+/// The main job with each robot's lane in one process (`lanes.toml`): the same results.
+const LANES: &str = "lanes.toml";
+
+/// The main job (two learning agents) in the shipped `layout`, plus a recorder of the small
+/// services, in lockstep.
+fn graph(layout: &str) -> String {
+    let path = format!("{}/../launch/{layout}", env!("CARGO_MANIFEST_DIR"));
+    let main = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     format!("{main}\n[[process]]\nname = \"logger\"\nexe = \"rivals-logger\"\nargs = [\"--topics\", \"world/trial_events,percept/passer,percept/interceptor,command/passer,command/interceptor\"]\n")
 }
 
@@ -44,10 +51,10 @@ fn recording(dir: &Path) -> std::collections::BTreeMap<String, Vec<Vec<u8>>> {
     samples
 }
 
-/// The launcher's arguments for run `id` of the graph, with the commands `command_delay` frames
-/// late.
-fn launch_args(s: &Scratch, id: &str, command_delay: u32) -> Vec<String> {
-    let file = s.write("run.toml", &graph());
+/// The launcher's arguments for run `id` of the graph in `layout`, with the commands
+/// `command_delay` frames late.
+fn launch_args(s: &Scratch, id: &str, command_delay: u32, layout: &str) -> Vec<String> {
+    let file = s.write("run.toml", &graph(layout));
     let trials = format!("run.trials={TRIALS}");
     let delay = format!("run.command_delay={command_delay}");
     vec!["launch".to_string(), file.display().to_string(), "--run-id".into(), id.to_string(), "--set".into(), trials, "--set".into(), "run.recovery_every=4".into(), "--set".into(), delay]
@@ -83,11 +90,11 @@ fn cause(fault: Fault) -> &'static str {
     }
 }
 
-/// Runs the graph, with `kill` = (process, frame) made to SIGKILL (or SIGSTOP) itself once;
-/// returns the results and the launcher's stderr.
-fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault, command_delay: u32) -> (Results, String) {
+/// Runs the graph in `layout`, with `kill` = (process, frame) made to SIGKILL (or SIGSTOP)
+/// itself once; returns the results and the launcher's stderr.
+fn run_in(layout: &str, s: &Scratch, kill: Option<(&str, u64)>, fault: Fault, command_delay: u32) -> (Results, String) {
     let id = unique_run_id("ft");
-    let mut args = launch_args(s, &id, command_delay);
+    let mut args = launch_args(s, &id, command_delay, layout);
     if let Some((p, frame)) = kill {
         let var = match fault {
             Fault::Kill => "RIVALS_FAULT_KILL_AT_FRAME",
@@ -117,6 +124,11 @@ fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault, command_delay:
     }
     assert_nothing_left(&id, &logged_pids(&dir));
     (results, stderr)
+}
+
+/// [`run_in`] the main job's graph.
+fn run_with(s: &Scratch, kill: Option<(&str, u64)>, fault: Fault, command_delay: u32) -> (Results, String) {
+    run_in(MAIN, s, kill, fault, command_delay)
 }
 
 /// [`run_with`] a `kill -9`.
@@ -213,6 +225,18 @@ fn killing_the_recorder_changes_no_result() {
     killed_run_equals_the_reference("logger");
 }
 
+/// A lane (`lanes.toml`: the passer's renderer, perception and learner in one process) killed
+/// mid-run restarts and rewinds like any process: the run ends with the results of the
+/// uncrashed six-process run.
+#[test]
+fn killing_a_lane_changes_no_result() {
+    let frame = kill_frame("passer lane");
+    let (results, stderr) = run_in(LANES, &Scratch::new("ft-lane"), Some(("passer", frame)), Fault::Kill, 0);
+    assert!(stderr.contains("process \"passer\" killed by signal 9"), "{stderr}");
+    assert!(stderr.contains("rewinding the run to the end of trial"), "{stderr}");
+    assert_same(&results, &format!("killed the passer's lane at frame {frame}"));
+}
+
 /// With the commands a frame late (`run.command_delay = 1`) the sim runs a frame ahead of the
 /// agents, and a restart rewinds it to a trial boundary, where no command is in flight: a
 /// killed sim or passer still changes no result.
@@ -234,7 +258,7 @@ fn with_a_command_delay_killing_the_sim_or_the_passer_changes_no_result() {
 fn a_run_whose_launcher_was_killed_resumes_to_the_same_results() {
     let s = Scratch::new("ft-launcher");
     let id = unique_run_id("ftl");
-    let mut args = launch_args(&s, &id, 0);
+    let mut args = launch_args(&s, &id, 0, MAIN);
     args.push("--quiet".into());
     let mut launcher = Command::new(bin("rivals")).args(&args).current_dir(&s.path).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("start rivals");
     let dir = s.path.join("runs").join(&id);
