@@ -248,8 +248,26 @@ fn report(io: &Wired<IoxTransport>, settings: &Settings, ended: Ended, wall: Dur
         latency: stats.latencies.report(),
         time: Some(TimeReport { step_s: round(stats.step.as_secs_f64(), 3), wait_s: round(stats.wait.as_secs_f64(), 3), steps: stats.steps, cpu_s: round(process_cpu_s(), 3) }),
         wake: stats.wake.report(),
-        inputs: io.inputs().iter().map(|p| (p.topic().to_string(), InputReport { received: p.received(), lost: p.gaps(), rejected: p.rejected() })).collect(),
+        inputs: inputs_by_topic(io.inputs().iter().map(|p| (p.topic(), InputReport { received: p.received(), lost: p.gaps(), rejected: p.rejected() }))),
     }
+}
+
+/// The report's inputs, one per topic: where a process has two queues of one topic (the
+/// nodes of a [`rivals_node::Chain`] both read it), the worst of them (the fewest received,
+/// the most lost and rejected), so a starved or lossy queue is not hidden by the other.
+fn inputs_by_topic<'a>(queues: impl Iterator<Item = (&'a str, InputReport)>) -> std::collections::BTreeMap<String, InputReport> {
+    let mut inputs = std::collections::BTreeMap::<String, InputReport>::new();
+    for (topic, q) in queues {
+        inputs
+            .entry(topic.to_string())
+            .and_modify(|worst| {
+                worst.received = worst.received.min(q.received);
+                worst.lost = worst.lost.max(q.lost);
+                worst.rejected = worst.rejected.max(q.rejected);
+            })
+            .or_insert(q);
+    }
+    inputs
 }
 
 /// CPU seconds this process used so far (all threads, user and system; 0 if unknown).
@@ -546,4 +564,18 @@ fn record_latencies(io: &mut Wired<IoxTransport>, frame: u64, latencies: &mut La
         }
     }
     Ok(newest)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_queues_of_one_topic_report_the_worse() {
+        let q = |received, lost, rejected| InputReport { received, lost, rejected };
+        let inputs = inputs_by_topic([("world/ground_truth", q(10, 0, 1)), ("percept/passer", q(9, 1, 0)), ("world/ground_truth", q(0, 2, 0))].into_iter());
+        assert_eq!(inputs.len(), 2);
+        assert_eq!(inputs["world/ground_truth"], q(0, 2, 1));
+        assert_eq!(inputs["percept/passer"], q(9, 1, 0));
+    }
 }

@@ -138,7 +138,7 @@ pub struct NodeReport {
     /// newest barrier sample of a frame, for a source) to the start of the step it caused.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wake: Option<LatencyReport>,
-    /// Every input by topic.
+    /// Every input by topic (of a topic two chained nodes both read, the worse queue).
     pub inputs: BTreeMap<String, InputReport>,
 }
 
