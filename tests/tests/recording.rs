@@ -192,6 +192,59 @@ fn a_recorder_killed_mid_run_leaves_a_readable_file() {
     assert!(count(&info, "command/passer") > 10, "what was written is read: {info}");
 }
 
+/// Two recorders (the camera frames in one file, the rest in the run's recording): the source
+/// paces itself on the one furthest behind. The camera recorder is held stopped (SIGSTOP) for a
+/// second mid-run, time in which a source paced on the other recorder would run thousands of
+/// frames past the camera recorder's queue; both recordings still hold every sample.
+#[test]
+fn with_two_recorders_the_source_waits_for_the_one_behind() {
+    let s = Scratch::new("record-two");
+    let id = unique_run_id("rec2");
+    let cameras = s.path.join("cameras.mcap");
+    let graph = format!(
+        "include = [{:?}]\n\n[run]\ntrials = 60\n\n[[process]]\nname = \"logger\"\nexe = \"rivals-logger\"\n\
+         args = [\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"]\n\n\
+         [[process]]\nname = \"frames\"\nexe = \"rivals-logger\"\n\
+         args = [\"--topics\", \"camera/passer/front,camera/passer/omni,camera/interceptor/front,camera/interceptor/omni\", \"--out\", {:?}]\n",
+        launch_file("sim.toml"),
+        cameras.display().to_string()
+    );
+    let file = s.write("two.toml", &graph);
+    let child = Command::new(rivals_tests::bin("rivals"))
+        .args(["launch", file.to_str().unwrap(), "--run-id", &id])
+        .current_dir(&s.path)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let dir = s.path.join("runs").join(&id);
+    assert!(wait_until(Duration::from_secs(60), || cameras.metadata().is_ok_and(|m| m.len() > 500_000)), "the camera recording grew");
+    let pid = std::fs::read_to_string(dir.join("logs").join("frames.log")).unwrap().split("(pid ").nth(1).and_then(|r| r.split(',').next()).and_then(|p| p.trim().parse::<i32>().ok()).unwrap();
+    // SAFETY: plain kill(2) on the camera recorder's pid.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    // The stimulus, not a synchronisation: the recorder stays stopped for this long.
+    std::thread::sleep(Duration::from_secs(1));
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    let out = child.wait_with_output().unwrap();
+    let text = format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    assert_nothing_left(&id, &logged_pids(&dir));
+    let frames = number_after(&text, "frames in", "trials, ");
+    for (file, topics) in
+        [(cameras.clone(), &["camera/passer/front", "camera/passer/omni", "camera/interceptor/front", "camera/interceptor/omni"][..]), (dir.join("recording.mcap"), &["world/ground_truth"][..])]
+    {
+        let (code, info) = info_json(&s, &file);
+        assert_eq!(code, Some(0), "complete: {info}");
+        for topic in topics {
+            assert_eq!(count(&info, topic), frames, "{topic}: {info}");
+        }
+        for c in info["channels"].as_array().unwrap() {
+            assert_eq!(c["missing"], 0, "no sequence gap: {c}");
+        }
+    }
+}
+
 #[test]
 fn truncated_and_corrupt_recordings_give_clear_errors_and_what_could_be_read() {
     let s = Scratch::new("corrupt");

@@ -6,18 +6,19 @@
 //! fewer than the recorder's shortest queue holds ([`topics::recorder_lag`] of what it records,
 //! which the launcher passes as [`Settings::recorder_lag`]; 63 for a recorder of camera
 //! frames, 1023 without them, see `topics::SMALL_DRAINED`). It asks for a drain when it is half the lag ahead, so a recorder
-//! that keeps up never makes it wait. Realtime: no
+//! that keeps up never makes it wait. With several recorders (one of camera frames, one of the
+//! rest) the source paces itself on the one furthest behind. Realtime: no
 //! waiting (a frame is never held back for a recorder); a drain request for every frame, sent
 //! once its barrier inputs are in (the runner), so the recorder drains while the pipeline is idle.
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::time::{Duration, Instant};
 
 use rivals_contract::topics;
 use rivals_contract::{Ack, DrainRequest};
 use rivals_node::{NodeError, Settings};
 
-use crate::ports::{Bus, Publisher, Subscriber, Waitable};
+use crate::ports::{Bus, Publisher, PublisherId, Subscriber, Waitable};
 use crate::runner::RunnerError;
 use crate::wait::{RECHECK, Waiter, Wake};
 
@@ -27,7 +28,9 @@ pub struct RecorderFlow {
     lag: u64,
     acks: Subscriber<Ack>,
     drains: Publisher<DrainRequest>,
-    /// The newest frame the recorder acknowledged.
+    /// What each recorder acknowledged.
+    recorders: RefCell<Acknowledged<PublisherId>>,
+    /// The newest frame every recorder acknowledged.
     acked: Cell<Option<u64>>,
     /// The acknowledgement level the last drain request was sent at (one request per level).
     requested_at: Cell<Option<Option<u64>>>,
@@ -39,7 +42,9 @@ impl RecorderFlow {
         match &settings.flow_control {
             Some(t) if t == topics::LOG_ACK.name => {
                 let lag = settings.recorder_lag.unwrap_or(topics::SAFE_RECORDER_LAG);
-                Ok(Some(RecorderFlow { lag, acks: bus.subscriber(&topics::LOG_ACK)?, drains: bus.publisher(&topics::LOG_DRAIN)?, acked: Cell::new(None), requested_at: Cell::new(None) }))
+                // Every recorder the run planned for takes the drain requests.
+                let recorders = RefCell::new(Acknowledged::new(settings.expected_subscribers(topics::LOG_DRAIN.name)));
+                Ok(Some(RecorderFlow { lag, acks: bus.subscriber(&topics::LOG_ACK)?, drains: bus.publisher(&topics::LOG_DRAIN)?, recorders, acked: Cell::new(None), requested_at: Cell::new(None) }))
             }
             _ => Ok(None),
         }
@@ -51,9 +56,15 @@ impl RecorderFlow {
     }
 
     fn take_acks(&self) -> Result<(), RunnerError> {
+        let mut recorders = self.recorders.borrow_mut();
         while let Some(s) = self.acks.try_recv()? {
-            self.acked.set(Some(self.acked.get().unwrap_or(0).max(s.payload().frame)));
+            // A recorder not heard before beyond the planned count is a restarted one: its
+            // predecessor's publisher is gone, and so is what it acknowledged.
+            if recorders.ack(s.origin(), s.payload().frame) {
+                recorders.retain(&self.acks.publishers());
+            }
         }
+        self.acked.set(recorders.of_all());
         Ok(())
     }
 
@@ -110,5 +121,83 @@ impl RecorderFlow {
     pub fn after_frame(&self, frame: u64) -> Result<(), RunnerError> {
         self.take_acks()?;
         self.request(frame + 1, true)
+    }
+}
+
+/// The newest frame each recorder acknowledged, by its acknowledgement publisher.
+#[derive(Debug)]
+struct Acknowledged<Id> {
+    /// Recorders the run planned for (at least one).
+    planned: usize,
+    newest: Vec<(Id, u64)>,
+}
+
+impl<Id: PartialEq + Copy> Acknowledged<Id> {
+    fn new(planned: usize) -> Self {
+        Acknowledged { planned: planned.max(1), newest: Vec::new() }
+    }
+
+    /// Notes recorder `id`'s acknowledgement of `frame`; true if `id` is new and makes more
+    /// recorders than planned (then [`Acknowledged::retain`] the live ones).
+    fn ack(&mut self, id: Id, frame: u64) -> bool {
+        match self.newest.iter_mut().find(|(r, _)| *r == id) {
+            Some((_, newest)) => {
+                *newest = (*newest).max(frame);
+                false
+            }
+            None => {
+                self.newest.push((id, frame));
+                self.newest.len() > self.planned
+            }
+        }
+    }
+
+    /// Forgets the recorders not in `live`.
+    fn retain(&mut self, live: &[Id]) {
+        self.newest.retain(|(r, _)| live.contains(r));
+    }
+
+    /// The newest frame every planned recorder acknowledged: none until each has.
+    fn of_all(&self) -> Option<u64> {
+        if self.newest.len() < self.planned {
+            return None;
+        }
+        self.newest.iter().map(|(_, f)| *f).min()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Acknowledged;
+
+    #[test]
+    fn the_source_paces_on_the_recorder_furthest_behind() {
+        let mut a = Acknowledged::new(2);
+        assert!(!a.ack('c', 500));
+        assert_eq!(a.of_all(), None, "one of two recorders acknowledged");
+        assert!(!a.ack('s', 900));
+        assert_eq!(a.of_all(), Some(500));
+        assert!(!a.ack('c', 700));
+        assert!(!a.ack('c', 600), "an older acknowledgement does not move it back");
+        assert_eq!(a.of_all(), Some(700));
+    }
+
+    #[test]
+    fn a_restarted_recorder_replaces_its_predecessor() {
+        let mut a = Acknowledged::new(2);
+        a.ack('c', 500);
+        a.ack('s', 900);
+        // `c` is killed; its successor `d` acknowledges where the rewound run is.
+        assert!(a.ack('d', 120));
+        a.retain(&['s', 'd']);
+        assert_eq!(a.of_all(), Some(120));
+    }
+
+    #[test]
+    fn one_recorder_is_planned_at_least() {
+        let mut a = Acknowledged::new(0);
+        assert_eq!(a.of_all(), None);
+        a.ack(1, 10);
+        assert_eq!(a.of_all(), Some(10));
     }
 }

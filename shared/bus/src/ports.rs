@@ -172,6 +172,7 @@ impl Bus {
         let subscriber = service.subscriber_builder().buffer_size(buffer).create().map_err(|e| BusError::new(topic.name, format!("cannot create subscriber: {e:?}")))?;
         Ok(Subscriber {
             topic: topic.name,
+            service,
             subscriber,
             listener,
             bell: self.bell(topic.name),
@@ -197,7 +198,14 @@ impl Bus {
         let start = Instant::now();
         while count() < want {
             crate::health::beat();
-            if crate::stop::stop_seen() || self.node.wait(Duration::from_millis(1)).is_err() {
+            let stop = match self.node.wait(Duration::from_millis(1)) {
+                Ok(()) => crate::stop::stop_seen(),
+                Err(iceoryx2::node::NodeWaitFailure::TerminationRequest) => true,
+                // Any signal ends the sleep early, also a stop and continue: only SIGINT /
+                // SIGTERM stop the wait.
+                Err(iceoryx2::node::NodeWaitFailure::Interrupt) => crate::stop::stop_requested(),
+            };
+            if stop {
                 crate::stop::note_stop_request();
                 return Err(BusError::stopped(topic));
             }
@@ -298,7 +306,16 @@ impl<T: Sample> Received<T> {
     pub fn user_header(&self) -> &Header {
         &self.0.user_header().0
     }
+
+    /// The publisher that sent it.
+    pub fn origin(&self) -> PublisherId {
+        self.0.origin()
+    }
 }
+
+/// Which publisher of a service sent a sample (unique across restarts: a restarted process's
+/// publisher has a new one).
+pub type PublisherId = iceoryx2::identifiers::UniquePublisherId;
 
 impl<T: Sample> rivals_node::Delivered<T> for Received<T> {
     fn header(&self) -> &Header {
@@ -312,6 +329,7 @@ impl<T: Sample> rivals_node::Delivered<T> for Received<T> {
 /// A typed subscriber with a listener to block on, and sequence-gap accounting.
 pub struct Subscriber<T: Sample> {
     topic: &'static str,
+    service: PubSubFactory<ipc::Service, Wire<T>, Wire<Header>>,
     subscriber: IoxSubscriber<ipc::Service, Wire<T>, Wire<Header>>,
     /// `None` for a passive subscriber (nothing to block on).
     listener: Option<Listener<ipc::Service>>,
@@ -326,7 +344,7 @@ pub struct Subscriber<T: Sample> {
     empty_at: Cell<Option<(u64, u64)>>,
     /// The last sequence number seen of each publisher (a restarted or second publisher counts
     /// from 0 on its own).
-    last_seq: RefCell<Vec<(iceoryx2::identifiers::UniquePublisherId, u64)>>,
+    last_seq: RefCell<Vec<(PublisherId, u64)>>,
     gaps: Cell<u64>,
     received: Cell<u64>,
     connection_warned: Cell<bool>,
@@ -355,6 +373,17 @@ impl<T: Sample> Subscriber<T> {
             self.empty_at.set(count.map(|c| (c, crate::doorbell::coarse_ns())));
         }
         Ok(sample)
+    }
+
+    /// The publishers of the service now (a dead process's are gone once the launcher has
+    /// removed its resources, which it does before a successor starts).
+    pub fn publishers(&self) -> Vec<PublisherId> {
+        let mut ids = Vec::new();
+        self.service.dynamic_config().list_publishers(|p| {
+            ids.push(p.publisher_id);
+            iceoryx2::prelude::CallbackProgression::Continue
+        });
+        ids
     }
 
     /// Takes the oldest queued sample, if any. Never blocks.

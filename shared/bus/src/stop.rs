@@ -71,4 +71,45 @@ mod tests {
         assert!(out.status.success(), "the child died: {:?}\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
         assert!(stdout.contains("alive after SIGTERM; waits: [Stop, Stop]; requested: true"), "{stdout}");
     }
+
+    const PAUSED_CHILD: &str = "RIVALS_PAUSED_WAIT_CHILD";
+    const PAUSED_NAME: &str = "stop::tests::a_wait_stopped_and_continued_goes_on_waiting";
+
+    /// SIGSTOP then SIGCONT (Ctrl-Z and `fg`, a debugger) ends a blocking wait with EINTR, which
+    /// iceoryx2 reports as an interrupt: the wait goes on to its timeout, it is not a stop.
+    #[test]
+    fn a_wait_stopped_and_continued_goes_on_waiting() {
+        use std::io::BufRead;
+        if std::env::var_os(PAUSED_CHILD).is_some() {
+            super::catch_stop_signals();
+            let run = crate::RunGuard(crate::RunContext::unique("paused"));
+            let ws = crate::waitset().unwrap();
+            let bus = crate::Bus::join(&run.0, "paused").unwrap();
+            let sub = bus.subscriber(&rivals_contract::topics::LOG_ACK).unwrap();
+            let waiter = crate::Waiter::new(&ws, &[&sub]).unwrap();
+            println!("waiting");
+            let wake = waiter.wait(Duration::from_secs(3)).unwrap();
+            println!("wake: {wake:?}; requested: {}", super::stop_requested());
+            return;
+        }
+        let exe = std::env::current_exe().unwrap();
+        let mut child = Command::new(exe).args(["--exact", PAUSED_NAME, "--nocapture", "--test-threads", "1"]).env(PAUSED_CHILD, "1").stdout(std::process::Stdio::piped()).spawn().unwrap();
+        let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+        assert!(lines.by_ref().map_while(Result::ok).any(|l| l.contains("waiting")), "the child never waited");
+        let pid = child.id() as libc::pid_t;
+        let state = || std::fs::read_to_string(format!("/proc/{pid}/stat")).ok().and_then(|s| s.rsplit(')').next().and_then(|r| r.split_whitespace().next()).map(str::to_string));
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(pid, libc::SIGSTOP) };
+        let start = std::time::Instant::now();
+        while state().as_deref() != Some("T") {
+            assert!(start.elapsed() < Duration::from_secs(10), "the child did not stop: {:?}", state());
+            std::thread::yield_now();
+        }
+        // SAFETY: as above.
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+        let rest: Vec<String> = lines.map_while(Result::ok).collect();
+        let status = child.wait().unwrap();
+        assert!(status.success(), "the child died: {status:?}\n{rest:?}");
+        assert!(rest.iter().any(|l| l.contains("wake: Timeout; requested: false")), "{rest:?}");
+    }
 }

@@ -338,10 +338,13 @@ impl<'a> Waiter<'a> {
             );
             self.drain_listeners();
             match result {
-                Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
+                Ok(WaitSetRunResult::TerminationRequest) => {
                     crate::stop::note_stop_request();
                     return Ok(Wake::Stop);
                 }
+                // Any signal ends the wait early, also a stop and continue (Ctrl-Z then `fg`, a
+                // debugger, SIGSTOP / SIGCONT): only SIGINT / SIGTERM stop the node.
+                Ok(WaitSetRunResult::Interrupt) if crate::stop::stop_requested() => return Ok(Wake::Stop),
                 Ok(_) => {}
                 Err(e) => return Err(BusError::new("waitset", format!("wait failed: {e:?}"))),
             }
