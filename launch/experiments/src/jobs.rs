@@ -43,20 +43,24 @@ pub struct Job {
 }
 
 impl Job {
-    /// The launch file of this run: sim, perception and the two agents, in lockstep.
+    /// The launch file of this run, in lockstep: the main job's layout with each robot's lane in
+    /// one process (`launch/lanes.toml`, unpinned, as several runs share the cores): the sim
+    /// (world, the interceptor's cameras), the passer's lane (its cameras drawn, perceived,
+    /// acted on) and the interceptor's lane (perceived, acted on). The same results as the
+    /// six-process graph, with fewer hand-offs between processes per frame.
     pub fn launch_file(&self) -> LaunchFile {
-        let agent = |role: &str, spec: &AgentSpec| {
-            let args: Vec<String> = ["--role".to_string(), role.to_string()].into_iter().chain(spec.args.iter().cloned()).collect();
+        let lane = |role: &str, spec: &AgentSpec, lane: &[&str]| {
+            let args: Vec<String> = ["--role", role].into_iter().map(String::from).chain(spec.args.iter().cloned()).chain(lane.iter().map(|a| a.to_string())).collect();
             ProcessSpec::new(role, "rivals-agent").args(&args)
         };
+        let sim: Vec<String> = self.sim.iter().cloned().chain(["--render".to_string(), "interceptor".to_string()]).collect();
         LaunchFile {
             args: None,
             run: RunSettings { mode: "lockstep".into(), seed: self.seed, trials: self.trials, ..RunSettings::default() },
             process: vec![
-                ProcessSpec::new("sim", "rivals-sim").args(&self.sim).ends_run(),
-                ProcessSpec::new("perception", "rivals-perception"),
-                agent("passer", &self.passer),
-                agent("interceptor", &self.interceptor),
+                ProcessSpec::new("sim", "rivals-sim").args(&sim).ends_run(),
+                lane("passer", &self.passer, &["--perceive", "--render"]),
+                lane("interceptor", &self.interceptor, &["--perceive"]),
             ],
             host: Vec::new(),
         }
