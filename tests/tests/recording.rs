@@ -24,6 +24,12 @@ fn record(s: &Scratch, trials: u32) -> (PathBuf, String) {
     (dir, text)
 }
 
+/// The pid of process `name` of the run in `dir`, from the launcher's start line in its log.
+fn pid_of(dir: &Path, name: &str) -> i32 {
+    let log = std::fs::read_to_string(dir.join("logs").join(format!("{name}.log"))).unwrap_or_else(|e| panic!("{name}.log: {e}"));
+    log.split("(pid ").nth(1).and_then(|r| r.split(',').next()).and_then(|p| p.trim().parse().ok()).unwrap_or_else(|| panic!("no pid in {name}.log: {log}"))
+}
+
 fn info_json(s: &Scratch, file: &Path) -> (Option<i32>, serde_json::Value) {
     let out = rivals(s, &["log", "info", file.to_str().unwrap(), "--json"]);
     let v = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)));
@@ -179,7 +185,7 @@ fn a_recorder_killed_mid_run_leaves_a_readable_file() {
     let mcap = dir.join("recording.mcap");
     // A few chunks are on disk: then kill the recorder, as a crash would.
     assert!(wait_until(Duration::from_secs(60), || mcap.metadata().is_ok_and(|m| m.len() > 3_000_000)), "the recording grew");
-    let pid = std::fs::read_to_string(dir.join("logs").join("logger.log")).unwrap().split("(pid ").nth(1).and_then(|r| r.split(',').next()).and_then(|p| p.trim().parse::<i32>().ok()).unwrap();
+    let pid = pid_of(&dir, "logger");
     // SAFETY: plain kill(2) on the recorder's pid.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let status = child.wait().unwrap();
@@ -219,7 +225,7 @@ fn with_two_recorders_the_source_waits_for_the_one_behind() {
         .unwrap();
     let dir = s.path.join("runs").join(&id);
     assert!(wait_until(Duration::from_secs(60), || cameras.metadata().is_ok_and(|m| m.len() > 500_000)), "the camera recording grew");
-    let pid = std::fs::read_to_string(dir.join("logs").join("frames.log")).unwrap().split("(pid ").nth(1).and_then(|r| r.split(',').next()).and_then(|p| p.trim().parse::<i32>().ok()).unwrap();
+    let pid = pid_of(&dir, "frames");
     // SAFETY: plain kill(2) on the camera recorder's pid.
     unsafe { libc::kill(pid, libc::SIGSTOP) };
     // The stimulus, not a synchronisation: the recorder stays stopped for this long.
