@@ -143,6 +143,8 @@ fn check_takes_the_whole_launch_directory() {
     for f in files.iter().filter(|f| !f.ends_with("Cargo.toml")) {
         assert!(stdout.lines().any(|l| l.starts_with(f.as_str()) && l.ends_with(": ok")), "{f} not checked: {stdout}");
     }
+    // A lane reads the trial events once per chained node: listed once, with the count.
+    assert!(stdout.contains("  sub world/trial_events (3 subscribers: its chained nodes each read it)"), "{stdout}");
     // A file split over hosts is checked host by host.
     let split = files.iter().find(|f| f.ends_with("split.toml")).expect("launch/split.toml");
     for host in ["robot", "workstation"] {

@@ -247,8 +247,17 @@ fn check_one(file: &Path, set: &[String], host: Option<&str>) -> bool {
                 for t in &p.publishes {
                     println!("  pub {t}");
                 }
+                // A process of chained nodes (a lane) may read a topic once per node.
+                let mut seen: Vec<&String> = Vec::new();
                 for t in &p.subscribes {
-                    println!("  sub {t}");
+                    if seen.contains(&t) {
+                        continue;
+                    }
+                    seen.push(t);
+                    match p.subscribes.iter().filter(|s| *s == t).count() {
+                        1 => println!("  sub {t}"),
+                        n => println!("  sub {t} ({n} subscribers: its chained nodes each read it)"),
+                    }
                 }
             }
             println!("{}{on}: ok", file.display());
