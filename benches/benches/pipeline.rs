@@ -14,7 +14,9 @@
 //! the main job's 0, then 1 and 2, where the sim draws ahead while perception and the agents are
 //! on the frames before), `REALTIME_FRAMES` (default 10000; 0 skips the realtime run, which takes frames / 30
 //! seconds), `REALTIME_FLOOR_TICKS` (default 300: the idle-core wake-up floor printed before
-//! it, 10 s), `REALTIME_LAYOUTS` (default: the launch file as it is; layouts separated by `|`,
+//! it, 10 s), `REALTIME_FILES` (default `record.toml,record-lanes.toml`: the main job with the
+//! recorder in the six-process and in the lanes layout, each run in turn), `REALTIME_LAYOUTS`
+//! (default: each launch file as it is; layouts separated by `|`,
 //! each a `;`-separated list of `--set` overrides, e.g.
 //! `|process.render-passer.cpus=[0];process.perception-passer.cpus=[0];process.passer.cpus=[0]`
 //! against the file's own lanes) and `REALTIME_ROUNDS` (default 1: rounds of the layouts in turn).
@@ -301,14 +303,17 @@ fn main() {
     let delays = std::env::var("PIPELINE_COMMAND_DELAYS").unwrap_or_else(|_| "0,1,2".into());
     let layouts_var = std::env::var("PIPELINE_LAYOUTS").unwrap_or_else(|_| "sim.toml,lanes.toml".into());
     let layouts: Vec<&str> = layouts_var.split(',').map(str::trim).filter(|l| !l.is_empty()).collect();
+    let realtime_files_var = std::env::var("REALTIME_FILES").unwrap_or_else(|_| "record.toml,record-lanes.toml".into());
+    let realtime_files: Vec<&str> = realtime_files_var.split(',').map(str::trim).filter(|f| !f.is_empty()).collect();
     for d in delays.split(',').filter(|d| !d.trim().is_empty()) {
         let delay: u32 = d.trim().parse().unwrap_or_else(|_| panic!("PIPELINE_COMMAND_DELAYS: {d:?} is not a number of frames"));
         lockstep(&runs, trials, rounds, model_frames, delay, &layouts);
     }
     if realtime_frames > 0 {
         println!(
-            "realtime at 30 Hz with everything on: learning, the recorder of every service (launch/record.toml), `rivals hz` watching camera/passer/omni live; {realtime_frames} frames ({:.0} s)",
-            realtime_frames as f64 / 30.0
+            "realtime at 30 Hz with everything on: learning, the recorder of every service, `rivals hz` watching camera/passer/omni live; {realtime_frames} frames ({:.0} s) of each of {}",
+            realtime_frames as f64 / 30.0,
+            realtime_files.join(", ")
         );
         // The machine's floor: how late an idle core wakes at the same 30 Hz boundaries.
         let floor_ticks = env_or("REALTIME_FLOOR_TICKS", 300) as u32;
@@ -320,16 +325,14 @@ fn main() {
         let layouts: Vec<Vec<&str>> = layouts_var.split('|').map(|l| l.split(';').map(str::trim).filter(|s| !s.is_empty()).collect()).collect();
         let realtime_rounds = env_or("REALTIME_ROUNDS", 1).max(1);
         for round in 0..realtime_rounds {
-            for layout in &layouts {
-                if layouts.len() > 1 || realtime_rounds > 1 {
-                    println!("  round {}, layout: {}", round + 1, if layout.is_empty() { "the launch file's".to_string() } else { layout.join(" ") });
-                }
+            for (file, layout) in realtime_files.iter().flat_map(|f| layouts.iter().map(move |l| (f, l))) {
+                println!("  round {}, {file}{}", round + 1, if layout.is_empty() { String::new() } else { format!(" with {}", layout.join(" ")) });
                 let mut sets = vec!["run.mode=\"realtime\"", "run.rate_hz=30", "run.trials=100000", &frames_arg];
                 sets.extend(layout.iter().copied());
                 // The host's steal over the run: a vCPU the hypervisor holds back wakes late
                 // whatever the run does, so the latency figures are read against it.
                 let steal = Steal::start();
-                let (line, _, breakdown) = launch_file(&runs, "record.toml", &sets, Some("camera/passer/omni"));
+                let (line, _, breakdown) = launch_file(&runs, file, &sets, Some("camera/passer/omni"));
                 println!("  [sim] {line} ({})", steal.label());
                 for l in &breakdown {
                     println!("    {}", l.line);

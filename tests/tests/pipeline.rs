@@ -159,23 +159,28 @@ fn check_takes_the_whole_launch_directory() {
 
 /// `record.toml` is the main job plus the recorder: it includes `sim.toml` and adds only the
 /// logger (a process named as one of `sim.toml`'s would be merged into it key by key), so the
-/// recorder's measured cost is against the same graph.
+/// recorder's measured cost is against the same graph. `record-lanes.toml` is the same over
+/// `lanes.toml`: the same `[run]` and the same logger.
 #[test]
-fn the_recording_launch_file_is_the_main_job_plus_a_logger() {
-    let text = std::fs::read_to_string(launch_file("record.toml")).unwrap();
-    let value: toml::Value = toml::from_str(&text).unwrap();
-    let include: Vec<&str> = value["include"].as_array().expect("record.toml includes the main job").iter().filter_map(|v| v.as_str()).collect();
-    assert_eq!(include, ["sim.toml"]);
-    let processes = value["process"].as_array().expect("record.toml adds a process");
-    let names: Vec<&str> = processes.iter().filter_map(|p| p["name"].as_str()).collect();
-    assert_eq!(names, ["logger"], "record.toml adds the logger and nothing else");
-    assert_eq!(processes[0]["exe"].as_str(), Some("rivals-logger"));
+fn the_recording_launch_files_are_a_main_job_plus_a_logger() {
+    let read = |name: &str| -> toml::Value { toml::from_str(&std::fs::read_to_string(launch_file(name)).unwrap()).unwrap() };
+    let (record, lanes) = (read("record.toml"), read("record-lanes.toml"));
+    for (value, base) in [(&record, "sim.toml"), (&lanes, "lanes.toml")] {
+        let include: Vec<&str> = value["include"].as_array().expect("a recording file includes a main job").iter().filter_map(|v| v.as_str()).collect();
+        assert_eq!(include, [base]);
+        let processes = value["process"].as_array().expect("a recording file adds a process");
+        let names: Vec<&str> = processes.iter().filter_map(|p| p["name"].as_str()).collect();
+        assert_eq!(names, ["logger"], "over {base}: the logger and nothing else");
+        assert_eq!(processes[0]["exe"].as_str(), Some("rivals-logger"));
+    }
+    assert_eq!(record["process"], lanes["process"], "the same logger");
+    assert_eq!(record.get("run"), lanes.get("run"), "the same [run]");
 }
 
 #[test]
 fn every_shipped_launch_file_validates() {
     let s = Scratch::new("check");
-    for name in ["sim.toml", "lanes.toml", "scripted.toml", "schedule.toml", "record.toml"] {
+    for name in ["sim.toml", "lanes.toml", "scripted.toml", "schedule.toml", "record.toml", "record-lanes.toml"] {
         let out = rivals(&s, &["check", &launch_file(name)]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));
