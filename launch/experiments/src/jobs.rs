@@ -307,6 +307,41 @@ mod tests {
         assert_eq!(t.counts(), (1, 1));
     }
 
+    /// The lanes layout is `launch/lanes.toml`'s: the same processes, exes and layout flags
+    /// (what draws and perceives where), without its pinning.
+    #[test]
+    fn a_run_has_the_lanes_files_processes_and_flags() {
+        /// `--perceive`, `--no-render` and `--render [AGENT]` of an argument list.
+        fn layout(args: &[String]) -> Vec<String> {
+            let mut flags = Vec::new();
+            let mut it = args.iter().peekable();
+            while let Some(a) = it.next() {
+                match a.as_str() {
+                    "--perceive" | "--no-render" => flags.push(a.clone()),
+                    "--render" => match it.next_if(|next| !next.starts_with("--")) {
+                        Some(agent) => flags.push(format!("--render {agent}")),
+                        None => flags.push(a.clone()),
+                    },
+                    _ => {}
+                }
+            }
+            flags
+        }
+        let lanes: toml::Value = toml::from_str(include_str!("../../lanes.toml")).expect("launch/lanes.toml parses");
+        let shipped: Vec<(String, String, Vec<String>)> = lanes["process"]
+            .as_array()
+            .expect("processes")
+            .iter()
+            .map(|p| {
+                let args: Vec<String> = p.get("args").and_then(|a| a.as_array()).map(|a| a.iter().filter_map(|v| v.as_str().map(String::from)).collect()).unwrap_or_default();
+                (p["name"].as_str().unwrap().to_string(), p["exe"].as_str().unwrap().to_string(), layout(&args))
+            })
+            .collect();
+        let job = Job { run_id: "t".into(), trials: 1, seed: 1, sim: Vec::new(), passer: AgentSpec::new(&["--policy", "learn"]), interceptor: AgentSpec::new(&["--policy", "learn"]) };
+        let made: Vec<(String, String, Vec<String>)> = job.launch_file().process.iter().map(|p| (p.name.get_ref().to_string(), p.exe.get_ref().clone(), layout(&p.args))).collect();
+        assert_eq!(made, shipped);
+    }
+
     #[test]
     fn resolved_checkpoint_paths_read_back_as_the_plan_writes_them() {
         let resolved = "args = [\"--resume\", \"/home/me/exp/launch/../runs/f13-s1-abc/checkpoints/passer.ckpt\", \"--eval\"]\nx = '/srv/launch/../runs/t/c'\n";
