@@ -230,18 +230,22 @@ impl LoggerNode {
         failure.map_or(Ok(()), |e| Err(NodeError::logic(e)))
     }
 
-    /// The newest frame every per-frame service has delivered (events are stamped with the next
-    /// frame, and on-demand samples such as an e-stop come once, so neither counts).
+    /// The taps of per-frame services (events are stamped with the next frame, and on-demand
+    /// samples such as an e-stop come once, so neither is one).
+    fn per_frame_taps(&self) -> impl Iterator<Item = &Tap> {
+        self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name && !t.info.qos.on_demand)
+    }
+
+    /// The newest frame every per-frame service has delivered.
     fn newest_frame(&self) -> Option<u64> {
-        self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name && !t.info.qos.on_demand).filter_map(|t| t.last_frame).min()
+        self.per_frame_taps().filter_map(|t| t.last_frame).min()
     }
 
     /// The frame to acknowledge: the newest every per-frame service delivered, or, for a
     /// recorder of no per-frame service (the trial events alone), the newest a drain request
     /// named, since all its source sent before the request is drained with it.
     fn acknowledgeable(&self) -> Option<u64> {
-        let per_frame = self.taps.iter().any(|t| t.info.name != topics::TRIAL_EVENTS.name && !t.info.qos.on_demand);
-        if per_frame { self.newest_frame() } else { self.requested }
+        if self.per_frame_taps().next().is_some() { self.newest_frame() } else { self.requested }
     }
 
     /// Marks and saves every pending boundary whose trials every recorded service has delivered:
