@@ -251,6 +251,44 @@ fn with_two_recorders_the_source_waits_for_the_one_behind() {
     }
 }
 
+/// A recorder restarted alone, in a run without recovery states: the source was waiting for it,
+/// so the new one acknowledges the frame of its first drain request and the run goes on. It
+/// records into a file of its own (`cameras.restart-1.mcap`), reporting the samples before it
+/// subscribed as lost; what the first one wrote stays readable.
+#[test]
+fn a_recorder_restarted_alone_lets_the_run_go_on_and_keeps_the_first_file() {
+    let s = Scratch::new("record-restart");
+    let id = unique_run_id("recrs");
+    let graph = format!(
+        "include = [{:?}]\n\n[run]\ntrials = 30\nrecovery_every = 0\n\n[[process]]\nname = \"frames\"\nexe = \"rivals-logger\"\n\
+         args = [\"--topics\", \"camera/passer/omni,world/ground_truth\", \"--out\", \"${{run_dir}}/cameras.mcap\"]\n\
+         restart = \"on-failure\"\nmax_restarts = 1\nenv = {{ RIVALS_FAULT_KILL_AT_FRAME = \"1500\" }}\n",
+        launch_file("sim.toml")
+    );
+    let file = s.write("restart.toml", &graph);
+    let out = rivals(&s, &["launch", file.to_str().unwrap(), "--run-id", &id]);
+    let text = format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("process \"frames\" killed by signal 9"), "{text}");
+    let dir = s.path.join("runs").join(&id);
+    assert_nothing_left(&id, &logged_pids(&dir));
+    let frames = number_after(&text, "frames in", "trials, ");
+    let (code, first) = info_json(&s, &dir.join("cameras.mcap"));
+    assert_eq!(code, Some(3), "the killed recorder's file is cut short, and read: {first}");
+    let before = count(&first, "camera/passer/omni");
+    assert!(before > 0, "{first}");
+    let (code, second) = info_json(&s, &dir.join("cameras.restart-1.mcap"));
+    assert_eq!(code, Some(0), "complete: {second}");
+    let after = count(&second, "camera/passer/omni");
+    let channel = second["channels"].as_array().unwrap().iter().find(|c| c["topic"] == "camera/passer/omni").unwrap().clone();
+    assert!(after > 0 && after < frames, "{second}");
+    // It starts where the run was when it subscribed and misses nothing after that.
+    let (first_seq, last_seq) = (channel["first_seq"].as_u64().unwrap(), channel["last_seq"].as_u64().unwrap());
+    assert!(first_seq > 0 && last_seq - first_seq + 1 == after, "{channel}");
+    let line = text.lines().find(|l| l.contains("cameras.restart-1.mcap")).unwrap_or_else(|| panic!("no final line of the second recorder: {text}"));
+    assert!(line.contains(&format!("{} lost (gaps are recorded in the file)", 2 * first_seq)), "the samples before it subscribed are reported lost: {line}");
+}
+
 #[test]
 fn truncated_and_corrupt_recordings_give_clear_errors_and_what_could_be_read() {
     let s = Scratch::new("corrupt");

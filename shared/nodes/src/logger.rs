@@ -5,7 +5,7 @@
 //! A step only copies bytes; the writer thread compresses and writes. Sequence numbers are
 //! checked per service: a gap is written into the file and reported at the end. Started by a
 //! lockstep launch file it acknowledges on `log/ack` the newest frame every per-frame service
-//! delivered (one recording no per-frame service: the newest frame a drain request named), and
+//! delivered (before any delivered one: the newest frame a drain request named), and
 //! the source paces itself on that, so nothing is lost. Attached to a running
 //! run it records best effort and reports every gap.
 //!
@@ -230,22 +230,20 @@ impl LoggerNode {
         failure.map_or(Ok(()), |e| Err(NodeError::logic(e)))
     }
 
-    /// The taps of per-frame services (events are stamped with the next frame, and on-demand
-    /// samples such as an e-stop come once, so neither is one).
-    fn per_frame_taps(&self) -> impl Iterator<Item = &Tap> {
-        self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name && !t.info.qos.on_demand)
-    }
-
-    /// The newest frame every per-frame service has delivered.
+    /// The newest frame every per-frame service has delivered (events are stamped with the next
+    /// frame, and on-demand samples such as an e-stop come once, so neither counts).
     fn newest_frame(&self) -> Option<u64> {
-        self.per_frame_taps().filter_map(|t| t.last_frame).min()
+        self.taps.iter().filter(|t| t.info.name != topics::TRIAL_EVENTS.name && !t.info.qos.on_demand).filter_map(|t| t.last_frame).min()
     }
 
-    /// The frame to acknowledge: the newest every per-frame service delivered, or, for a
-    /// recorder of no per-frame service (the trial events alone), the newest a drain request
-    /// named, since all its source sent before the request is drained with it.
+    /// The frame to acknowledge: the newest every per-frame service delivered; before any
+    /// delivered one, the newest a drain request named, since all its source sent before the
+    /// request is drained with it. That covers a recorder of no per-frame service (the trial
+    /// events alone) and one restarted in a run without recovery states, which subscribed while
+    /// its source was waiting for it: nothing reaches it until it acknowledges, and what went
+    /// before it subscribed is lost (and reported as such).
     fn acknowledgeable(&self) -> Option<u64> {
-        if self.per_frame_taps().next().is_some() { self.newest_frame() } else { self.requested }
+        self.newest_frame().or(self.requested)
     }
 
     /// Marks and saves every pending boundary whose trials every recorded service has delivered:
@@ -317,10 +315,14 @@ impl Node for LoggerNode {
             (None, None) => PathBuf::from("recording.mcap"),
         };
         // A run restarted from a trial boundary records into a new segment next to the first:
-        // what the first holds stays as it was.
+        // what the first holds stays as it was. A recorder restarted alone (a run without
+        // recovery states) records into a file of its own too, from where the run is: the
+        // samples between the two are missing from both, and the second reports them lost.
+        let stem = self.out.file_stem().map_or("recording".into(), |s| s.to_string_lossy().to_string());
         if let Some(k) = settings.resume {
-            let stem = self.out.file_stem().map_or("recording".into(), |s| s.to_string_lossy().to_string());
             self.out = self.out.with_file_name(format!("{stem}.after-trial-{k:06}.mcap"));
+        } else if settings.restarts > 0 {
+            self.out = self.out.with_file_name(format!("{stem}.restart-{}.mcap", settings.restarts));
         }
         let (writer, channels) = Writer::create(&self.out, &self.selected, self.options.compression).map_err(NodeError::logic)?;
         for (tap, ch) in self.taps.iter_mut().zip(channels) {
