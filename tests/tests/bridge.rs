@@ -25,10 +25,32 @@ fn start_host(s: &Scratch, host: &str, run_id: &str, port: u16, link: &str, sets
 struct Split {
     robot: (String, Output),
     workstation: (String, Output),
+    /// The test's turn on the machine, held while it checks the run (see [`MACHINE`]).
+    _turn: Turn,
 }
+
+/// A turn on the machine: with the other lockstep split runs, or alone.
+enum Turn {
+    Together(#[allow(dead_code)] std::sync::RwLockReadGuard<'static, ()>),
+    Alone(#[allow(dead_code)] std::sync::RwLockWriteGuard<'static, ()>),
+}
+
+/// The split runs of this file share the machine (each is two launchers and a dozen processes
+/// on two cores): the realtime one, whose pass mark is frames on time, runs alone
+/// ([`run_split_alone`]); the lockstep ones, whose results do not depend on timing, together.
+static MACHINE: std::sync::RwLock<()> = std::sync::RwLock::new(());
 
 /// Runs both hosts of the split job with the same overrides and waits for both.
 fn run_split(s: &Scratch, tag: &str, sets: &[String], workstation_sets: &[String]) -> Split {
+    run_both(s, tag, sets, workstation_sets, Turn::Together(MACHINE.read().unwrap_or_else(|e| e.into_inner())))
+}
+
+/// [`run_split`] while no other split run of this file runs.
+fn run_split_alone(s: &Scratch, tag: &str, sets: &[String], workstation_sets: &[String]) -> Split {
+    run_both(s, tag, sets, workstation_sets, Turn::Alone(MACHINE.write().unwrap_or_else(|e| e.into_inner())))
+}
+
+fn run_both(s: &Scratch, tag: &str, sets: &[String], workstation_sets: &[String], turn: Turn) -> Split {
     let port = free_port();
     let link = unique_run_id(tag);
     let (robot_id, ws_id) = (unique_run_id(&format!("{tag}-r")), unique_run_id(&format!("{tag}-w")));
@@ -36,7 +58,7 @@ fn run_split(s: &Scratch, tag: &str, sets: &[String], workstation_sets: &[String
     let mut ws_all = sets.to_vec();
     ws_all.extend_from_slice(workstation_sets);
     let workstation = start_host(s, "workstation", &ws_id, port, &link, &ws_all);
-    let split = Split { robot: (robot_id, robot.wait_with_output().unwrap()), workstation: (ws_id, workstation.wait_with_output().unwrap()) };
+    let split = Split { robot: (robot_id, robot.wait_with_output().unwrap()), workstation: (ws_id, workstation.wait_with_output().unwrap()), _turn: turn };
     for (id, _) in [&split.robot, &split.workstation] {
         assert_nothing_left(id, &logged_pids(&s.path.join("runs").join(id)));
     }
@@ -125,7 +147,7 @@ fn the_split_job_runs_in_realtime_and_survives_a_killed_bridge_that_restarts() {
         "process.bridge-workstation.max_restarts=1".to_string(),
         "process.bridge-workstation.env.RIVALS_FAULT_KILL_AT_FRAME=\"120\"".to_string(),
     ];
-    let split = run_split(&s, "splitrt", &sets, &kill);
+    let split = run_split_alone(&s, "splitrt", &sets, &kill);
     let (robot, ws) = (&split.robot, &split.workstation);
     assert!(robot.1.status.success() && ws.1.status.success(), "robot:\n{}\nworkstation:\n{}", text(&robot.1), text(&ws.1));
     assert!(text(&ws.1).contains("\"bridge-workstation\" killed by signal 9; restart 1/1"), "{}", text(&ws.1));
