@@ -36,6 +36,11 @@ fn env_or(name: &str, default: u64) -> u64 {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
+/// The comma-separated items of variable `name` (`default` when unset; empty items dropped).
+fn env_list(name: &str, default: &str) -> Vec<String> {
+    std::env::var(name).unwrap_or_else(|_| default.into()).split(',').map(str::trim).filter(|i| !i.is_empty()).map(String::from).collect()
+}
+
 /// In-process: (frames, seconds, each node's step time).
 fn floor(trials: u32, seed: u64, command_delay: u32) -> (u64, f64, Vec<(String, StepTime)>) {
     let brain = |agent| {
@@ -300,13 +305,11 @@ fn main() {
     println!("pipeline: sim + render + perception + two learning agents (macro, 2 modules), seed 1, {trials} trials");
     let rounds = env_or("PIPELINE_ROUNDS", 3).max(1) as usize;
     let model_frames = env_or("PIPELINE_MODEL_FRAMES", 100_000);
-    let delays = std::env::var("PIPELINE_COMMAND_DELAYS").unwrap_or_else(|_| "0,1,2".into());
-    let layouts_var = std::env::var("PIPELINE_LAYOUTS").unwrap_or_else(|_| "sim.toml,lanes.toml".into());
-    let layouts: Vec<&str> = layouts_var.split(',').map(str::trim).filter(|l| !l.is_empty()).collect();
-    let realtime_files_var = std::env::var("REALTIME_FILES").unwrap_or_else(|_| "record.toml,record-lanes.toml".into());
-    let realtime_files: Vec<&str> = realtime_files_var.split(',').map(str::trim).filter(|f| !f.is_empty()).collect();
-    for d in delays.split(',').filter(|d| !d.trim().is_empty()) {
-        let delay: u32 = d.trim().parse().unwrap_or_else(|_| panic!("PIPELINE_COMMAND_DELAYS: {d:?} is not a number of frames"));
+    let layouts = env_list("PIPELINE_LAYOUTS", "sim.toml,lanes.toml");
+    let layouts: Vec<&str> = layouts.iter().map(String::as_str).collect();
+    let realtime_files = env_list("REALTIME_FILES", "record.toml,record-lanes.toml");
+    for d in env_list("PIPELINE_COMMAND_DELAYS", "0,1,2") {
+        let delay: u32 = d.parse().unwrap_or_else(|_| panic!("PIPELINE_COMMAND_DELAYS: {d:?} is not a number of frames"));
         lockstep(&runs, trials, rounds, model_frames, delay, &layouts);
     }
     if realtime_frames > 0 {

@@ -177,7 +177,7 @@ impl LoggerNode {
         if let Some(drains) = self.drains {
             while let Some(r) = io.recv(drains)? {
                 let frame = rivals_node::Delivered::payload(&r).frame;
-                self.requested = Some(self.requested.map_or(frame, |f| f.max(frame)));
+                self.requested = self.requested.max(Some(frame));
             }
         }
         let writer = self.writer.as_mut().ok_or_else(|| NodeError::logic("the recorder was not started"))?;
