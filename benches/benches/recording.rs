@@ -9,13 +9,15 @@
 //! `mcap` crate's writer on the same messages (alternating rounds).
 //!
 //! `cargo build --release && cargo bench -p rivals-benches --bench recording`
-//! Environment: `RECORDING_TRIALS` (default 100), `RECORDING_ROUNDS` (default 3).
+//! Environment: `RECORDING_TRIALS` (default 100), `RECORDING_ROUNDS` (default 3),
+//! `RECORDING_LAYOUTS` (default `sim,lanes`: the six-process main job with `record.toml`, and the
+//! lanes layout with `record-lanes.toml`).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use rivals_benches::{Steal, helper, median};
+use rivals_benches::{Steal, helper, mean_interval, median};
 
 /// What one launch reported: the sim's and the logger's summary lines, the logger's CPU
 /// seconds, the run directory.
@@ -194,6 +196,14 @@ fn floors(frames: &[Vec<u8>]) {
     );
 }
 
+/// A launch file without the recorder, the same graph with it, and the recordings measured on it.
+struct Layout {
+    name: &'static str,
+    plain: &'static str,
+    recorded: &'static str,
+    cases: Vec<(&'static str, Vec<String>)>,
+}
+
 fn main() {
     let trials: u32 = std::env::var("RECORDING_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(100);
     let runs = std::env::temp_dir().join(format!("rivals-bench-recording-{}", std::process::id()));
@@ -202,20 +212,37 @@ fn main() {
     println!("recorder cost, lockstep main-job pipeline, {trials} trials, seed 1");
     let logger_args = |args: &str| format!("process.logger.args=[{args}]");
     let small = "\"--topics\", \"percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events\"";
-    let cases = [
-        ("every service, uncompressed (default)", vec![trials_set.clone()]),
-        ("every service, lz4", vec![trials_set.clone(), logger_args("\"--compression\", \"lz4\"")]),
-        ("every service, zstd", vec![trials_set.clone(), logger_args("\"--compression\", \"zstd\"")]),
-        ("all but camera frames, uncompressed (default)", vec![trials_set.clone(), logger_args(small)]),
-        ("all but camera frames, lz4", vec![trials_set.clone(), logger_args(&format!("{small}, \"--compression\", \"lz4\""))]),
+    let every = ("every service, uncompressed (default)", vec![trials_set.clone()]);
+    let no_frames = ("all but camera frames, uncompressed (default)", vec![trials_set.clone(), logger_args(small)]);
+    // The six-process main job with every compression; the lanes layout (`lanes.toml`, the
+    // fastest on two cores) with the defaults.
+    let layouts = [
+        Layout {
+            name: "sim",
+            plain: "sim.toml",
+            recorded: "record.toml",
+            cases: vec![
+                every.clone(),
+                ("every service, lz4", vec![trials_set.clone(), logger_args("\"--compression\", \"lz4\"")]),
+                ("every service, zstd", vec![trials_set.clone(), logger_args("\"--compression\", \"zstd\"")]),
+                no_frames.clone(),
+                ("all but camera frames, lz4", vec![trials_set.clone(), logger_args(&format!("{small}, \"--compression\", \"lz4\""))]),
+            ],
+        },
+        Layout { name: "lanes", plain: "lanes.toml", recorded: "record-lanes.toml", cases: vec![every, no_frames] },
     ];
+    let wanted = std::env::var("RECORDING_LAYOUTS").unwrap_or_else(|_| "sim,lanes".to_string());
+    let layouts: Vec<Layout> = layouts.into_iter().filter(|l| wanted.split(',').any(|w| w.trim() == l.name)).collect();
+    assert!(!layouts.is_empty(), "RECORDING_LAYOUTS={wanted}: expected a comma-separated list of sim, lanes");
+    let cases: Vec<(&Layout, &str, &[String])> = layouts.iter().flat_map(|l| l.cases.iter().map(move |(label, sets)| (l, *label, sets.as_slice()))).collect();
 
-    // Each case runs right after a run without the recorder, and its cost is the pair's ratio:
-    // the host's speed drifts between runs by more than the goals (+-10 % and more), and a
-    // case far from its plain run in time would carry that drift. The cases' order turns by one
-    // each round; a case's figure is the median of its rounds' ratios.
+    // Each case runs right after a run without the recorder in its layout, and its cost is the
+    // pair's ratio: the host's speed drifts between runs by more than the goals (+-10 % and
+    // more), and a case far from its plain run in time would carry that drift. The cases' order
+    // turns by one each round; a case's figure is the median of its rounds' ratios, next to their
+    // mean with its 95 % interval.
     let rounds: usize = std::env::var("RECORDING_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3).max(1);
-    let mut base = Vec::new();
+    let mut base: Vec<Vec<f64>> = vec![Vec::new(); layouts.len()];
     /// Per round of a case: frames/s, MB/s, samples/s, lost, recorder CPU ms per recorded MB,
     /// MB on disk, frames/s against the plain run just before it, host steal % over the pair.
     type Round = (f64, f64, f64, f64, f64, f64, f64, Option<f64>);
@@ -225,15 +252,17 @@ fn main() {
     for round in 0..rounds {
         for k in 0..cases.len() {
             let i = (k + round) % cases.len();
+            let (layout, _, sets) = cases[i];
+            let l = layouts.iter().position(|x| std::ptr::eq(x, layout)).expect("a listed layout");
             let steal = Steal::start();
-            let plain = launch(&runs, &format!("{dir}sim.toml"), std::slice::from_ref(&trials_set));
+            let plain = launch(&runs, &format!("{dir}{}", layout.plain), std::slice::from_ref(&trials_set));
             let plain_fps = field(&plain.sim, "(", " frames/s)");
-            base.push(plain_fps);
+            base[l].push(plain_fps);
             let _ = std::fs::remove_dir_all(&plain.dir);
-            let run = launch(&runs, &format!("{dir}record.toml"), &cases[i].1);
+            let run = launch(&runs, &format!("{dir}{}", layout.recorded), sets);
             let secs = field(&run.sim, "frames in", " s (");
             let mb = field(&run.logger, "(", " MB before");
-            if frames.is_empty() && i == 0 {
+            if frames.is_empty() && sets.len() == 1 {
                 frames = camera_frames(&run.dir.join("recording.mcap"), 300);
                 small_messages = small_samples(&run.dir.join("recording.mcap"), 50_000);
             }
@@ -245,24 +274,34 @@ fn main() {
             let _ = std::fs::remove_dir_all(&run.dir);
         }
     }
-    let base_fps = median(&base);
-    println!("  without the recorder:        {base_fps:.0} frames/s (median of {} runs, one before each recorded run: {base:.0?})", base.len());
-    for ((label, _), runs) in cases.iter().zip(per_case) {
-        let fps = median(&runs.iter().map(|r| r.0).collect::<Vec<_>>());
-        let mbs = median(&runs.iter().map(|r| r.1).collect::<Vec<_>>());
-        let sps = median(&runs.iter().map(|r| r.2).collect::<Vec<_>>());
-        let lost: f64 = runs.iter().map(|r| r.3).sum();
-        let cpu = median(&runs.iter().map(|r| r.4).collect::<Vec<_>>());
-        let disk = median(&runs.iter().map(|r| r.5).collect::<Vec<_>>());
-        let cost = 100.0 * (median(&runs.iter().map(|r| r.6).collect::<Vec<_>>()) - 1.0);
-        let per_round: Vec<String> = runs.iter().map(|r| format!("{:+.0}", 100.0 * (r.6 - 1.0))).collect();
-        let steals: Vec<String> = runs.iter().map(|r| r.7.map_or("?".to_string(), |s| format!("{s:.0}"))).collect();
-        println!(
-            "  recording {label:<45} {fps:.0} frames/s ({cost:+.0} % against the run just before it, median of rounds [{}] %, host steal [{}] %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {rounds} runs; {disk:.1} MB on disk; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
-            per_round.join(", "),
-            steals.join(", "),
-            1e3 / cpu.max(1e-9)
-        );
+    for (l, layout) in layouts.iter().enumerate() {
+        let base = &base[l];
+        println!("  {} ({} against {}):", layout.name, layout.recorded, layout.plain);
+        println!("    without the recorder:        {:.0} frames/s (median of {} runs, one before each recorded run: {base:.0?})", median(base), base.len());
+        for ((case_layout, label, _), runs) in cases.iter().zip(&per_case) {
+            if !std::ptr::eq(*case_layout, layout) {
+                continue;
+            }
+            let fps = median(&runs.iter().map(|r| r.0).collect::<Vec<_>>());
+            let mbs = median(&runs.iter().map(|r| r.1).collect::<Vec<_>>());
+            let sps = median(&runs.iter().map(|r| r.2).collect::<Vec<_>>());
+            let lost: f64 = runs.iter().map(|r| r.3).sum();
+            let cpu = median(&runs.iter().map(|r| r.4).collect::<Vec<_>>());
+            let disk = median(&runs.iter().map(|r| r.5).collect::<Vec<_>>());
+            let ratios: Vec<f64> = runs.iter().map(|r| r.6).collect();
+            let cost = 100.0 * (median(&ratios) - 1.0);
+            let (mean, half) = mean_interval(&ratios);
+            let interval = half.map_or(String::new(), |h| format!(", mean {:+.0} +- {:.0} %", 100.0 * (mean - 1.0), 100.0 * h));
+            let per_round: Vec<String> = ratios.iter().map(|r| format!("{:+.0}", 100.0 * (r - 1.0))).collect();
+            let steals: Vec<String> = runs.iter().map(|r| r.7.map_or("?".to_string(), |s| format!("{s:.0}"))).collect();
+            println!(
+                "    recording {label:<45} {fps:.0} frames/s ({cost:+.0} % against the run just before it{interval}; rounds [{}] %, host steal [{}] %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {} runs; {disk:.1} MB on disk; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
+                per_round.join(", "),
+                steals.join(", "),
+                runs.len(),
+                1e3 / cpu.max(1e-9)
+            );
+        }
     }
     println!("  goals: without camera frames at most 5 % slower, every service at most 20 % slower, 0 lost");
     floors(&frames);

@@ -14,6 +14,29 @@ pub fn median(values: &[f64]) -> f64 {
     v[v.len() / 2]
 }
 
+/// The mean of `values` and the half-width of its 95 % Student-t interval (`None` for fewer than
+/// two values): what a paired comparison's ratios say once the host's drift between runs is
+/// larger than the effect measured. Panics on no values.
+pub fn mean_interval(values: &[f64]) -> (f64, Option<f64>) {
+    assert!(!values.is_empty(), "no values");
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (mean, None);
+    }
+    let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (mean, Some(t95(n - 1) * (variance / n as f64).sqrt()))
+}
+
+/// The two-sided 95 % quantile of Student's t with `df` degrees of freedom (`df` >= 1).
+fn t95(df: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052,
+        2.048, 2.045, 2.042,
+    ];
+    TABLE.get(df.max(1) - 1).copied().unwrap_or(1.96)
+}
+
 /// p50 / p99 / max of a set of durations in nanoseconds.
 #[derive(Debug, Clone, Copy)]
 pub struct Percentiles {
@@ -180,7 +203,22 @@ pub mod raw {
 
 #[cfg(test)]
 mod tests {
-    use super::{Steal, cpu_ticks};
+    use super::{Steal, cpu_ticks, mean_interval};
+
+    #[test]
+    fn the_interval_of_a_mean_is_students_and_narrows_with_more_values() {
+        // 1, 2, 3: mean 2, standard error 1 / sqrt(3), t(2) = 4.303.
+        let (mean, half) = mean_interval(&[1.0, 2.0, 3.0]);
+        assert!((mean - 2.0).abs() < 1e-12);
+        assert!((half.unwrap() - 4.303 / 3f64.sqrt()).abs() < 1e-9, "{half:?}");
+        let (_, wider) = mean_interval(&[1.0, 3.0]);
+        assert!(wider.unwrap() > half.unwrap());
+        assert_eq!(mean_interval(&[5.0]), (5.0, None));
+        // Past the table the normal quantile.
+        let many: Vec<f64> = (0..100).map(|i| f64::from(i % 2)).collect();
+        let (m, h) = mean_interval(&many);
+        assert!((m - 0.5).abs() < 1e-12 && (h.unwrap() - 1.96 * (0.25f64 * 100.0 / 99.0).sqrt() / 10.0).abs() < 1e-9);
+    }
 
     #[test]
     fn steal_is_a_share_of_the_cpu_time_that_passed() {
