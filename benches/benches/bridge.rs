@@ -15,14 +15,10 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use bytemuck::Zeroable;
-use rivals_benches::{Percentiles, helper};
+use rivals_benches::{Percentiles, env_or, helper};
 use rivals_bus::{Bus, Publisher, RunContext, RunGuard, Settings, Subscriber, Waiter, Wake, waitset};
 use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, Command as Cmd, monotonic_ns, topics};
 use rivals_tests::free_port;
-
-fn env_or(name: &str, default: u64) -> u64 {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
-}
 
 const SERVICES: &str = "command/passer,camera/passer/front";
 

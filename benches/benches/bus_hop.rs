@@ -13,14 +13,10 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use rivals_benches::{Percentiles, cpu_time, helper};
+use rivals_benches::{Percentiles, cpu_time, env_or, helper};
 use rivals_bus::{Bus, RunContext, RunGuard, Waiter, Wake, waitset};
 use rivals_contract::{Agent, CameraFrame, CameraFrameMeta, CameraKind, monotonic_ns, topics};
 use rivals_tests::fixtures::{TEST_ACK, TEST_TICK, Tick};
-
-fn env_or(name: &str, default: u64) -> u64 {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
-}
 
 fn spawn_pong(mode: &str, ctx: &RunContext, spin_us: u64) -> Child {
     Command::new(helper("bench-pong"))

@@ -11,7 +11,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rivals_benches::{Percentiles, helper};
+use rivals_benches::{Percentiles, env_or, helper};
 use rivals_capture::convert::encode_yuyv;
 use rivals_capture::{Converter, Geometry, OmniCalibration, PixelFormat, StreamFormat, mjpeg};
 use rivals_contract::{Agent, Command as Cmd, topics};
@@ -148,5 +148,5 @@ ends_run = true
 
 fn main() {
     cameras();
-    motors(std::env::var("HW_COMMANDS").ok().and_then(|v| v.parse().ok()).unwrap_or(1000));
+    motors(env_or("HW_COMMANDS", 1000) as usize);
 }

@@ -25,21 +25,12 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rivals_benches::{Steal, handoff, helper, median};
+use rivals_benches::{Steal, env_list, env_or, handoff, helper, mean_interval, median};
 use rivals_contract::Agent;
 use rivals_node::local::StepTime;
 use rivals_nodes::Pipeline;
 use rivals_policy::{ActionSet, Brain, Policy, agent_seed, fresh_learner};
 use rivals_vision::SceneConfig;
-
-fn env_or(name: &str, default: u64) -> u64 {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
-}
-
-/// The comma-separated items of variable `name` (`default` when unset; empty items dropped).
-fn env_list(name: &str, default: &str) -> Vec<String> {
-    std::env::var(name).unwrap_or_else(|_| default.into()).split(',').map(str::trim).filter(|i| !i.is_empty()).map(String::from).collect()
-}
 
 /// In-process: (frames, seconds, each node's step time).
 fn floor(trials: u32, seed: u64, command_delay: u32) -> (u64, f64, Vec<(String, StepTime)>) {
@@ -250,7 +241,12 @@ fn lockstep(runs: &Path, trials: u32, rounds: usize, model_frames: u64, delay: u
     let f = median(&floors);
     for (layout, fps) in layouts.iter().zip(&multis) {
         let m = median(fps);
-        println!("  medians: floor {f:.0} frames/s, multi-process ({layout}) {m:.0} frames/s; ratio {:.2}   goal >= 1.0", m / f);
+        // Each round's run against the floor just before it: the host's speed drifts between
+        // rounds by more than the ratio's distance to the goal.
+        let paired: Vec<f64> = fps.iter().zip(&floors).map(|(m, f)| m / f).collect();
+        let (mean, half) = mean_interval(&paired);
+        let interval = half.map_or(String::new(), |h| format!(" (each round against its floor: mean {mean:.2} +- {h:.2}, 95 % t-interval over {} rounds)", paired.len()));
+        println!("  medians: floor {f:.0} frames/s, multi-process ({layout}) {m:.0} frames/s; ratio {:.2}{interval}   goal >= 1.0", m / f);
     }
     let main_job = layouts.iter().position(|l| *l == "sim.toml");
     if let (true, Some(i)) = (model_frames > 0, main_job) {

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use rivals_benches::{Steal, helper, mean_interval, median};
+use rivals_benches::{Steal, env_list, env_or, helper, mean_interval, median};
 
 /// What one launch reported: the sim's and the logger's summary lines, the logger's CPU
 /// seconds, the run directory.
@@ -205,7 +205,7 @@ struct Layout {
 }
 
 fn main() {
-    let trials: u32 = std::env::var("RECORDING_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(100);
+    let trials = env_or("RECORDING_TRIALS", 100);
     let runs = std::env::temp_dir().join(format!("rivals-bench-recording-{}", std::process::id()));
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/");
     let trials_set = format!("run.trials={trials}");
@@ -231,9 +231,12 @@ fn main() {
         },
         Layout { name: "lanes", plain: "lanes.toml", recorded: "record-lanes.toml", cases: vec![every, no_frames] },
     ];
-    let wanted = std::env::var("RECORDING_LAYOUTS").unwrap_or_else(|_| "sim,lanes".to_string());
-    let layouts: Vec<Layout> = layouts.into_iter().filter(|l| wanted.split(',').any(|w| w.trim() == l.name)).collect();
-    assert!(!layouts.is_empty(), "RECORDING_LAYOUTS={wanted}: expected a comma-separated list of sim, lanes");
+    let wanted = env_list("RECORDING_LAYOUTS", "sim,lanes");
+    if let Some(unknown) = wanted.iter().find(|w| !layouts.iter().any(|l| l.name == w.as_str())) {
+        panic!("RECORDING_LAYOUTS: unknown layout {unknown:?} (known: sim, lanes)");
+    }
+    let layouts: Vec<Layout> = layouts.into_iter().filter(|l| wanted.iter().any(|w| w == l.name)).collect();
+    assert!(!layouts.is_empty(), "RECORDING_LAYOUTS is empty: expected a comma-separated list of sim, lanes");
     let cases: Vec<(&Layout, &str, &[String])> = layouts.iter().flat_map(|l| l.cases.iter().map(move |(label, sets)| (l, *label, sets.as_slice()))).collect();
 
     // Each case runs right after a run without the recorder in its layout, and its cost is the
@@ -241,7 +244,7 @@ fn main() {
     // more), and a case far from its plain run in time would carry that drift. The cases' order
     // turns by one each round; a case's figure is the median of its rounds' ratios, next to their
     // mean with its 95 % interval.
-    let rounds: usize = std::env::var("RECORDING_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3).max(1);
+    let rounds = env_or("RECORDING_ROUNDS", 3).max(1) as usize;
     let mut base: Vec<Vec<f64>> = vec![Vec::new(); layouts.len()];
     /// Per round of a case: frames/s, MB/s, samples/s, lost, recorder CPU ms per recorded MB,
     /// MB on disk, frames/s against the plain run just before it, host steal % over the pair.

@@ -14,6 +14,21 @@ pub fn median(values: &[f64]) -> f64 {
     v[v.len() / 2]
 }
 
+/// The setting `name` from the environment, `default` when unset; an unreadable value stops the
+/// bench with a message naming the variable (a typo must not run the defaults silently).
+pub fn env_or(name: &str, default: u64) -> u64 {
+    match std::env::var(name) {
+        Ok(v) => v.trim().parse().unwrap_or_else(|_| panic!("{name}={v:?}: expected a whole number")),
+        Err(_) => default,
+    }
+}
+
+/// The comma-separated list `name` from the environment (`default` when unset), items trimmed,
+/// empty ones dropped.
+pub fn env_list(name: &str, default: &str) -> Vec<String> {
+    std::env::var(name).unwrap_or_else(|_| default.into()).split(',').map(str::trim).filter(|i| !i.is_empty()).map(String::from).collect()
+}
+
 /// The mean of `values` and the half-width of its 95 % Student-t interval (`None` for fewer than
 /// two values): what a paired comparison's ratios say once the host's drift between runs is
 /// larger than the effect measured. Panics on no values.
