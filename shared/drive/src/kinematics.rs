@@ -121,6 +121,14 @@ impl Kinematics {
         out
     }
 
+    /// The fastest straight-ahead speed (m/s) with no wheel above `max_wheel_speed` (rad/s): a
+    /// command faster than this is scaled down to it.
+    pub fn top_forward_speed(&self, max_wheel_speed: f64) -> f64 {
+        let wheels = self.inverse(1.0, 0.0, 0.0, f64::INFINITY);
+        let peak = wheels.used().iter().fold(0.0f64, |m, s| m.max(s.abs()));
+        if peak > 0.0 { max_wheel_speed / peak } else { 0.0 }
+    }
+
     /// The body velocity `(vx, vy, w)` the wheel speeds produce.
     pub fn forward(&self, wheels: &[f64]) -> [f64; 3] {
         match *self {
@@ -168,6 +176,19 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_top_forward_speed_is_the_fastest_unclamped_straight_command() {
+        for k in drives() {
+            let top = k.top_forward_speed(6.0);
+            assert!(top > 0.0, "{k:?}");
+            assert!(!k.inverse(top * 0.999, 0.0, 0.0, 6.0).clamped, "{k:?}");
+            assert!(k.inverse(top * 1.001, 0.0, 0.0, 6.0).clamped, "{k:?}");
+        }
+        // Axle drives: every wheel turns at its limit, so the speed is the rim's.
+        assert!((drives()[2].top_forward_speed(6.0) - 0.24).abs() < 1e-12);
+        assert!((drives()[0].top_forward_speed(6.0) - 6.0 * 0.033).abs() < 1e-12);
     }
 
     #[test]

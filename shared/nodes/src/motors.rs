@@ -45,6 +45,18 @@ pub struct MotorsNode {
     last_frame: u64,
     latch: Option<PathBuf>,
     sent: u64,
+    /// Commands received (finite or not).
+    received: u32,
+}
+
+/// What the stop line adds when most commands were clamped: the learners ask for more than the
+/// drive can do (a robot trained in a simulation of a faster base), which a user should see.
+fn clamping_note(clamped: u32, commands: u32, top_forward_speed: f64) -> String {
+    if commands > 0 && clamped * 2 > commands {
+        format!(" (most commands asked for more than this drive's top forward speed, {top_forward_speed:.2} m/s, or a move it cannot make: each was scaled down)")
+    } else {
+        String::new()
+    }
 }
 
 impl MotorsNode {
@@ -55,7 +67,7 @@ impl MotorsNode {
         let estop = ports.input(&topics::ESTOP);
         let out = ports.output(&topics::wheels(agent));
         let gate = SafetyGate::new(Duration::from_millis(config.watchdog_ms));
-        MotorsNode { ports, agent, commands, estop, out, config, open, board: None, gate, current: [0.0; MAX_WHEELS], last_sent: None, last_frame: 0, latch: None, sent: 0 }
+        MotorsNode { ports, agent, commands, estop, out, config, open, board: None, gate, current: [0.0; MAX_WHEELS], last_sent: None, last_frame: 0, latch: None, sent: 0, received: 0 }
     }
 
     fn board(&mut self) -> Result<&mut Box<dyn MotorBoard>, NodeError> {
@@ -126,6 +138,11 @@ impl Node for MotorsNode {
             }));
         }
         self.board = Some(board);
+        tracing::info!(
+            "drive: top forward speed {:.2} m/s (wheels at most {} rad/s); a faster command is scaled down to it, its direction kept",
+            self.config.kinematics.top_forward_speed(self.config.max_wheel_speed),
+            self.config.max_wheel_speed
+        );
         if let Some(dir) = &settings.run_dir {
             let dir = dir.join("estop");
             std::fs::create_dir_all(&dir).map_err(|e| NodeError::logic(format!("{}: {e}", dir.display())))?;
@@ -164,6 +181,7 @@ impl Node for MotorsNode {
             let (frame, cmd) = (c.header().frame, *c.payload());
             drop(c);
             self.last_frame = frame;
+            self.received += 1;
             let d = self.gate.command([cmd.vx, cmd.vy, cmd.w], now, &self.config.kinematics, self.config.max_wheel_speed);
             self.apply(io, d)?;
         }
@@ -191,13 +209,27 @@ impl Node for MotorsNode {
         }
         stopped?;
         let board = self.board.as_ref().map_or("no board".to_string(), |b| b.describe());
+        let rejected = self.gate.rejected + io.rejected(self.commands.any()) as u32;
         Ok(format!(
-            "motors {}: {} wheel-speed sets sent to {board}, {} commands clamped, {} rejected, {} watchdog stops, wheels zeroed ({ended:?})",
+            "motors {}: {} wheel-speed sets sent to {board}, {} of {} commands clamped{}, {rejected} rejected, {} watchdog stops, wheels zeroed ({ended:?})",
             self.agent.name(),
             self.sent,
             self.gate.clamped,
-            self.gate.rejected + io.rejected(self.commands.any()) as u32,
+            self.received + io.rejected(self.commands.any()) as u32,
+            clamping_note(self.gate.clamped, self.received, self.config.kinematics.top_forward_speed(self.config.max_wheel_speed)),
             self.gate.watchdog_stops
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::clamping_note;
+
+    #[test]
+    fn the_stop_line_names_the_top_speed_only_when_most_commands_were_clamped() {
+        assert!(clamping_note(1561, 1655, 0.24).contains("top forward speed, 0.24 m/s"));
+        assert_eq!(clamping_note(800, 1655, 0.24), "");
+        assert_eq!(clamping_note(0, 0, 0.24), "");
     }
 }
