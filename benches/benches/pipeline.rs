@@ -25,7 +25,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rivals_benches::{Steal, env_list, env_or, handoff, helper, mean_interval, median};
+use rivals_benches::{Steal, env_list, env_or, handoff, helper, launch_command, mean_interval, median};
 use rivals_contract::Agent;
 use rivals_node::local::StepTime;
 use rivals_nodes::Pipeline;
@@ -159,14 +159,9 @@ fn floor_step_us(times: &[(String, StepTime)], frames: u64, process: &str) -> f6
 /// per-process breakdown (and prints the watcher's last line).
 fn launch_file(runs: &Path, file: &str, sets: &[&str], hz_topic: Option<&str>) -> (String, f64, Vec<ProcessTime>) {
     let rivals = helper("rivals");
-    assert!(rivals.exists(), "{} is missing: run `cargo build --release` first", rivals.display());
     let file = format!("{}/../launch/{file}", env!("CARGO_MANIFEST_DIR"));
-    let id = rivals_bus::RunContext::unique("bench").run_id().to_string();
-    let mut cmd = Command::new(&rivals);
-    cmd.args(["launch", &file, "--quiet", "--run-id", &id, "--runs-dir"]).arg(runs).stdout(Stdio::null()).stderr(Stdio::piped());
-    for s in sets {
-        cmd.args(["--set", s]);
-    }
+    let (mut cmd, id) = launch_command(runs, &file, sets);
+    cmd.stdout(Stdio::null()).stderr(Stdio::piped());
     let start = Instant::now();
     let mut child = cmd.spawn().expect("run rivals");
     let watcher = hz_topic.map(|topic| watch_hz(&rivals, &id, topic, &mut child));

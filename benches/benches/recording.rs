@@ -14,10 +14,9 @@
 //! lanes layout with `record-lanes.toml`).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Instant;
 
-use rivals_benches::{Steal, env_list, env_or, helper, mean_interval, median};
+use rivals_benches::{Steal, env_list, env_or, launch_command, log_line, mean_interval, median};
 
 /// What one launch reported: the sim's and the logger's summary lines, the logger's CPU
 /// seconds, the run directory.
@@ -29,22 +28,13 @@ struct Launched {
 }
 
 fn launch(runs: &Path, file: &str, sets: &[String]) -> Launched {
-    let rivals = helper("rivals");
-    assert!(rivals.exists(), "{} is missing: run `cargo build --release` first", rivals.display());
-    let id = rivals_bus::RunContext::unique("benchrec").run_id().to_string();
-    let mut cmd = Command::new(&rivals);
-    cmd.args(["launch", file, "--quiet", "--run-id", &id, "--runs-dir"]).arg(runs);
-    for s in sets {
-        cmd.args(["--set", s]);
-    }
+    let (mut cmd, id) = launch_command(runs, file, sets);
     let out = cmd.output().expect("run rivals");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let dir = runs.join(&id);
-    let logs = dir.join("logs");
-    let line = |name: &str, has: &str| std::fs::read_to_string(logs.join(name)).ok().and_then(|t| t.lines().rev().find(|l| l.contains(has)).map(str::to_string)).unwrap_or_default();
     let report = std::fs::read_to_string(rivals_node::stats::NodeReport::path(&dir, "logger")).ok().and_then(|t| toml::from_str::<rivals_node::stats::NodeReport>(&t).ok());
     let logger_cpu_s = report.and_then(|r| r.time).map_or(0.0, |t| t.cpu_s);
-    Launched { sim: line("sim.log", "sim: "), logger: line("logger.log", "logger: "), logger_cpu_s, dir }
+    Launched { sim: log_line(&dir, "sim", "sim: "), logger: log_line(&dir, "logger", "logger: "), logger_cpu_s, dir }
 }
 
 fn field(line: &str, before: &str, after: &str) -> f64 {

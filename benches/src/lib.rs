@@ -184,6 +184,31 @@ pub fn helper(name: &str) -> std::path::PathBuf {
     dir.join(name)
 }
 
+/// `rivals launch FILE --quiet` of a run of its own under `runs`, with each of `sets` as a
+/// `--set`: the command (not started) and the run's id (its directory is `runs/<id>`). Stops
+/// the bench if the release binaries were not built.
+pub fn launch_command(runs: &std::path::Path, file: &str, sets: &[impl AsRef<str>]) -> (std::process::Command, String) {
+    let rivals = helper("rivals");
+    assert!(rivals.exists(), "{} is missing: run `cargo build --release` first", rivals.display());
+    let id = rivals_bus::RunContext::unique("bench").run_id().to_string();
+    let mut cmd = std::process::Command::new(&rivals);
+    cmd.args(["launch", file, "--quiet", "--run-id", &id, "--runs-dir"]).arg(runs);
+    for s in sets {
+        cmd.args(["--set", s.as_ref()]);
+    }
+    (cmd, id)
+}
+
+/// The last line of `runs/<id>/logs/<process>.log` that contains `has` (empty if none).
+pub fn log_line(run_dir: &std::path::Path, process: &str, has: &str) -> String {
+    std::fs::read_to_string(run_dir.join("logs").join(format!("{process}.log"))).ok().and_then(|t| t.lines().rev().find(|l| l.contains(has)).map(str::to_string)).unwrap_or_default()
+}
+
+/// The sim's frames per second from its summary line (`... (41234 frames/s)`), if it has one.
+pub fn frames_per_s(sim_line: &str) -> Option<f64> {
+    sim_line.split(" frames/s)").next()?.rsplit('(').next()?.trim().parse().ok()
+}
+
 /// Plain iceoryx2 ports for the raw baseline, opened without the bus (both ends of the raw
 /// ping-pong use these, so they open the services identically).
 pub mod raw {
@@ -218,7 +243,15 @@ pub mod raw {
 
 #[cfg(test)]
 mod tests {
-    use super::{Steal, cpu_ticks, mean_interval};
+    use super::{Steal, cpu_ticks, frames_per_s, mean_interval};
+
+    #[test]
+    fn the_frame_rate_is_read_from_the_sims_summary_line() {
+        let line = "sim: 1500 trials, 208959 frames in 5.18 s (40328 frames/s); passer 610 interceptor 376 draw 514";
+        assert_eq!(frames_per_s(line), Some(40328.0));
+        assert_eq!(frames_per_s("sim: stopped"), None);
+        assert_eq!(frames_per_s(""), None);
+    }
 
     #[test]
     fn the_interval_of_a_mean_is_students_and_narrows_with_more_values() {
