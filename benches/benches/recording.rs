@@ -219,7 +219,17 @@ fn main() {
                 ("all but camera frames, lz4", vec![trials_set.clone(), logger_args(&format!("{small}, \"--compression\", \"lz4\""))]),
             ],
         },
-        Layout { name: "lanes", plain: "lanes.toml", recorded: "record-lanes.toml", cases: vec![every, no_frames] },
+        Layout {
+            name: "lanes",
+            plain: "lanes.toml",
+            recorded: "record-lanes.toml",
+            cases: vec![
+                every,
+                no_frames,
+                // The receive floor: the same samples taken off their queues and acknowledged, none written.
+                ("all but camera frames, received only (--discard)", vec![trials_set.clone(), logger_args(&format!("{small}, \"--discard\""))]),
+            ],
+        },
     ];
     let wanted = env_list("RECORDING_LAYOUTS", "sim,lanes");
     if let Some(unknown) = wanted.iter().find(|w| !layouts.iter().any(|l| l.name == w.as_str())) {
@@ -260,7 +270,8 @@ fn main() {
                 small_messages = small_samples(&run.dir.join("recording.mcap"), 50_000);
             }
             let fps = field(&run.sim, "(", " frames/s)");
-            let per_mb = 1e3 * run.logger_cpu_s / mb.max(1e-9);
+            // A recorder that wrote nothing has no cost per MB (NaN, printed as such).
+            let per_mb = if mb > 0.0 { 1e3 * run.logger_cpu_s / mb } else { f64::NAN };
             let on_disk = std::fs::metadata(run.dir.join("recording.mcap")).map_or(0.0, |m| m.len() as f64 / 1e6);
             let against = fps / plain_fps.max(1e-9);
             per_case[i].push((fps, mb / secs.max(1e-9), field(&run.logger, "logger:", " samples") / secs.max(1e-9), field(&run.logger, ",", " lost"), per_mb, on_disk, against, steal.percent()));
@@ -287,12 +298,12 @@ fn main() {
             let interval = half.map_or(String::new(), |h| format!(", mean {:+.0} +- {:.0} %", 100.0 * (mean - 1.0), 100.0 * h));
             let per_round: Vec<String> = ratios.iter().map(|r| format!("{:+.0}", 100.0 * (r - 1.0))).collect();
             let steals: Vec<String> = runs.iter().map(|r| r.7.map_or("?".to_string(), |s| format!("{s:.0}"))).collect();
+            let cpu = if cpu.is_finite() { format!("recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)", 1e3 / cpu.max(1e-9)) } else { "nothing written".to_string() };
             println!(
-                "    recording {label:<45} {fps:.0} frames/s ({cost:+.0} % against the run just before it{interval}; rounds [{}] %, host steal [{}] %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {} runs; {disk:.1} MB on disk; recorder CPU {cpu:.2} ms per recorded MB ({:.0} MB per CPU-second)",
+                "    recording {label:<50} {fps:.0} frames/s ({cost:+.0} % against the run just before it{interval}; rounds [{}] %, host steal [{}] %), {mbs:.0} MB/s and {sps:.0} samples/s sustained, {lost:.0} lost in {} runs; {disk:.1} MB on disk; {cpu}",
                 per_round.join(", "),
                 steals.join(", "),
                 runs.len(),
-                1e3 / cpu.max(1e-9)
             );
         }
     }

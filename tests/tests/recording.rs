@@ -167,6 +167,38 @@ fn a_recorder_of_the_trial_events_alone_keeps_a_lockstep_run_going() {
     assert_eq!(info["channels"].as_array().unwrap().iter().filter(|c| c["topic"] != "rivals/gaps").count(), 1, "{info}");
 }
 
+/// `--discard` receives and acknowledges what a recording would, and writes none of it: the
+/// same samples counted, 0 lost, a complete file without messages.
+#[test]
+fn a_discarding_recorder_receives_what_a_recording_would_and_writes_none() {
+    let s = Scratch::new("record-discard");
+    let topics = "percept/passer,percept/interceptor,command/passer,command/interceptor,world/ground_truth,world/trial_events";
+    let run = |discard: bool| {
+        let id = unique_run_id(if discard { "discard" } else { "kept" });
+        let logger = format!("process.logger.args=[\"--topics\", \"{topics}\"{}]", if discard { ", \"--discard\"" } else { "" });
+        let out = rivals(&s, &["launch", &launch_file("record.toml"), "--run-id", &id, "--set", "run.trials=20", "--set", &logger]);
+        let text = format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success(), "{text}");
+        let dir = s.path.join("runs").join(&id);
+        assert_nothing_left(&id, &logged_pids(&dir));
+        let log = std::fs::read_to_string(dir.join("logs").join("logger.log")).unwrap();
+        let line = log.lines().rev().find(|l| l.starts_with("logger: ")).unwrap_or_else(|| panic!("no summary line: {log}")).to_string();
+        (dir, line)
+    };
+    let (kept_dir, kept) = run(false);
+    let (dir, discarded) = run(true);
+    let samples = |line: &str| number_after(line, " samples", "logger: ");
+    assert!(discarded.contains("received and discarded") && discarded.contains(", 0 lost"), "{discarded}");
+    assert_eq!(samples(&discarded), samples(&kept), "the same samples taken: {discarded} / {kept}");
+    let (code, info) = info_json(&s, &dir.join("recording.mcap"));
+    assert_eq!(code, Some(0), "a complete file: {info}");
+    for t in topics.split(',') {
+        assert_eq!(count(&info, t), 0, "{t}: {info}");
+    }
+    let (_, kept_info) = info_json(&s, &kept_dir.join("recording.mcap"));
+    assert!(count(&kept_info, "percept/passer") > 0, "{kept_info}");
+}
+
 /// `python3` with the independent MCAP reader, a test prerequisite the README names and
 /// `.ci/run` installs (`python3 -m pip install mcap`). The tests install nothing themselves.
 fn python_with_mcap() -> (String, String) {

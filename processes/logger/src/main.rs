@@ -28,6 +28,10 @@ struct Args {
     /// Attached to a run that did not plan for a recorder: no flow control, best effort.
     #[arg(long)]
     attach: bool,
+    /// Receive, check and acknowledge every sample but write none (the file holds no
+    /// messages): measures what receiving alone costs a run.
+    #[arg(long)]
+    discard: bool,
     #[command(flatten)]
     runner: RunnerArgs,
 }
@@ -35,6 +39,12 @@ struct Args {
 fn main() -> ExitCode {
     rivals_bus::init_logging();
     let args = Args::parse();
-    let options = LoggerOptions { out: args.out, topics: args.topics, compression: if args.no_compression { Compression::None } else { args.compression.unwrap_or_default() }, attach: args.attach };
+    let options = LoggerOptions {
+        out: args.out,
+        topics: args.topics,
+        compression: if args.no_compression { Compression::None } else { args.compression.unwrap_or_default() },
+        attach: args.attach,
+        discard: args.discard,
+    };
     rivals_bus::runner::main(LoggerNode::new(options), &args.runner)
 }

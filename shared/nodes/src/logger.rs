@@ -50,6 +50,10 @@ pub struct LoggerOptions {
     pub compression: Compression,
     /// Attached to a run that did not plan for a recorder: no flow control.
     pub attach: bool,
+    /// Receive, check and acknowledge every sample as a recording would, but write none (the
+    /// file holds the channels and the summary only): what taking the samples off their queues
+    /// costs a run, beside what a recording costs.
+    pub discard: bool,
 }
 
 /// The services a recorder records by default: every one of the contract but flow control.
@@ -185,6 +189,7 @@ impl LoggerNode {
         let boundaries = self.boundaries.as_ref();
         let pending = &mut self.pending;
         let planned = !self.options.attach;
+        let discard = self.options.discard;
         for tap in &mut self.taps {
             let is_events = tap.info.name == topics::TRIAL_EVENTS.name;
             loop {
@@ -207,7 +212,7 @@ impl LoggerNode {
                     tap.last_seq = Some(h.seq);
                     tap.last_frame = Some(h.frame);
                     let stamp = Stamp { channel: tap.channel, recv_ns, publish_ns: h.publish_ns, seq: h.seq };
-                    if let Err(e) = writer.write(stamp, bytemuck::bytes_of(h), payload) {
+                    if !discard && let Err(e) = writer.write(stamp, bytemuck::bytes_of(h), payload) {
                         failure.get_or_insert(e);
                     }
                 })?;
@@ -370,6 +375,7 @@ impl Node for LoggerNode {
         summary.insert("run_id".to_string(), self.run_id.clone());
         summary.insert("ended".to_string(), if self.run_ended { "run end" } else { "stopped" }.to_string());
         summary.insert("flow_control".to_string(), self.acks.is_some().to_string());
+        summary.insert("discarded".to_string(), self.options.discard.to_string());
         let mut missing = 0;
         for t in &self.taps {
             summary.insert(format!("received.{}", t.info.name), io.received(t.input).to_string());
@@ -380,6 +386,9 @@ impl Node for LoggerNode {
         let stats = writer.finish(summary).map_err(NodeError::logic)?;
         if let Some(b) = &self.boundaries {
             eprintln!("recovery: {}", b.report());
+        }
+        if self.options.discard {
+            return Ok(format!("logger: {} samples received and discarded (--discard: {} holds none), {missing} lost", self.total, self.out.display()));
         }
         Ok(format!(
             "logger: {} samples ({:.1} MB before compression, {:.1} MB stored after delta coding{}) in {}, {missing} lost{}",
