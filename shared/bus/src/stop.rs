@@ -48,6 +48,14 @@ mod tests {
     use std::process::Command;
     use std::time::Duration;
 
+    /// This test binary running only the test `name`, with `env` set so that the test takes its
+    /// child's part (the signal latch is process-wide, so each such test needs a process).
+    fn in_a_child(name: &str, env: &str) -> Command {
+        let mut cmd = Command::new(std::env::current_exe().unwrap());
+        cmd.args(["--exact", name, "--nocapture", "--test-threads", "1"]).env(env, "1");
+        cmd
+    }
+
     const CHILD: &str = "RIVALS_STOP_SIGNAL_CHILD";
     const NAME: &str = "stop::tests::a_sigterm_before_any_wait_is_caught_and_every_later_wait_reports_it";
 
@@ -65,8 +73,7 @@ mod tests {
             println!("alive after SIGTERM; waits: {wakes:?}; requested: {}", super::stop_requested());
             return;
         }
-        let exe = std::env::current_exe().unwrap();
-        let out = Command::new(exe).args(["--exact", NAME, "--nocapture", "--test-threads", "1"]).env(CHILD, "1").output().unwrap();
+        let out = in_a_child(NAME, CHILD).output().unwrap();
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success(), "the child died: {:?}\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
         assert!(stdout.contains("alive after SIGTERM; waits: [Stop, Stop]; requested: true"), "{stdout}");
@@ -92,8 +99,7 @@ mod tests {
             println!("wake: {wake:?}; requested: {}", super::stop_requested());
             return;
         }
-        let exe = std::env::current_exe().unwrap();
-        let mut child = Command::new(exe).args(["--exact", PAUSED_NAME, "--nocapture", "--test-threads", "1"]).env(PAUSED_CHILD, "1").stdout(std::process::Stdio::piped()).spawn().unwrap();
+        let mut child = in_a_child(PAUSED_NAME, PAUSED_CHILD).stdout(std::process::Stdio::piped()).spawn().unwrap();
         let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
         assert!(lines.by_ref().map_while(Result::ok).any(|l| l.contains("waiting")), "the child never waited");
         let pid = child.id() as libc::pid_t;
